@@ -1,0 +1,219 @@
+use crate::{wrap_pi, ArmConfig, HalfSteps, Joint, Joints};
+
+/// A point in the arm's vertical plane: the report's X (radial) and Y (height).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct PlanePoint {
+    /// Horizontal distance from the waist axis (the report's X).
+    pub radial_mm: f64,
+    /// Height above the work surface (the report's Y).
+    pub height_mm: f64,
+}
+
+/// A pose outside the arm's joint range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{joint} at {value_deg:.3}° is outside its range [{min_deg}°, {max_deg}°]{note}")]
+pub struct LimitError {
+    pub joint: Joint,
+    pub value_deg: f64,
+    pub min_deg: f64,
+    pub max_deg: f64,
+    /// Says which angle was checked where that is not obvious.
+    pub note: &'static str,
+}
+
+impl ArmConfig {
+    /// The wrist point W in the arm's plane.
+    pub fn wrist(&self, j: &Joints) -> PlanePoint {
+        PlanePoint {
+            radial_mm: self.l1_mm * j.shoulder_rad.cos() + self.l2_mm * j.elbow_rad.cos(),
+            height_mm: self.h_mm + self.l1_mm * j.shoulder_rad.sin() + self.l2_mm * j.elbow_rad.sin(),
+        }
+    }
+
+    /// The centre of the sensor face, L3 straight below W (the hand is held vertical).
+    pub fn sensor_face(&self, j: &Joints) -> PlanePoint {
+        let w = self.wrist(j);
+        PlanePoint { radial_mm: w.radial_mm, height_mm: w.height_mm - self.l3_mm }
+    }
+
+    /// The wrist point W in world coordinates `[x, y, z]` (mm, z up, waist axis at the
+    /// origin, the work surface at z = 0).
+    pub fn wrist_world(&self, j: &Joints) -> [f64; 3] {
+        let w = self.wrist(j);
+        [w.radial_mm * j.waist_rad.cos(), w.radial_mm * j.waist_rad.sin(), w.height_mm]
+    }
+
+    /// The centre of the sensor face in world coordinates `[x, y, z]` (mm).
+    pub fn sensor_world(&self, j: &Joints) -> [f64; 3] {
+        let [x, y, z] = self.wrist_world(j);
+        [x, y, z - self.l3_mm]
+    }
+
+    /// The relative elbow joint angle B − A, wrapped into (−180°, 180°], in radians.
+    pub fn elbow_relative_rad(&self, j: &Joints) -> f64 {
+        wrap_pi(j.elbow_rad - j.shoulder_rad)
+    }
+
+    /// Checks a pose against the joint limits.
+    pub fn check_limits(&self, j: &Joints) -> Result<(), LimitError> {
+        let checks = [
+            (Joint::Waist, wrap_pi(j.waist_rad), self.limits.waist_deg, ""),
+            (Joint::Shoulder, wrap_pi(j.shoulder_rad), self.limits.shoulder_deg, ""),
+            (
+                Joint::Elbow,
+                self.elbow_relative_rad(j),
+                self.limits.elbow_relative_deg,
+                " (relative elbow angle B - A)",
+            ),
+        ];
+        for (joint, value_rad, [min_deg, max_deg], note) in checks {
+            let value_deg = value_rad.to_degrees();
+            if !(min_deg..=max_deg).contains(&value_deg) {
+                return Err(LimitError { joint, value_deg, min_deg, max_deg, note });
+            }
+        }
+        Ok(())
+    }
+
+    /// Joint angles to the nearest half-steps (the counts a TeachMover's registers hold).
+    pub fn to_half_steps(&self, j: &Joints) -> HalfSteps {
+        let mut s = HalfSteps::default();
+        for joint in Joint::ALL {
+            s.set(joint, self.angle_to_half_steps(joint, j.get(joint)));
+        }
+        s
+    }
+
+    /// Half-step counts to joint angles.
+    pub fn from_half_steps(&self, s: &HalfSteps) -> Joints {
+        let mut j = Joints::default();
+        for joint in Joint::ALL {
+            j.set(joint, self.half_steps_to_angle(joint, s.get(joint)));
+        }
+        j
+    }
+
+    /// One joint's angle (rad) to the nearest half-step count.
+    pub fn angle_to_half_steps(&self, joint: Joint, angle_rad: f64) -> i64 {
+        // Saturating float-to-int cast: NaN maps to 0, huge values to i64::MAX/MIN.
+        (angle_rad * self.half_steps_per_rad.get(joint)).round() as i64
+    }
+
+    /// One joint's half-step count to its angle (rad).
+    pub fn half_steps_to_angle(&self, joint: Joint, steps: i64) -> f64 {
+        steps as f64 / self.half_steps_per_rad.get(joint)
+    }
+
+    /// How far W moves (mm) for one half-step of `joint` at pose `j`: the resolution
+    /// that bounds any stepped initialization.
+    pub fn wrist_motion_per_half_step_mm(&self, j: &Joints, joint: Joint) -> f64 {
+        let d = 1.0 / self.half_steps_per_rad.get(joint);
+        let a = self.wrist(j);
+        let b = self.wrist(&j.moved(joint, d));
+        match joint {
+            Joint::Waist => a.radial_mm * d,
+            _ => (b.radial_mm - a.radial_mm).hypot(b.height_mm - a.height_mm),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    fn arm() -> ArmConfig {
+        ArmConfig::teachmover()
+    }
+
+    #[test]
+    fn straight_horizontal_arm_reaches_l1_plus_l2() {
+        let w = arm().wrist(&Joints::new(0.3, 0.0, 0.0));
+        assert!((w.radial_mm - 355.6).abs() < 1e-12);
+        assert!((w.height_mm - 195.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn forearm_straight_down_puts_w_below_the_elbow() {
+        // A = 90°, B = 270°: elbow straight above the shoulder, W back on the shoulder axis.
+        let w = arm().wrist(&Joints::new(0.0, FRAC_PI_2, 1.5 * PI));
+        assert!(w.radial_mm.abs() < 1e-12);
+        assert!((w.height_mm - 195.0).abs() < 1e-12);
+        let f = arm().sensor_face(&Joints::new(0.0, FRAC_PI_2, 1.5 * PI));
+        assert!((f.height_mm - 86.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn world_position_rotates_with_the_waist() {
+        let j = Joints::from_deg(90.0, 30.0, 280.0);
+        let w = arm().wrist(&j);
+        let [x, y, z] = arm().wrist_world(&j);
+        assert!(x.abs() < 1e-9 && (y - w.radial_mm).abs() < 1e-9 && z == w.height_mm);
+    }
+
+    #[test]
+    fn pure_rotations_keep_the_other_links() {
+        let j = Joints::from_deg(5.0, 30.0, 280.0).moved(Joint::Shoulder, 0.1);
+        assert_eq!(j.elbow_rad, 280f64.to_radians());
+        assert_eq!(j.waist_rad, 5f64.to_radians());
+    }
+
+    #[test]
+    fn half_steps_round_trip_within_half_a_step() {
+        let a = arm();
+        let j = Joints::from_deg(12.3, 34.5, 267.8);
+        let s = a.to_half_steps(&j);
+        let back = a.from_half_steps(&s);
+        for joint in Joint::ALL {
+            let step = 1.0 / a.half_steps_per_rad.get(joint);
+            assert!((back.get(joint) - j.get(joint)).abs() <= 0.5 * step + 1e-15);
+        }
+        // 1125 half-steps per radian: 19.635 per degree, as the TeachMover drivers say.
+        assert_eq!(a.angle_to_half_steps(Joint::Shoulder, 1f64.to_radians()), 20);
+        assert_eq!(a.angle_to_half_steps(Joint::Elbow, -(10f64.to_radians())), -116);
+    }
+
+    #[test]
+    fn one_half_step_moves_the_hand_a_fraction_of_a_millimetre() {
+        let a = arm();
+        let j = Joints::from_deg(0.0, 34.07, 267.65);
+        let shoulder = a.wrist_motion_per_half_step_mm(&j, Joint::Shoulder);
+        let elbow = a.wrist_motion_per_half_step_mm(&j, Joint::Elbow);
+        assert!((shoulder - 177.8 / 1125.0).abs() < 1e-6, "{shoulder}");
+        assert!((elbow - 177.8 / 661.8).abs() < 1e-6, "{elbow}");
+    }
+
+    #[test]
+    fn limits_name_the_joint_and_range() {
+        let a = arm();
+        assert!(a.check_limits(&Joints::from_deg(0.0, 34.07, 267.65)).is_ok());
+        let e = a.check_limits(&Joints::from_deg(100.0, 30.0, 280.0)).unwrap_err();
+        assert_eq!(e.joint, Joint::Waist);
+        assert!(e.to_string().contains("[-90°, 90°]"), "{e}");
+        // Forearm folded past the stop: B - A = -160°.
+        let e = a.check_limits(&Joints::from_deg(0.0, 60.0, 260.0)).unwrap_err();
+        assert_eq!(e.joint, Joint::Elbow);
+    }
+
+    #[test]
+    fn validation_names_parameter_value_and_range() {
+        let mut a = arm();
+        a.l2_mm = f64::NAN;
+        let msg = a.validate().unwrap_err().to_string();
+        assert!(msg.contains("arm.l2_mm") && msg.contains("NaN") && msg.contains("> 0 mm"), "{msg}");
+        let mut a = arm();
+        a.h_mm = -3.0;
+        assert!(a.validate().unwrap_err().to_string().contains("arm.h_mm = -3"));
+    }
+
+    #[test]
+    fn toml_round_trip_and_partial_files() {
+        let a = arm();
+        let back: ArmConfig = toml::from_str(&a.to_toml()).unwrap();
+        assert_eq!(a, back);
+        let partial: ArmConfig = toml::from_str("h_mm = 193.7").unwrap();
+        assert_eq!(partial.h_mm, 193.7);
+        assert_eq!(partial.l1_mm, 177.8);
+        assert!(toml::from_str::<ArmConfig>("l4_mm = 3").is_err());
+    }
+}

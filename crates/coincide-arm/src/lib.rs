@@ -1,0 +1,47 @@
+//! The arm model: a waist, a shoulder and an elbow, with the wrist held vertical.
+//!
+//! Conventions (those of the Yang & Siegel report, `shared/paper/`):
+//!
+//! - **A** (`shoulder_rad`) is the angle of link L1 above the horizontal.
+//! - **B** (`elbow_rad`) is the *absolute* angle of link L2 from the forward horizontal,
+//!   counter-clockwise seen with the arm reaching to the right, so a forearm pointing
+//!   straight down is at 270°. A pure shoulder rotation changes A and keeps B; a pure
+//!   elbow rotation changes B alone. This is also how the TeachMover's motors couple:
+//!   motor 2 sets A, motor 3 sets B.
+//! - **C** (`waist_rad`) is the waist angle about the vertical axis, counter-clockwise seen
+//!   from above, from the world x axis.
+//! - In the arm's plane, `radial_mm` (the report's X) is the horizontal distance from the
+//!   waist axis and `height_mm` (the report's Y) the height above the work surface.
+//!
+//! Lengths are millimetres, angles radians inside; degrees appear only in files and on
+//! the command line, and half-steps are integers.
+
+mod config;
+mod joints;
+mod kinematics;
+
+pub use config::{check_positive, ArmConfig, ConfigError, HalfStepsPerRad, JointLimits};
+pub use joints::{HalfSteps, Joint, Joints};
+pub use kinematics::{LimitError, PlanePoint};
+
+/// Wraps an angle into (-π, π].
+pub fn wrap_pi(angle_rad: f64) -> f64 {
+    let two_pi = std::f64::consts::TAU;
+    let mut a = angle_rad % two_pi;
+    if a <= -std::f64::consts::PI {
+        a += two_pi;
+    } else if a > std::f64::consts::PI {
+        a -= two_pi;
+    }
+    a
+}
+
+/// Wraps an angle in degrees into [0, 360), the report's convention for B.
+pub fn wrap_360_deg(angle_deg: f64) -> f64 {
+    let a = angle_deg.rem_euclid(360.0);
+    if a >= 360.0 {
+        0.0
+    } else {
+        a
+    }
+}

@@ -1,0 +1,685 @@
+//! The initialization procedure as a state machine that does no I/O.
+//!
+//! Call [`Engine::next`] with `None` first, then with the [`Observation`] that answers
+//! each [`Request`] it returns, until it returns [`Action::Done`]. Every request carries
+//! the [`Phase`] it belongs to, for logs and recordings.
+//!
+//! The engine keeps an estimate of the arm's pose in work-space angles: the operator's
+//! start estimate plus the register changes, corrected at each fix the sensor gives
+//! (waist at line A, W at height D after step 1, W on line B after step 2). Every motion
+//! is checked against that estimate before it is sent: joint limits, and the lowest
+//! height the sensor face would reach.
+
+use coincide_arm::{wrap_pi, ArmConfig, ConfigError, Joint, Joints};
+use coincide_target::{Side, TargetDescriptor};
+use serde::{Deserialize, Serialize};
+
+use crate::model::{from_vertical_rad, lowest_sin, Geometry, ModelError};
+
+/// The engine's settings. Angles in degrees (they come from files and the command line).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngineConfig {
+    /// Sensor face height above the standard background at which the sensor fires (h);
+    /// the wrist is then at D = L3 + h.
+    pub trigger_height_mm: f64,
+    /// Shoulder/elbow cycles after the first step 2 (the report: two or three suffice).
+    pub cycles: u32,
+    /// Step 3's shoulder back rotation A_r (up, away from the surface).
+    pub back_rotation_shoulder_deg: f64,
+    /// Step 3's elbow back rotation B_r (outward, away from line B).
+    pub back_rotation_elbow_deg: f64,
+    /// Waist offset δ back into the start quadrant after line A is found.
+    pub waist_offset_deg: f64,
+    /// Run the report's precise waist procedure (section 4) before the waist search.
+    pub precise_waist: bool,
+    /// No motion may take the sensor face lower than this above the surface.
+    pub min_clearance_mm: f64,
+    /// Travel bound of the waist search for line A.
+    pub waist_search_deg: f64,
+    /// How far past the expected line B step 2 may travel before it gives up.
+    pub line_b_overshoot_mm: f64,
+    /// Highest sensor face height accepted at the start (the report: 1 to 5 cm).
+    pub max_start_height_mm: f64,
+    /// Before each step 1 the sensor face must be this far above the trigger height,
+    /// or the shoulder lifts it there first (by at least A_r).
+    pub lift_clearance_mm: f64,
+}
+
+impl Default for EngineConfig {
+    fn default() -> Self {
+        Self {
+            trigger_height_mm: 8.0,
+            cycles: 3,
+            back_rotation_shoulder_deg: 2.0,
+            back_rotation_elbow_deg: 5.0,
+            waist_offset_deg: 5.0,
+            precise_waist: false,
+            min_clearance_mm: 1.0,
+            waist_search_deg: 30.0,
+            line_b_overshoot_mm: 10.0,
+            max_start_height_mm: 60.0,
+            lift_clearance_mm: 2.0,
+        }
+    }
+}
+
+impl EngineConfig {
+    /// Checks every value; the error names the parameter, its value and the valid range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let ranges: [(&str, f64, f64, f64); 10] = [
+            ("engine.lift_clearance_mm", self.lift_clearance_mm, 0.0, 50.0),
+            ("engine.trigger_height_mm", self.trigger_height_mm, 0.5, 100.0),
+            ("engine.back_rotation_shoulder_deg", self.back_rotation_shoulder_deg, 0.0, 30.0),
+            ("engine.back_rotation_elbow_deg", self.back_rotation_elbow_deg, 0.0, 30.0),
+            ("engine.waist_offset_deg", self.waist_offset_deg, 0.1, 45.0),
+            ("engine.min_clearance_mm", self.min_clearance_mm, -1000.0, self.trigger_height_mm),
+            ("engine.waist_search_deg", self.waist_search_deg, 0.1, 180.0),
+            ("engine.line_b_overshoot_mm", self.line_b_overshoot_mm, 0.0, 100.0),
+            ("engine.max_start_height_mm", self.max_start_height_mm, self.trigger_height_mm, 500.0),
+            ("engine.cycles", f64::from(self.cycles), 0.0, 50.0),
+        ];
+        for (name, value, lo, hi) in ranges {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(ConfigError::out_of_range(
+                    name,
+                    value,
+                    format!("must lie in [{lo}, {hi}]"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the engine asks a rig to do.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Request {
+    /// Report the registers and the sensor state.
+    Read,
+    /// A pure rotation of one joint by `delta_rad`.
+    Move { joint: Joint, delta_rad: f64 },
+    /// Move as in `Move`, stopping at the first position where the sensor is in the
+    /// state `until`, or at the end of the travel.
+    Seek(Seek),
+}
+
+/// A motion that stops when the sensor changes state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Seek {
+    pub joint: Joint,
+    /// Signed travel bound.
+    pub delta_rad: f64,
+    pub until: Until,
+}
+
+/// The sensor state a seek stops at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Until {
+    /// The trigger output turns on (white surface within range).
+    Fired,
+    /// The trigger output turns off (a dark edge, or out of range).
+    Released,
+}
+
+/// How a seek ended.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum SeekOutcome {
+    /// The sensor reached the wanted state after `travel_rad` (unsigned).
+    Found { travel_rad: f64 },
+    /// The whole travel passed without it; the arm is at the end of the travel.
+    Exhausted,
+}
+
+/// A rig's answer to a request.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Joint registers (rad), relative to the rig's register zero.
+    pub registers: Joints,
+    /// The sensor's trigger output.
+    pub fired: bool,
+    /// For a seek: how it ended.
+    pub seek: Option<SeekOutcome>,
+}
+
+/// Which part of the procedure a request belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "phase", content = "cycle", rename_all = "snake_case")]
+pub enum Phase {
+    ReadStart,
+    PreciseShoulderDown,
+    PreciseElbowToHead,
+    PreciseShoulderBack,
+    PreciseElbowBack,
+    WaistShoulderDown,
+    WaistFindLineA,
+    WaistOffset,
+    /// Shoulder up (by at least A_r) before a step 1 that would otherwise start fired
+    /// or too close to the trigger height.
+    Lift(u32),
+    Step1(u32),
+    Step2(u32),
+    BackShoulder(u32),
+    BackElbow(u32),
+}
+
+impl std::fmt::Display for Phase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Phase::ReadStart => write!(f, "reading the start pose"),
+            Phase::PreciseShoulderDown => write!(f, "precise waist: shoulder down"),
+            Phase::PreciseElbowToHead => write!(f, "precise waist: elbow to the head"),
+            Phase::PreciseShoulderBack => write!(f, "precise waist: shoulder back"),
+            Phase::PreciseElbowBack => write!(f, "precise waist: elbow back"),
+            Phase::WaistShoulderDown => write!(f, "waist: shoulder down until the sensor fires"),
+            Phase::WaistFindLineA => write!(f, "waist: turning until line A"),
+            Phase::WaistOffset => write!(f, "waist: offset back into the quadrant"),
+            Phase::Lift(c) => write!(f, "cycle {c}: lifting the sensor clear before step 1"),
+            Phase::Step1(c) => write!(f, "cycle {c}, step 1: shoulder down until the sensor fires"),
+            Phase::Step2(c) => write!(f, "cycle {c}, step 2: elbow until line B"),
+            Phase::BackShoulder(c) => write!(f, "cycle {c}, step 3: shoulder back rotation A_r"),
+            Phase::BackElbow(c) => write!(f, "cycle {c}, step 3: elbow back rotation B_r"),
+        }
+    }
+}
+
+/// What the engine does next.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Action {
+    Request { request: Request, phase: Phase },
+    Done(Outcome),
+}
+
+/// The result of a completed initialization.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Outcome {
+    /// Cycles after the first step 2.
+    pub cycles: u32,
+    /// The coincidence pose in work-space angles: the model's fixed point at the line B
+    /// distance the waist offset gives.
+    pub pose: Joints,
+    /// W at that pose (X on line B, Y = Y_Wg^(∞)).
+    pub wrist: coincide_arm::PlanePoint,
+    /// The registers at the end.
+    pub registers: Joints,
+    /// What to add to the registers to get work-space angles.
+    pub offsets: Joints,
+    /// Line B's distance along the arm's plane, K / cos δ.
+    pub line_b_radial_mm: f64,
+    /// Requests sent, and of those the seeks.
+    pub requests: u32,
+    pub seeks: u32,
+}
+
+/// Why the engine stopped. The `Start*` kinds are problems with the start pose or the
+/// settings, found before any motion.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EngineError {
+    #[error(transparent)]
+    Config(#[from] ConfigErrorText),
+    #[error("start pose: {0}")]
+    StartOutsideLimits(coincide_arm::LimitError),
+    #[error("start pose: the sensor face is {height_mm:.2} mm above the surface; start between {min_mm} and {max_mm} mm (the report: one to five centimetres)")]
+    StartHeight { height_mm: f64, min_mm: f64, max_mm: f64 },
+    #[error("start pose: the forearm is {from_vertical_deg:.2}° from vertical; step 2 would take the sensor face to {predicted_height_mm:.2} mm (minimum {clearance_mm} mm). Start within B_o = {tolerance_deg:.2}° of vertical (cos⁻¹((L2 − h + clearance)/L2) for h = {h_mm} mm; the report's B_o, with no clearance, is {report_tolerance_deg:.2}°)")]
+    StartOutsideTolerance {
+        from_vertical_deg: f64,
+        predicted_height_mm: f64,
+        clearance_mm: f64,
+        tolerance_deg: f64,
+        h_mm: f64,
+        report_tolerance_deg: f64,
+    },
+    #[error("start pose: the waist is at {waist_deg:.2}°, {side}; start over the white surface on the side of line A away from the target body, within {search_deg}°")]
+    StartWrongSide { waist_deg: f64, side: &'static str, search_deg: f64 },
+    #[error("start pose: after step 1 the hand would be {radial_mm:.1} mm from the waist axis, not beyond line B at {line_b_mm:.1} mm; start over the white surface beyond line B")]
+    StartInsideLineB { radial_mm: f64, line_b_mm: f64 },
+    #[error("start pose: {0}")]
+    StartUnreachable(ModelError),
+    #[error("the sensor was already fired before {phase}; lift the sensor clear (a larger A_r) before a seek")]
+    AlreadyFired { phase: Phase },
+    #[error("{phase}: no trigger within the travel of {travel_deg:.2}°; the arm is left where it is")]
+    NoTrigger { phase: Phase, travel_deg: f64 },
+    #[error("refusing {phase}: it would take the sensor face to {predicted_height_mm:.2} mm above the surface (minimum {clearance_mm} mm); the forearm is {from_vertical_deg:.2}° from vertical, tolerance B_o = {tolerance_deg:.2}°")]
+    WouldCollide {
+        phase: Phase,
+        predicted_height_mm: f64,
+        clearance_mm: f64,
+        from_vertical_deg: f64,
+        tolerance_deg: f64,
+    },
+    #[error("refusing {phase}: {limit}")]
+    WouldExceedLimits { phase: Phase, limit: coincide_arm::LimitError },
+    #[error("{phase}: the model has no answer: {source}")]
+    Model { phase: Phase, source: ModelError },
+    #[error("protocol error: {0}")]
+    Protocol(&'static str),
+}
+
+impl EngineError {
+    /// Whether the error is in the start pose or the settings (a user's input), not in
+    /// what happened during the run.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(
+            self,
+            EngineError::Config(_)
+                | EngineError::StartOutsideLimits(_)
+                | EngineError::StartHeight { .. }
+                | EngineError::StartOutsideTolerance { .. }
+                | EngineError::StartWrongSide { .. }
+                | EngineError::StartInsideLineB { .. }
+                | EngineError::StartUnreachable(_)
+        )
+    }
+}
+
+/// A configuration error as text (so that [`EngineError`] stays `Clone + PartialEq`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct ConfigErrorText(pub String);
+
+impl From<ConfigError> for EngineError {
+    fn from(e: ConfigError) -> Self {
+        EngineError::Config(ConfigErrorText(e.to_string()))
+    }
+}
+
+/// The initialization engine.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    arm: ArmConfig,
+    config: EngineConfig,
+    /// Nominal line A azimuth (rad), e, K and which way the body lies.
+    line_a_azimuth_rad: f64,
+    line_a_e_mm: f64,
+    k_mm: f64,
+    side: Side,
+    /// Work-space angles = registers + offset.
+    offset: Joints,
+    start_estimate: Joints,
+    last: Option<Observation>,
+    awaiting: Option<Phase>,
+    finished: bool,
+    requests: u32,
+    seeks: u32,
+}
+
+impl Engine {
+    /// An engine for `arm` and the nominal `target`, starting from the operator's
+    /// estimate of the pose (work-space angles).
+    pub fn new(
+        arm: ArmConfig,
+        target: &TargetDescriptor,
+        config: EngineConfig,
+        start_estimate: Joints,
+    ) -> Result<Self, EngineError> {
+        arm.validate()?;
+        target.validate()?;
+        config.validate()?;
+        if !start_estimate.is_finite() {
+            return Err(EngineError::Config(ConfigErrorText(format!(
+                "start pose = {start_estimate:?}: every angle must be a finite number"
+            ))));
+        }
+        Ok(Self {
+            arm,
+            config,
+            line_a_azimuth_rad: target.line_a.azimuth_deg.to_radians(),
+            line_a_e_mm: target.line_a.e_mm,
+            k_mm: target.line_b.k_mm,
+            side: target.line_a.body_side,
+            offset: Joints::default(),
+            start_estimate,
+            last: None,
+            awaiting: None,
+            finished: false,
+            requests: 0,
+            seeks: 0,
+        })
+    }
+
+    pub fn config(&self) -> &EngineConfig {
+        &self.config
+    }
+
+    /// The wrist height at which the sensor fires, D = L3 + h.
+    pub fn d_mm(&self) -> f64 {
+        self.arm.l3_mm + self.config.trigger_height_mm
+    }
+
+    /// The tolerance B_o on the forearm's angle from vertical (rad), with the clearance.
+    pub fn tolerance_rad(&self) -> f64 {
+        Geometry::elbow_tolerance_rad(
+            self.arm.l2_mm,
+            self.config.trigger_height_mm - self.config.min_clearance_mm,
+        )
+    }
+
+    /// The current pose estimate in work-space angles.
+    pub fn estimate(&self) -> Option<Joints> {
+        self.last.map(|o| o.registers + self.offset)
+    }
+
+    /// The waist offset δ (rad) of a waist angle from line A's direction.
+    fn waist_from_line_a(&self, waist_rad: f64) -> f64 {
+        wrap_pi(waist_rad - self.line_a_azimuth_rad)
+    }
+
+    /// The model geometry at the arm's current waist angle.
+    fn geometry_at(&self, pose: &Joints) -> Geometry {
+        let k = self.k_mm / self.waist_from_line_a(pose.waist_rad).cos();
+        Geometry::new(&self.arm, k, self.d_mm())
+    }
+
+    /// Advances the procedure with the answer to the previous request (`None` at first).
+    pub fn next(&mut self, observation: Option<&Observation>) -> Result<Action, EngineError> {
+        if self.finished {
+            return Err(EngineError::Protocol("the procedure has already finished"));
+        }
+        let phase = match (self.awaiting, observation) {
+            (None, None) => return Ok(self.request(Request::Read, Phase::ReadStart)),
+            (None, Some(_)) => return Err(EngineError::Protocol("observation before any request")),
+            (Some(_), None) => return Err(EngineError::Protocol("a request is awaiting its observation")),
+            (Some(phase), Some(obs)) => {
+                if !obs.registers.is_finite() {
+                    return Err(EngineError::Protocol("the rig reported non-finite registers"));
+                }
+                self.last = Some(*obs);
+                phase
+            }
+        };
+        // The observation is now `self.last`.
+        self.after(phase)
+    }
+
+    fn request(&mut self, request: Request, phase: Phase) -> Action {
+        self.requests += 1;
+        if matches!(request, Request::Seek(_)) {
+            self.seeks += 1;
+        }
+        self.awaiting = Some(phase);
+        Action::Request { request, phase }
+    }
+
+    fn last(&self) -> Result<Observation, EngineError> {
+        self.last.ok_or(EngineError::Protocol("no observation yet"))
+    }
+
+    fn pose(&self) -> Result<Joints, EngineError> {
+        Ok(self.last()?.registers + self.offset)
+    }
+
+    /// Sets the estimate of one joint to a known work-space angle.
+    fn fix(&mut self, joint: Joint, ws_rad: f64) -> Result<(), EngineError> {
+        let reg = self.last()?.registers.get(joint);
+        self.offset.set(joint, ws_rad - reg);
+        Ok(())
+    }
+
+    fn found(&self, phase: Phase, travel_rad: f64) -> Result<(), EngineError> {
+        match self.last()?.seek {
+            Some(SeekOutcome::Found { .. }) => Ok(()),
+            Some(SeekOutcome::Exhausted) => Err(EngineError::NoTrigger {
+                phase,
+                travel_deg: travel_rad.abs().to_degrees(),
+            }),
+            None => Err(EngineError::Protocol("a seek was answered without a seek outcome")),
+        }
+    }
+
+    fn after(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        match phase {
+            Phase::ReadStart => {
+                self.offset = self.start_estimate - self.last()?.registers;
+                self.check_start()?;
+                if self.config.precise_waist {
+                    self.step1(Phase::PreciseShoulderDown)
+                } else {
+                    self.step1(Phase::WaistShoulderDown)
+                }
+            }
+            Phase::PreciseShoulderDown => {
+                self.after_step1(phase)?;
+                self.step2(Phase::PreciseElbowToHead)
+            }
+            Phase::PreciseElbowToHead => {
+                self.after_step2(phase)?;
+                self.motion(Phase::PreciseShoulderBack, Joint::Shoulder, self.a_r())
+            }
+            Phase::PreciseShoulderBack => {
+                self.motion(Phase::PreciseElbowBack, Joint::Elbow, self.b_r())
+            }
+            Phase::PreciseElbowBack => self.step1(Phase::WaistShoulderDown),
+            Phase::WaistShoulderDown => {
+                self.after_step1(phase)?;
+                let travel = self.side.sign() * self.config.waist_search_deg.to_radians();
+                self.seek(Phase::WaistFindLineA, Joint::Waist, travel, Until::Released)
+            }
+            Phase::WaistFindLineA => {
+                self.found(phase, self.config.waist_search_deg.to_radians())?;
+                // The sensor is on line A: at radius R, line A lies at azimuth
+                // α + side·asin(e/R) (the report's Figure 5).
+                let pose = self.pose()?;
+                let radius = self.arm.wrist(&pose).radial_mm;
+                let ratio = (self.line_a_e_mm / radius).clamp(-1.0, 1.0);
+                self.fix(Joint::Waist, self.line_a_azimuth_rad + self.side.sign() * ratio.asin())?;
+                let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
+                self.motion(Phase::WaistOffset, Joint::Waist, delta)
+            }
+            Phase::WaistOffset => self.lift_then_step1(0),
+            Phase::Lift(c) => self.step1(Phase::Step1(c)),
+            Phase::Step1(c) => {
+                self.after_step1(phase)?;
+                self.step2(Phase::Step2(c))
+            }
+            Phase::Step2(c) => {
+                self.after_step2(phase)?;
+                if c >= self.config.cycles {
+                    return self.finish();
+                }
+                self.motion(Phase::BackShoulder(c + 1), Joint::Shoulder, self.a_r())
+            }
+            Phase::BackShoulder(c) => self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r()),
+            Phase::BackElbow(c) => self.lift_then_step1(c),
+        }
+    }
+
+    fn a_r(&self) -> f64 {
+        self.config.back_rotation_shoulder_deg.to_radians()
+    }
+
+    fn b_r(&self) -> f64 {
+        self.config.back_rotation_elbow_deg.to_radians()
+    }
+
+    /// The start checks, before any motion: limits, height, side, tolerance.
+    fn check_start(&self) -> Result<(), EngineError> {
+        let pose = self.pose()?;
+        self.arm.check_limits(&pose).map_err(EngineError::StartOutsideLimits)?;
+        let h = self.config.trigger_height_mm;
+        let face = self.arm.sensor_face(&pose).height_mm;
+        if !(h..=self.config.max_start_height_mm).contains(&face) || self.last()?.fired {
+            return Err(EngineError::StartHeight {
+                height_mm: face,
+                min_mm: h,
+                max_mm: self.config.max_start_height_mm,
+            });
+        }
+        let waist = self.waist_from_line_a(pose.waist_rad) * self.side.sign();
+        if waist >= 0.0 || -waist > self.config.waist_search_deg.to_radians() {
+            return Err(EngineError::StartWrongSide {
+                waist_deg: pose.waist_rad.to_degrees(),
+                side: if waist >= 0.0 { "over the target body's side of line A" } else { "too far from line A" },
+                search_deg: self.config.waist_search_deg,
+            });
+        }
+        // Predict the first step 2 at the waist offset the procedure will use.
+        let offset = self.config.waist_offset_deg.to_radians();
+        let g = Geometry::new(&self.arm, self.k_mm / offset.cos(), self.d_mm());
+        let cycle = g.cycle(pose.elbow_rad).map_err(EngineError::StartUnreachable)?;
+        let lowest_face = cycle.step2_lowest_wrist_mm - self.arm.l3_mm;
+        if lowest_face < self.config.min_clearance_mm {
+            return Err(EngineError::StartOutsideTolerance {
+                from_vertical_deg: from_vertical_rad(pose.elbow_rad).to_degrees(),
+                predicted_height_mm: lowest_face,
+                clearance_mm: self.config.min_clearance_mm,
+                tolerance_deg: self.tolerance_rad().to_degrees(),
+                h_mm: h,
+                report_tolerance_deg: Geometry::elbow_tolerance_rad(self.arm.l2_mm, h).to_degrees(),
+            });
+        }
+        let radial = self.arm.l1_mm * cycle.a_m_rad.cos() + self.arm.l2_mm * pose.elbow_rad.cos();
+        if radial <= g.k_mm {
+            return Err(EngineError::StartInsideLineB { radial_mm: radial, line_b_mm: g.k_mm });
+        }
+        Ok(())
+    }
+
+    /// A pure joint motion, checked against the limits and the clearance first.
+    fn motion(&mut self, phase: Phase, joint: Joint, delta_rad: f64) -> Result<Action, EngineError> {
+        self.check_path(phase, joint, delta_rad)?;
+        Ok(self.request(Request::Move { joint, delta_rad }, phase))
+    }
+
+    fn seek(
+        &mut self,
+        phase: Phase,
+        joint: Joint,
+        delta_rad: f64,
+        until: Until,
+    ) -> Result<Action, EngineError> {
+        self.check_path(phase, joint, delta_rad)?;
+        Ok(self.request(Request::Seek(Seek { joint, delta_rad, until }), phase))
+    }
+
+    /// Refuses a motion whose end lies outside the joint limits (a single-joint path is
+    /// monotone in every limited angle, so its ends bound it) or whose sensor face would
+    /// pass below the clearance anywhere along it.
+    fn check_path(&self, phase: Phase, joint: Joint, delta_rad: f64) -> Result<(), EngineError> {
+        let pose = self.pose()?;
+        let end = pose.moved(joint, delta_rad);
+        self.arm
+            .check_limits(&end)
+            .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
+        let (l, from, to, rest) = match joint {
+            Joint::Waist => return Ok(()),
+            Joint::Shoulder => (
+                self.arm.l1_mm,
+                pose.shoulder_rad,
+                end.shoulder_rad,
+                self.arm.l2_mm * pose.elbow_rad.sin(),
+            ),
+            Joint::Elbow => (
+                self.arm.l2_mm,
+                pose.elbow_rad,
+                end.elbow_rad,
+                self.arm.l1_mm * pose.shoulder_rad.sin(),
+            ),
+        };
+        let lowest_face = self.arm.h_mm + rest + l * lowest_sin(from, to) - self.arm.l3_mm;
+        if lowest_face < self.config.min_clearance_mm {
+            return Err(EngineError::WouldCollide {
+                phase,
+                predicted_height_mm: lowest_face,
+                clearance_mm: self.config.min_clearance_mm,
+                from_vertical_deg: from_vertical_rad(pose.elbow_rad).to_degrees(),
+                tolerance_deg: self.tolerance_rad().to_degrees(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Lifts the sensor clear of the trigger height if it is not (the report's A_r does
+    /// this in step 3; after the waist search the sensor is still at the trigger height),
+    /// then step 1.
+    fn lift_then_step1(&mut self, cycle: u32) -> Result<Action, EngineError> {
+        let pose = self.pose()?;
+        let clear_face = self.config.trigger_height_mm + self.config.lift_clearance_mm;
+        let face = self.arm.sensor_face(&pose).height_mm;
+        if !self.last()?.fired && face >= clear_face {
+            return self.step1(Phase::Step1(cycle));
+        }
+        let clear = Geometry { d_mm: self.arm.l3_mm + clear_face, ..self.geometry_at(&pose) };
+        let needed = clear
+            .step1(pose.elbow_rad)
+            .map_err(|source| EngineError::Model { phase: Phase::Lift(cycle), source })?
+            - pose.shoulder_rad;
+        self.motion(Phase::Lift(cycle), Joint::Shoulder, needed.max(self.a_r()))
+    }
+
+    /// Step 1 (or the waist's shoulder-down): shoulder down until the sensor fires, at
+    /// most until the face would reach the clearance height.
+    fn step1(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        let obs = self.last()?;
+        if obs.fired {
+            return Err(EngineError::AlreadyFired { phase });
+        }
+        let pose = self.pose()?;
+        let floor = Geometry {
+            // A micrometre above the clearance, so that rounding never puts it below.
+            d_mm: self.arm.l3_mm + self.config.min_clearance_mm + 1e-3,
+            ..self.geometry_at(&pose)
+        };
+        // Just inside the stop, so that rounding never puts the bound past it.
+        let shoulder_min = self.arm.limits.shoulder_deg[0].to_radians() + 1e-9;
+        let lowest_a = floor.step1(pose.elbow_rad).unwrap_or(shoulder_min).max(shoulder_min);
+        let travel = (lowest_a - pose.shoulder_rad).min(0.0);
+        self.seek(phase, Joint::Shoulder, travel, Until::Fired)
+    }
+
+    fn after_step1(&mut self, phase: Phase) -> Result<(), EngineError> {
+        self.found(phase, 0.0)?;
+        let pose = self.pose()?;
+        let a = self
+            .geometry_at(&pose)
+            .step1(pose.elbow_rad)
+            .map_err(|source| EngineError::Model { phase, source })?;
+        self.fix(Joint::Shoulder, a)
+    }
+
+    /// Step 2 (or the precise waist's elbow-to-head): elbow inward until the sensor sees
+    /// the head, at most `line_b_overshoot_mm` past where the model expects line B.
+    fn step2(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        let pose = self.pose()?;
+        let g = self.geometry_at(&pose);
+        let overshoot = Geometry { k_mm: g.k_mm - self.config.line_b_overshoot_mm, ..g };
+        let b_end = overshoot
+            .step2(pose.shoulder_rad)
+            .map_err(|source| EngineError::Model { phase, source })?;
+        self.seek(phase, Joint::Elbow, (b_end - pose.elbow_rad).min(0.0), Until::Released)
+    }
+
+    fn after_step2(&mut self, phase: Phase) -> Result<(), EngineError> {
+        self.found(phase, 0.0)?;
+        let pose = self.pose()?;
+        let g = self.geometry_at(&pose);
+        let b = g.step2(pose.shoulder_rad).map_err(|source| EngineError::Model { phase, source })?;
+        self.fix(Joint::Elbow, b)
+    }
+
+    fn finish(&mut self) -> Result<Action, EngineError> {
+        let registers = self.last()?.registers;
+        let pose_now = self.pose()?;
+        let g = self.geometry_at(&pose_now);
+        let fixed = g
+            .fixed_point(self.b_r())
+            .map_err(|source| EngineError::Model { phase: Phase::Step2(self.config.cycles), source })?;
+        let pose = Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad);
+        self.finished = true;
+        self.awaiting = None;
+        Ok(Action::Done(Outcome {
+            cycles: self.config.cycles,
+            pose,
+            wrist: self.arm.wrist(&pose),
+            registers,
+            offsets: pose - registers,
+            line_b_radial_mm: g.k_mm,
+            requests: self.requests,
+            seeks: self.seeks,
+        }))
+    }
+}

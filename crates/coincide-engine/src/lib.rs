@@ -1,0 +1,21 @@
+//! The initialization engine of Yang & Siegel (1987), and what it runs against.
+//!
+//! - [`model`]: the report's analytic map (equations 3-1 to 3-4), its fixed point, the
+//!   elbow tolerance B_o and the collision prediction the engine's safety checks use.
+//! - [`engine`]: the procedure as a state machine. It never does I/O: it emits
+//!   [`Request`]s (read, move one joint, seek along one joint until the sensor changes
+//!   state) and consumes [`Observation`]s, so the same engine runs against the analytic
+//!   model, a stepped simulation, a recorded run or the live robot.
+//! - [`rig`]: the [`Rig`] trait, the loop that connects an engine to a rig, and the
+//!   analytic rig (continuous joints, the report's ideal sensor, exact crossings).
+
+pub mod engine;
+pub mod model;
+pub mod rig;
+
+pub use engine::{
+    Action, Engine, EngineConfig, EngineError, Observation, Outcome, Phase, Request, Seek,
+    SeekOutcome, Until,
+};
+pub use model::{CycleState, Geometry, ModelError};
+pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RunError};

@@ -1,0 +1,204 @@
+//! Rigs: what answers the engine's requests, and the loop that connects the two.
+
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_target::TargetDescriptor;
+
+use crate::engine::{
+    Action, Engine, EngineError, Observation, Outcome, Phase, Request, Seek, SeekOutcome, Until,
+};
+
+/// A rig's failure: the arm could not do what was asked.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum RigError {
+    #[error("the sensor face hit the work surface ({height_mm:.3} mm) during {request}")]
+    Collision { height_mm: f64, request: String },
+    #[error("the arm reached a joint stop: {0}")]
+    Limit(coincide_arm::LimitError),
+    #[error("invalid request: {0}")]
+    InvalidRequest(String),
+}
+
+/// Something that carries out the engine's requests: a model, a simulation, a
+/// recording or a robot.
+pub trait Rig {
+    /// Carries out one request and reports the registers and the sensor state after it.
+    fn execute(&mut self, request: &Request) -> Result<Observation, RigError>;
+
+    /// The true pose in work-space angles, where the rig knows it (a simulation).
+    fn truth(&self) -> Option<Joints> {
+        None
+    }
+}
+
+/// One request and its answer, as the run loop passes them on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub index: u32,
+    pub phase: Phase,
+    pub request: Request,
+    pub observation: Observation,
+    /// The rig's true pose after the request, where it knows it.
+    pub truth: Option<Joints>,
+}
+
+/// Why a run stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Engine(#[from] EngineError),
+    #[error("{phase}: {source}")]
+    Rig { phase: Phase, source: RigError },
+}
+
+/// Runs `engine` against `rig` to the end, passing every request and its answer to
+/// `on_event`.
+pub fn run<R: Rig + ?Sized>(
+    engine: &mut Engine,
+    rig: &mut R,
+    mut on_event: impl FnMut(&Event),
+) -> Result<Outcome, RunError> {
+    let mut observation: Option<Observation> = None;
+    let mut index = 0;
+    loop {
+        match engine.next(observation.as_ref())? {
+            Action::Done(outcome) => return Ok(outcome),
+            Action::Request { request, phase } => {
+                let obs = rig.execute(&request).map_err(|source| RunError::Rig { phase, source })?;
+                on_event(&Event { index, phase, request, observation: obs, truth: rig.truth() });
+                index += 1;
+                observation = Some(obs);
+            }
+        }
+    }
+}
+
+/// The report's ideal sensor: it fires exactly when the face is at or below the trigger
+/// height over white, and never over the black target; it senses the single point
+/// straight below the face.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IdealSensor {
+    pub trigger_height_mm: f64,
+}
+
+/// The analytic rig: continuous joints, the ideal sensor, crossings found to double
+/// precision by bisection on the motion. Its registers count from the start pose, as a
+/// TeachMover's count from power-on.
+#[derive(Debug, Clone)]
+pub struct AnalyticRig {
+    arm: ArmConfig,
+    target: TargetDescriptor,
+    sensor: IdealSensor,
+    pose: Joints,
+    register_zero: Joints,
+}
+
+impl AnalyticRig {
+    /// Samples per radian of a seek's scan before bisection: at most 0.2 mm of hand
+    /// motion between samples, so no feature of the target larger than that is missed.
+    const SAMPLES_PER_RAD: f64 = 2000.0;
+
+    pub fn new(arm: ArmConfig, target: TargetDescriptor, sensor: IdealSensor, start: Joints) -> Self {
+        Self { arm, target, sensor, pose: start, register_zero: start }
+    }
+
+    /// Whether the ideal sensor fires at `pose`.
+    pub fn fired_at(&self, pose: &Joints) -> bool {
+        let [x, y, z] = self.arm.sensor_world(pose);
+        z <= self.sensor.trigger_height_mm && !self.target.is_dark([x, y])
+    }
+
+    fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
+        Observation { registers: self.pose - self.register_zero, fired: self.fired_at(&self.pose), seek }
+    }
+
+    /// Checks a single-joint path from the current pose: the joint stops, and the
+    /// surface (a real arm would crash into it).
+    fn check_path(&self, joint: Joint, delta_rad: f64, request: &Request) -> Result<(), RigError> {
+        let end = self.pose.moved(joint, delta_rad);
+        self.arm.check_limits(&end).map_err(RigError::Limit)?;
+        let lowest = match joint {
+            Joint::Waist => self.arm.sensor_face(&self.pose).height_mm,
+            Joint::Shoulder | Joint::Elbow => {
+                let (l, from, rest) = if joint == Joint::Shoulder {
+                    (self.arm.l1_mm, self.pose.shoulder_rad, self.arm.l2_mm * self.pose.elbow_rad.sin())
+                } else {
+                    (self.arm.l2_mm, self.pose.elbow_rad, self.arm.l1_mm * self.pose.shoulder_rad.sin())
+                };
+                self.arm.h_mm + rest + l * crate::model::lowest_sin(from, from + delta_rad)
+                    - self.arm.l3_mm
+            }
+        };
+        if lowest < 0.0 {
+            return Err(RigError::Collision { height_mm: lowest, request: format!("{request:?}") });
+        }
+        Ok(())
+    }
+
+    fn seek(&mut self, s: &Seek, request: &Request) -> Result<Observation, RigError> {
+        let wanted = s.until == Until::Fired;
+        let start = self.pose;
+        let at = |t: f64| start.moved(s.joint, t);
+        let holds = |t: f64| self.fired_at(&at(t)) == wanted;
+        if holds(0.0) {
+            return Ok(self.observe(Some(SeekOutcome::Found { travel_rad: 0.0 })));
+        }
+        let n = ((s.delta_rad.abs() * Self::SAMPLES_PER_RAD).ceil() as usize).max(1);
+        let mut lo = 0.0;
+        let mut hit = None;
+        for i in 1..=n {
+            let t = s.delta_rad * (i as f64 / n as f64);
+            if holds(t) {
+                hit = Some(t);
+                break;
+            }
+            lo = t;
+        }
+        let Some(mut hi) = hit else {
+            self.check_path(s.joint, s.delta_rad, request)?;
+            self.pose = at(s.delta_rad);
+            return Ok(self.observe(Some(SeekOutcome::Exhausted)));
+        };
+        // Bisect to adjacent doubles: `hi` is the first position found in the wanted state.
+        loop {
+            let mid = 0.5 * (lo + hi);
+            if mid == lo || mid == hi {
+                break;
+            }
+            if holds(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        self.check_path(s.joint, hi, request)?;
+        self.pose = at(hi);
+        Ok(self.observe(Some(SeekOutcome::Found { travel_rad: hi.abs() })))
+    }
+}
+
+impl Rig for AnalyticRig {
+    fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
+        match request {
+            Request::Read => Ok(self.observe(None)),
+            Request::Move { joint, delta_rad } => {
+                if !delta_rad.is_finite() {
+                    return Err(RigError::InvalidRequest(format!("{request:?}")));
+                }
+                self.check_path(*joint, *delta_rad, request)?;
+                self.pose = self.pose.moved(*joint, *delta_rad);
+                Ok(self.observe(None))
+            }
+            Request::Seek(s) => {
+                if !s.delta_rad.is_finite() {
+                    return Err(RigError::InvalidRequest(format!("{request:?}")));
+                }
+                self.seek(s, request)
+            }
+        }
+    }
+
+    fn truth(&self) -> Option<Joints> {
+        Some(self.pose)
+    }
+}

@@ -33,7 +33,11 @@ pub enum ConfigError {
 
 impl ConfigError {
     /// The error for `parameter = value` with the range it must lie in.
-    pub fn out_of_range(parameter: impl Into<String>, value: f64, valid: impl Into<String>) -> Self {
+    pub fn out_of_range(
+        parameter: impl Into<String>,
+        value: f64,
+        valid: impl Into<String>,
+    ) -> Self {
         ConfigError::OutOfRange {
             parameter: parameter.into(),
             value: format!("{value}"),
@@ -134,7 +138,11 @@ impl ArmConfig {
             l2_mm: 177.8,
             h_mm: 195.0,
             l3_mm: 109.0,
-            half_steps_per_rad: HalfStepsPerRad { waist: 1125.0, shoulder: 1125.0, elbow: 661.8 },
+            half_steps_per_rad: HalfStepsPerRad {
+                waist: 1125.0,
+                shoulder: 1125.0,
+                elbow: 661.8,
+            },
             limits: JointLimits {
                 waist_deg: [-90.0, 90.0],
                 shoulder_deg: [-35.0, 144.0],
@@ -171,7 +179,11 @@ impl ArmConfig {
         let limits = [
             ("arm.limits.waist_deg", self.limits.waist_deg, 360.0),
             ("arm.limits.shoulder_deg", self.limits.shoulder_deg, 360.0),
-            ("arm.limits.elbow_relative_deg", self.limits.elbow_relative_deg, 360.0),
+            (
+                "arm.limits.elbow_relative_deg",
+                self.limits.elbow_relative_deg,
+                360.0,
+            ),
         ];
         for (name, [lo, hi], span) in limits {
             if !(lo.is_finite() && hi.is_finite() && lo < hi && hi - lo <= span) {

@@ -42,12 +42,20 @@ pub struct Joints {
 
 impl Joints {
     pub fn new(waist_rad: f64, shoulder_rad: f64, elbow_rad: f64) -> Self {
-        Self { waist_rad, shoulder_rad, elbow_rad }
+        Self {
+            waist_rad,
+            shoulder_rad,
+            elbow_rad,
+        }
     }
 
     /// From degrees (the command line's and the files' unit).
     pub fn from_deg(waist_deg: f64, shoulder_deg: f64, elbow_deg: f64) -> Self {
-        Self::new(waist_deg.to_radians(), shoulder_deg.to_radians(), elbow_deg.to_radians())
+        Self::new(
+            waist_deg.to_radians(),
+            shoulder_deg.to_radians(),
+            elbow_deg.to_radians(),
+        )
     }
 
     pub fn get(&self, joint: Joint) -> f64 {
@@ -117,7 +125,11 @@ pub struct HalfSteps {
 
 impl HalfSteps {
     pub fn new(waist: i64, shoulder: i64, elbow: i64) -> Self {
-        Self { waist, shoulder, elbow }
+        Self {
+            waist,
+            shoulder,
+            elbow,
+        }
     }
 
     pub fn get(&self, joint: Joint) -> i64 {
@@ -147,13 +159,21 @@ impl HalfSteps {
 impl std::ops::Add for HalfSteps {
     type Output = HalfSteps;
     fn add(self, o: HalfSteps) -> HalfSteps {
-        HalfSteps::new(self.waist + o.waist, self.shoulder + o.shoulder, self.elbow + o.elbow)
+        HalfSteps::new(
+            self.waist + o.waist,
+            self.shoulder + o.shoulder,
+            self.elbow + o.elbow,
+        )
     }
 }
 
 impl std::ops::Sub for HalfSteps {
     type Output = HalfSteps;
     fn sub(self, o: HalfSteps) -> HalfSteps {
-        HalfSteps::new(self.waist - o.waist, self.shoulder - o.shoulder, self.elbow - o.elbow)
+        HalfSteps::new(
+            self.waist - o.waist,
+            self.shoulder - o.shoulder,
+            self.elbow - o.elbow,
+        )
     }
 }

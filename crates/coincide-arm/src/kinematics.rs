@@ -26,21 +26,30 @@ impl ArmConfig {
     pub fn wrist(&self, j: &Joints) -> PlanePoint {
         PlanePoint {
             radial_mm: self.l1_mm * j.shoulder_rad.cos() + self.l2_mm * j.elbow_rad.cos(),
-            height_mm: self.h_mm + self.l1_mm * j.shoulder_rad.sin() + self.l2_mm * j.elbow_rad.sin(),
+            height_mm: self.h_mm
+                + self.l1_mm * j.shoulder_rad.sin()
+                + self.l2_mm * j.elbow_rad.sin(),
         }
     }
 
     /// The centre of the sensor face, L3 straight below W (the hand is held vertical).
     pub fn sensor_face(&self, j: &Joints) -> PlanePoint {
         let w = self.wrist(j);
-        PlanePoint { radial_mm: w.radial_mm, height_mm: w.height_mm - self.l3_mm }
+        PlanePoint {
+            radial_mm: w.radial_mm,
+            height_mm: w.height_mm - self.l3_mm,
+        }
     }
 
     /// The wrist point W in world coordinates `[x, y, z]` (mm, z up, waist axis at the
     /// origin, the work surface at z = 0).
     pub fn wrist_world(&self, j: &Joints) -> [f64; 3] {
         let w = self.wrist(j);
-        [w.radial_mm * j.waist_rad.cos(), w.radial_mm * j.waist_rad.sin(), w.height_mm]
+        [
+            w.radial_mm * j.waist_rad.cos(),
+            w.radial_mm * j.waist_rad.sin(),
+            w.height_mm,
+        ]
     }
 
     /// The centre of the sensor face in world coordinates `[x, y, z]` (mm).
@@ -57,8 +66,18 @@ impl ArmConfig {
     /// Checks a pose against the joint limits.
     pub fn check_limits(&self, j: &Joints) -> Result<(), LimitError> {
         let checks = [
-            (Joint::Waist, wrap_pi(j.waist_rad), self.limits.waist_deg, ""),
-            (Joint::Shoulder, wrap_pi(j.shoulder_rad), self.limits.shoulder_deg, ""),
+            (
+                Joint::Waist,
+                wrap_pi(j.waist_rad),
+                self.limits.waist_deg,
+                "",
+            ),
+            (
+                Joint::Shoulder,
+                wrap_pi(j.shoulder_rad),
+                self.limits.shoulder_deg,
+                "",
+            ),
             (
                 Joint::Elbow,
                 self.elbow_relative_rad(j),
@@ -69,7 +88,13 @@ impl ArmConfig {
         for (joint, value_rad, [min_deg, max_deg], note) in checks {
             let value_deg = value_rad.to_degrees();
             if !(min_deg..=max_deg).contains(&value_deg) {
-                return Err(LimitError { joint, value_deg, min_deg, max_deg, note });
+                return Err(LimitError {
+                    joint,
+                    value_deg,
+                    min_deg,
+                    max_deg,
+                    note,
+                });
             }
         }
         Ok(())
@@ -169,8 +194,14 @@ mod tests {
             assert!((back.get(joint) - j.get(joint)).abs() <= 0.5 * step + 1e-15);
         }
         // 1125 half-steps per radian: 19.635 per degree, as the TeachMover drivers say.
-        assert_eq!(a.angle_to_half_steps(Joint::Shoulder, 1f64.to_radians()), 20);
-        assert_eq!(a.angle_to_half_steps(Joint::Elbow, -(10f64.to_radians())), -116);
+        assert_eq!(
+            a.angle_to_half_steps(Joint::Shoulder, 1f64.to_radians()),
+            20
+        );
+        assert_eq!(
+            a.angle_to_half_steps(Joint::Elbow, -(10f64.to_radians())),
+            -116
+        );
     }
 
     #[test]
@@ -186,12 +217,18 @@ mod tests {
     #[test]
     fn limits_name_the_joint_and_range() {
         let a = arm();
-        assert!(a.check_limits(&Joints::from_deg(0.0, 34.07, 267.65)).is_ok());
-        let e = a.check_limits(&Joints::from_deg(100.0, 30.0, 280.0)).unwrap_err();
+        assert!(a
+            .check_limits(&Joints::from_deg(0.0, 34.07, 267.65))
+            .is_ok());
+        let e = a
+            .check_limits(&Joints::from_deg(100.0, 30.0, 280.0))
+            .unwrap_err();
         assert_eq!(e.joint, Joint::Waist);
         assert!(e.to_string().contains("[-90°, 90°]"), "{e}");
         // Forearm folded past the stop: B - A = -160°.
-        let e = a.check_limits(&Joints::from_deg(0.0, 60.0, 260.0)).unwrap_err();
+        let e = a
+            .check_limits(&Joints::from_deg(0.0, 60.0, 260.0))
+            .unwrap_err();
         assert_eq!(e.joint, Joint::Elbow);
     }
 
@@ -200,10 +237,17 @@ mod tests {
         let mut a = arm();
         a.l2_mm = f64::NAN;
         let msg = a.validate().unwrap_err().to_string();
-        assert!(msg.contains("arm.l2_mm") && msg.contains("NaN") && msg.contains("> 0 mm"), "{msg}");
+        assert!(
+            msg.contains("arm.l2_mm") && msg.contains("NaN") && msg.contains("> 0 mm"),
+            "{msg}"
+        );
         let mut a = arm();
         a.h_mm = -3.0;
-        assert!(a.validate().unwrap_err().to_string().contains("arm.h_mm = -3"));
+        assert!(a
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("arm.h_mm = -3"));
     }
 
     #[test]

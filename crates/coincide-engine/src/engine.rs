@@ -68,15 +68,50 @@ impl EngineConfig {
     /// Checks every value; the error names the parameter, its value and the valid range.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let ranges: [(&str, f64, f64, f64); 10] = [
-            ("engine.lift_clearance_mm", self.lift_clearance_mm, 0.0, 50.0),
-            ("engine.trigger_height_mm", self.trigger_height_mm, 0.5, 100.0),
-            ("engine.back_rotation_shoulder_deg", self.back_rotation_shoulder_deg, 0.0, 30.0),
-            ("engine.back_rotation_elbow_deg", self.back_rotation_elbow_deg, 0.0, 30.0),
+            (
+                "engine.lift_clearance_mm",
+                self.lift_clearance_mm,
+                0.0,
+                50.0,
+            ),
+            (
+                "engine.trigger_height_mm",
+                self.trigger_height_mm,
+                0.5,
+                100.0,
+            ),
+            (
+                "engine.back_rotation_shoulder_deg",
+                self.back_rotation_shoulder_deg,
+                0.0,
+                30.0,
+            ),
+            (
+                "engine.back_rotation_elbow_deg",
+                self.back_rotation_elbow_deg,
+                0.0,
+                30.0,
+            ),
             ("engine.waist_offset_deg", self.waist_offset_deg, 0.1, 45.0),
-            ("engine.min_clearance_mm", self.min_clearance_mm, -1000.0, self.trigger_height_mm),
+            (
+                "engine.min_clearance_mm",
+                self.min_clearance_mm,
+                -1000.0,
+                self.trigger_height_mm,
+            ),
             ("engine.waist_search_deg", self.waist_search_deg, 0.1, 180.0),
-            ("engine.line_b_overshoot_mm", self.line_b_overshoot_mm, 0.0, 100.0),
-            ("engine.max_start_height_mm", self.max_start_height_mm, self.trigger_height_mm, 500.0),
+            (
+                "engine.line_b_overshoot_mm",
+                self.line_b_overshoot_mm,
+                0.0,
+                100.0,
+            ),
+            (
+                "engine.max_start_height_mm",
+                self.max_start_height_mm,
+                self.trigger_height_mm,
+                500.0,
+            ),
             ("engine.cycles", f64::from(self.cycles), 0.0, 50.0),
         ];
         for (name, value, lo, hi) in ranges {
@@ -154,6 +189,9 @@ pub enum Phase {
     PreciseElbowToHead,
     PreciseShoulderBack,
     PreciseElbowBack,
+    /// Shoulder up before the waist's shoulder-down, if the precise procedure left the
+    /// sensor fired.
+    PreciseLift,
     WaistShoulderDown,
     WaistFindLineA,
     WaistOffset,
@@ -174,6 +212,7 @@ impl std::fmt::Display for Phase {
             Phase::PreciseElbowToHead => write!(f, "precise waist: elbow to the head"),
             Phase::PreciseShoulderBack => write!(f, "precise waist: shoulder back"),
             Phase::PreciseElbowBack => write!(f, "precise waist: elbow back"),
+            Phase::PreciseLift => write!(f, "precise waist: lifting the sensor clear"),
             Phase::WaistShoulderDown => write!(f, "waist: shoulder down until the sensor fires"),
             Phase::WaistFindLineA => write!(f, "waist: turning until line A"),
             Phase::WaistOffset => write!(f, "waist: offset back into the quadrant"),
@@ -224,7 +263,11 @@ pub enum EngineError {
     #[error("start pose: {0}")]
     StartOutsideLimits(coincide_arm::LimitError),
     #[error("start pose: the sensor face is {height_mm:.2} mm above the surface; start between {min_mm} and {max_mm} mm (the report: one to five centimetres)")]
-    StartHeight { height_mm: f64, min_mm: f64, max_mm: f64 },
+    StartHeight {
+        height_mm: f64,
+        min_mm: f64,
+        max_mm: f64,
+    },
     #[error("start pose: the forearm is {from_vertical_deg:.2}° from vertical; step 2 would take the sensor face to {predicted_height_mm:.2} mm (minimum {clearance_mm} mm). Start within B_o = {tolerance_deg:.2}° of vertical (cos⁻¹((L2 − h + clearance)/L2) for h = {h_mm} mm; the report's B_o, with no clearance, is {report_tolerance_deg:.2}°)")]
     StartOutsideTolerance {
         from_vertical_deg: f64,
@@ -235,14 +278,20 @@ pub enum EngineError {
         report_tolerance_deg: f64,
     },
     #[error("start pose: the waist is at {waist_deg:.2}°, {side}; start over the white surface on the side of line A away from the target body, within {search_deg}°")]
-    StartWrongSide { waist_deg: f64, side: &'static str, search_deg: f64 },
+    StartWrongSide {
+        waist_deg: f64,
+        side: &'static str,
+        search_deg: f64,
+    },
     #[error("start pose: after step 1 the hand would be {radial_mm:.1} mm from the waist axis, not beyond line B at {line_b_mm:.1} mm; start over the white surface beyond line B")]
     StartInsideLineB { radial_mm: f64, line_b_mm: f64 },
     #[error("start pose: {0}")]
     StartUnreachable(ModelError),
     #[error("the sensor was already fired before {phase}; lift the sensor clear (a larger A_r) before a seek")]
     AlreadyFired { phase: Phase },
-    #[error("{phase}: no trigger within the travel of {travel_deg:.2}°; the arm is left where it is")]
+    #[error(
+        "{phase}: no trigger within the travel of {travel_deg:.2}°; the arm is left where it is"
+    )]
     NoTrigger { phase: Phase, travel_deg: f64 },
     #[error("refusing {phase}: it would take the sensor face to {predicted_height_mm:.2} mm above the surface (minimum {clearance_mm} mm); the forearm is {from_vertical_deg:.2}° from vertical, tolerance B_o = {tolerance_deg:.2}°")]
     WouldCollide {
@@ -253,7 +302,10 @@ pub enum EngineError {
         tolerance_deg: f64,
     },
     #[error("refusing {phase}: {limit}")]
-    WouldExceedLimits { phase: Phase, limit: coincide_arm::LimitError },
+    WouldExceedLimits {
+        phase: Phase,
+        limit: coincide_arm::LimitError,
+    },
     #[error("{phase}: the model has no answer: {source}")]
     Model { phase: Phase, source: ModelError },
     #[error("protocol error: {0}")]
@@ -320,6 +372,34 @@ impl Engine {
         arm.validate()?;
         target.validate()?;
         config.validate()?;
+        // D and K must be within the arm's reach, or no step 1 / step 2 can end.
+        let reach = arm.l1_mm + arm.l2_mm;
+        let d = arm.l3_mm + config.trigger_height_mm;
+        if (d - arm.h_mm).abs() >= reach {
+            return Err(ConfigError::out_of_range(
+                "engine.trigger_height_mm",
+                config.trigger_height_mm,
+                format!(
+                    "the wrist must reach D = L3 + h = {d} mm: h in (0, {:.1}) mm",
+                    arm.h_mm + reach - arm.l3_mm
+                ),
+            )
+            .into());
+        }
+        let max_radial = (reach * reach - (d - arm.h_mm).powi(2)).sqrt();
+        let k_eff = target.line_b.k_mm / config.waist_offset_deg.to_radians().cos();
+        if k_eff >= max_radial {
+            return Err(ConfigError::out_of_range(
+                "target.line_b.k_mm",
+                target.line_b.k_mm,
+                format!(
+                    "line B at K / cos δ = {k_eff:.1} mm must be within the arm's reach at wrist \
+                     height D = {d} mm: K in (0, {:.1}) mm",
+                    max_radial * config.waist_offset_deg.to_radians().cos()
+                ),
+            )
+            .into());
+        }
         if !start_estimate.is_finite() {
             return Err(EngineError::Config(ConfigErrorText(format!(
                 "start pose = {start_estimate:?}: every angle must be a finite number"
@@ -383,10 +463,16 @@ impl Engine {
         let phase = match (self.awaiting, observation) {
             (None, None) => return Ok(self.request(Request::Read, Phase::ReadStart)),
             (None, Some(_)) => return Err(EngineError::Protocol("observation before any request")),
-            (Some(_), None) => return Err(EngineError::Protocol("a request is awaiting its observation")),
+            (Some(_), None) => {
+                return Err(EngineError::Protocol(
+                    "a request is awaiting its observation",
+                ))
+            }
             (Some(phase), Some(obs)) => {
                 if !obs.registers.is_finite() {
-                    return Err(EngineError::Protocol("the rig reported non-finite registers"));
+                    return Err(EngineError::Protocol(
+                        "the rig reported non-finite registers",
+                    ));
                 }
                 self.last = Some(*obs);
                 phase
@@ -427,7 +513,9 @@ impl Engine {
                 phase,
                 travel_deg: travel_rad.abs().to_degrees(),
             }),
-            None => Err(EngineError::Protocol("a seek was answered without a seek outcome")),
+            None => Err(EngineError::Protocol(
+                "a seek was answered without a seek outcome",
+            )),
         }
     }
 
@@ -453,7 +541,8 @@ impl Engine {
             Phase::PreciseShoulderBack => {
                 self.motion(Phase::PreciseElbowBack, Joint::Elbow, self.b_r())
             }
-            Phase::PreciseElbowBack => self.step1(Phase::WaistShoulderDown),
+            Phase::PreciseElbowBack => self.lift_then(Phase::PreciseLift, Phase::WaistShoulderDown),
+            Phase::PreciseLift => self.step1(Phase::WaistShoulderDown),
             Phase::WaistShoulderDown => {
                 self.after_step1(phase)?;
                 let travel = self.side.sign() * self.config.waist_search_deg.to_radians();
@@ -466,11 +555,14 @@ impl Engine {
                 let pose = self.pose()?;
                 let radius = self.arm.wrist(&pose).radial_mm;
                 let ratio = (self.line_a_e_mm / radius).clamp(-1.0, 1.0);
-                self.fix(Joint::Waist, self.line_a_azimuth_rad + self.side.sign() * ratio.asin())?;
+                self.fix(
+                    Joint::Waist,
+                    self.line_a_azimuth_rad + self.side.sign() * ratio.asin(),
+                )?;
                 let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
             }
-            Phase::WaistOffset => self.lift_then_step1(0),
+            Phase::WaistOffset => self.lift_then(Phase::Lift(0), Phase::Step1(0)),
             Phase::Lift(c) => self.step1(Phase::Step1(c)),
             Phase::Step1(c) => {
                 self.after_step1(phase)?;
@@ -484,7 +576,7 @@ impl Engine {
                 self.motion(Phase::BackShoulder(c + 1), Joint::Shoulder, self.a_r())
             }
             Phase::BackShoulder(c) => self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r()),
-            Phase::BackElbow(c) => self.lift_then_step1(c),
+            Phase::BackElbow(c) => self.lift_then(Phase::Lift(c), Phase::Step1(c)),
         }
     }
 
@@ -499,7 +591,9 @@ impl Engine {
     /// The start checks, before any motion: limits, height, side, tolerance.
     fn check_start(&self) -> Result<(), EngineError> {
         let pose = self.pose()?;
-        self.arm.check_limits(&pose).map_err(EngineError::StartOutsideLimits)?;
+        self.arm
+            .check_limits(&pose)
+            .map_err(EngineError::StartOutsideLimits)?;
         let h = self.config.trigger_height_mm;
         let face = self.arm.sensor_face(&pose).height_mm;
         if !(h..=self.config.max_start_height_mm).contains(&face) || self.last()?.fired {
@@ -513,14 +607,20 @@ impl Engine {
         if waist >= 0.0 || -waist > self.config.waist_search_deg.to_radians() {
             return Err(EngineError::StartWrongSide {
                 waist_deg: pose.waist_rad.to_degrees(),
-                side: if waist >= 0.0 { "over the target body's side of line A" } else { "too far from line A" },
+                side: if waist >= 0.0 {
+                    "over the target body's side of line A"
+                } else {
+                    "too far from line A"
+                },
                 search_deg: self.config.waist_search_deg,
             });
         }
         // Predict the first step 2 at the waist offset the procedure will use.
         let offset = self.config.waist_offset_deg.to_radians();
         let g = Geometry::new(&self.arm, self.k_mm / offset.cos(), self.d_mm());
-        let cycle = g.cycle(pose.elbow_rad).map_err(EngineError::StartUnreachable)?;
+        let cycle = g
+            .cycle(pose.elbow_rad)
+            .map_err(EngineError::StartUnreachable)?;
         let lowest_face = cycle.step2_lowest_wrist_mm - self.arm.l3_mm;
         if lowest_face < self.config.min_clearance_mm {
             return Err(EngineError::StartOutsideTolerance {
@@ -534,13 +634,21 @@ impl Engine {
         }
         let radial = self.arm.l1_mm * cycle.a_m_rad.cos() + self.arm.l2_mm * pose.elbow_rad.cos();
         if radial <= g.k_mm {
-            return Err(EngineError::StartInsideLineB { radial_mm: radial, line_b_mm: g.k_mm });
+            return Err(EngineError::StartInsideLineB {
+                radial_mm: radial,
+                line_b_mm: g.k_mm,
+            });
         }
         Ok(())
     }
 
     /// A pure joint motion, checked against the limits and the clearance first.
-    fn motion(&mut self, phase: Phase, joint: Joint, delta_rad: f64) -> Result<Action, EngineError> {
+    fn motion(
+        &mut self,
+        phase: Phase,
+        joint: Joint,
+        delta_rad: f64,
+    ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
         Ok(self.request(Request::Move { joint, delta_rad }, phase))
     }
@@ -553,7 +661,14 @@ impl Engine {
         until: Until,
     ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
-        Ok(self.request(Request::Seek(Seek { joint, delta_rad, until }), phase))
+        Ok(self.request(
+            Request::Seek(Seek {
+                joint,
+                delta_rad,
+                until,
+            }),
+            phase,
+        ))
     }
 
     /// Refuses a motion whose end lies outside the joint limits (a single-joint path is
@@ -595,20 +710,26 @@ impl Engine {
 
     /// Lifts the sensor clear of the trigger height if it is not (the report's A_r does
     /// this in step 3; after the waist search the sensor is still at the trigger height),
-    /// then step 1.
-    fn lift_then_step1(&mut self, cycle: u32) -> Result<Action, EngineError> {
+    /// then the step-1 seek `step1`; `lift` names the lift if one is needed.
+    fn lift_then(&mut self, lift: Phase, step1: Phase) -> Result<Action, EngineError> {
         let pose = self.pose()?;
         let clear_face = self.config.trigger_height_mm + self.config.lift_clearance_mm;
         let face = self.arm.sensor_face(&pose).height_mm;
         if !self.last()?.fired && face >= clear_face {
-            return self.step1(Phase::Step1(cycle));
+            return self.step1(step1);
         }
-        let clear = Geometry { d_mm: self.arm.l3_mm + clear_face, ..self.geometry_at(&pose) };
+        let clear = Geometry {
+            d_mm: self.arm.l3_mm + clear_face,
+            ..self.geometry_at(&pose)
+        };
         let needed = clear
             .step1(pose.elbow_rad)
-            .map_err(|source| EngineError::Model { phase: Phase::Lift(cycle), source })?
+            .map_err(|source| EngineError::Model {
+                phase: lift,
+                source,
+            })?
             - pose.shoulder_rad;
-        self.motion(Phase::Lift(cycle), Joint::Shoulder, needed.max(self.a_r()))
+        self.motion(lift, Joint::Shoulder, needed.max(self.a_r()))
     }
 
     /// Step 1 (or the waist's shoulder-down): shoulder down until the sensor fires, at
@@ -626,7 +747,10 @@ impl Engine {
         };
         // Just inside the stop, so that rounding never puts the bound past it.
         let shoulder_min = self.arm.limits.shoulder_deg[0].to_radians() + 1e-9;
-        let lowest_a = floor.step1(pose.elbow_rad).unwrap_or(shoulder_min).max(shoulder_min);
+        let lowest_a = floor
+            .step1(pose.elbow_rad)
+            .unwrap_or(shoulder_min)
+            .max(shoulder_min);
         let travel = (lowest_a - pose.shoulder_rad).min(0.0);
         self.seek(phase, Joint::Shoulder, travel, Until::Fired)
     }
@@ -646,18 +770,28 @@ impl Engine {
     fn step2(&mut self, phase: Phase) -> Result<Action, EngineError> {
         let pose = self.pose()?;
         let g = self.geometry_at(&pose);
-        let overshoot = Geometry { k_mm: g.k_mm - self.config.line_b_overshoot_mm, ..g };
+        let overshoot = Geometry {
+            k_mm: g.k_mm - self.config.line_b_overshoot_mm,
+            ..g
+        };
         let b_end = overshoot
             .step2(pose.shoulder_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
-        self.seek(phase, Joint::Elbow, (b_end - pose.elbow_rad).min(0.0), Until::Released)
+        self.seek(
+            phase,
+            Joint::Elbow,
+            (b_end - pose.elbow_rad).min(0.0),
+            Until::Released,
+        )
     }
 
     fn after_step2(&mut self, phase: Phase) -> Result<(), EngineError> {
         self.found(phase, 0.0)?;
         let pose = self.pose()?;
         let g = self.geometry_at(&pose);
-        let b = g.step2(pose.shoulder_rad).map_err(|source| EngineError::Model { phase, source })?;
+        let b = g
+            .step2(pose.shoulder_rad)
+            .map_err(|source| EngineError::Model { phase, source })?;
         self.fix(Joint::Elbow, b)
     }
 
@@ -667,7 +801,10 @@ impl Engine {
         let g = self.geometry_at(&pose_now);
         let fixed = g
             .fixed_point(self.b_r())
-            .map_err(|source| EngineError::Model { phase: Phase::Step2(self.config.cycles), source })?;
+            .map_err(|source| EngineError::Model {
+                phase: Phase::Step2(self.config.cycles),
+                source,
+            })?;
         let pose = Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad);
         self.finished = true;
         self.awaiting = None;

@@ -18,7 +18,11 @@ pub enum ModelError {
     #[error("step 2 cannot reach line B at X = {k_mm} mm with the upper arm at A = {a_deg:.3}°: (K − L1 cos A)/L2 = {ratio:.4} is outside [−1, 1]")]
     LineBUnreachable { k_mm: f64, a_deg: f64, ratio: f64 },
     #[error("the cycles do not converge with B_r = {b_r_deg}° (B still moves {step_deg:e}° per cycle after {cycles} cycles)")]
-    NoConvergence { b_r_deg: f64, cycles: u32, step_deg: f64 },
+    NoConvergence {
+        b_r_deg: f64,
+        cycles: u32,
+        step_deg: f64,
+    },
 }
 
 /// The geometry the map depends on: link lengths, shoulder height, K and D.
@@ -52,7 +56,13 @@ pub struct CycleState {
 impl Geometry {
     /// The report's geometry for `arm`, a line B at `k_mm` and a trigger height `d_mm`.
     pub fn new(arm: &ArmConfig, k_mm: f64, d_mm: f64) -> Self {
-        Self { l1_mm: arm.l1_mm, l2_mm: arm.l2_mm, h_mm: arm.h_mm, k_mm, d_mm }
+        Self {
+            l1_mm: arm.l1_mm,
+            l2_mm: arm.l2_mm,
+            h_mm: arm.h_mm,
+            k_mm,
+            d_mm,
+        }
     }
 
     /// The parameters of Table 2-1: TeachMover links, H = 195 mm, K = 140, D = 117.
@@ -66,7 +76,11 @@ impl Geometry {
         if (-1.0..=1.0).contains(&ratio) {
             Ok(ratio.asin())
         } else {
-            Err(ModelError::HeightUnreachable { d_mm: self.d_mm, b_deg: b_rad.to_degrees(), ratio })
+            Err(ModelError::HeightUnreachable {
+                d_mm: self.d_mm,
+                b_deg: b_rad.to_degrees(),
+                ratio,
+            })
         }
     }
 
@@ -76,7 +90,11 @@ impl Geometry {
         if (-1.0..=1.0).contains(&ratio) {
             Ok(TAU - ratio.acos())
         } else {
-            Err(ModelError::LineBUnreachable { k_mm: self.k_mm, a_deg: a_rad.to_degrees(), ratio })
+            Err(ModelError::LineBUnreachable {
+                k_mm: self.k_mm,
+                a_deg: a_rad.to_degrees(),
+                ratio,
+            })
         }
     }
 
@@ -192,7 +210,10 @@ mod tests {
         for b_deg in [275.0, 290.0, 310.0, 345.0] {
             let b = f64::to_radians(b_deg);
             let c = g.cycle(b).unwrap();
-            assert!((c.y_g_mm - g.y_g_closed_form(b)).abs() < 1e-10, "B = {b_deg}");
+            assert!(
+                (c.y_g_mm - g.y_g_closed_form(b)).abs() < 1e-10,
+                "B = {b_deg}"
+            );
             // Step 2 ends on line B.
             let x = g.l1_mm * c.a_m_rad.cos() + g.l2_mm * c.b_g_rad.cos();
             assert!((x - g.k_mm).abs() < 1e-10);
@@ -210,9 +231,15 @@ mod tests {
     fn unreachable_geometry_is_an_error_not_a_nan() {
         let mut g = Geometry::table_2_1();
         g.k_mm = 600.0;
-        assert!(matches!(g.cycle(4.9), Err(ModelError::LineBUnreachable { .. })));
+        assert!(matches!(
+            g.cycle(4.9),
+            Err(ModelError::LineBUnreachable { .. })
+        ));
         g.k_mm = 140.0;
         g.d_mm = 900.0;
-        assert!(matches!(g.cycle(4.9), Err(ModelError::HeightUnreachable { .. })));
+        assert!(matches!(
+            g.cycle(4.9),
+            Err(ModelError::HeightUnreachable { .. })
+        ));
     }
 }

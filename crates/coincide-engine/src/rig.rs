@@ -64,8 +64,16 @@ pub fn run<R: Rig + ?Sized>(
         match engine.next(observation.as_ref())? {
             Action::Done(outcome) => return Ok(outcome),
             Action::Request { request, phase } => {
-                let obs = rig.execute(&request).map_err(|source| RunError::Rig { phase, source })?;
-                on_event(&Event { index, phase, request, observation: obs, truth: rig.truth() });
+                let obs = rig
+                    .execute(&request)
+                    .map_err(|source| RunError::Rig { phase, source })?;
+                on_event(&Event {
+                    index,
+                    phase,
+                    request,
+                    observation: obs,
+                    truth: rig.truth(),
+                });
                 index += 1;
                 observation = Some(obs);
             }
@@ -73,12 +81,30 @@ pub fn run<R: Rig + ?Sized>(
     }
 }
 
-/// The report's ideal sensor: it fires exactly when the face is at or below the trigger
-/// height over white, and never over the black target; it senses the single point
-/// straight below the face.
+/// The report's ideal sensor: it senses the single point straight below the face, fires
+/// exactly when the face comes down to the trigger height over white, and releases
+/// exactly over black, or when the face rises `hysteresis_mm` above the trigger height.
+///
+/// The hysteresis matters: the report's model lets W end a step 2 above D (by 0.13 mm in
+/// cycle 1 from B_1 = 285°), where a sensor without it would release over white paper and
+/// report a false line B.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IdealSensor {
     pub trigger_height_mm: f64,
+    pub hysteresis_mm: f64,
+}
+
+impl IdealSensor {
+    /// The default hysteresis (mm), well above the rises the model predicts.
+    pub const DEFAULT_HYSTERESIS_MM: f64 = 0.5;
+
+    /// An ideal sensor firing at `trigger_height_mm`, with the default hysteresis.
+    pub fn new(trigger_height_mm: f64) -> Self {
+        Self {
+            trigger_height_mm,
+            hysteresis_mm: Self::DEFAULT_HYSTERESIS_MM,
+        }
+    }
 }
 
 /// The analytic rig: continuous joints, the ideal sensor, crossings found to double
@@ -91,6 +117,8 @@ pub struct AnalyticRig {
     sensor: IdealSensor,
     pose: Joints,
     register_zero: Joints,
+    /// The trigger output (it has a state: the hysteresis).
+    fired: bool,
 }
 
 impl AnalyticRig {
@@ -98,18 +126,51 @@ impl AnalyticRig {
     /// motion between samples, so no feature of the target larger than that is missed.
     const SAMPLES_PER_RAD: f64 = 2000.0;
 
-    pub fn new(arm: ArmConfig, target: TargetDescriptor, sensor: IdealSensor, start: Joints) -> Self {
-        Self { arm, target, sensor, pose: start, register_zero: start }
+    pub fn new(
+        arm: ArmConfig,
+        target: TargetDescriptor,
+        sensor: IdealSensor,
+        start: Joints,
+    ) -> Self {
+        let mut rig = Self {
+            arm,
+            target,
+            sensor,
+            pose: start,
+            register_zero: start,
+            fired: false,
+        };
+        rig.fired = rig.next_state(false, &start);
+        rig
     }
 
-    /// Whether the ideal sensor fires at `pose`.
-    pub fn fired_at(&self, pose: &Joints) -> bool {
+    /// The true pose (work-space angles).
+    pub fn truth_pose(&self) -> Joints {
+        self.pose
+    }
+
+    /// The trigger output at `pose` for a sensor that was `fired` just before.
+    pub fn next_state(&self, fired: bool, pose: &Joints) -> bool {
         let [x, y, z] = self.arm.sensor_world(pose);
-        z <= self.sensor.trigger_height_mm && !self.target.is_dark([x, y])
+        let dark = self.target.is_dark([x, y]);
+        if fired {
+            !dark && z <= self.sensor.trigger_height_mm + self.sensor.hysteresis_mm
+        } else {
+            !dark && z <= self.sensor.trigger_height_mm
+        }
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
-        Observation { registers: self.pose - self.register_zero, fired: self.fired_at(&self.pose), seek }
+        Observation {
+            registers: self.pose - self.register_zero,
+            fired: self.fired,
+            seek,
+        }
+    }
+
+    /// Samples along a single-joint path of `delta_rad` from the current pose.
+    fn samples(delta_rad: f64) -> usize {
+        ((delta_rad.abs() * Self::SAMPLES_PER_RAD).ceil() as usize).max(1)
     }
 
     /// Checks a single-joint path from the current pose: the joint stops, and the
@@ -121,29 +182,41 @@ impl AnalyticRig {
             Joint::Waist => self.arm.sensor_face(&self.pose).height_mm,
             Joint::Shoulder | Joint::Elbow => {
                 let (l, from, rest) = if joint == Joint::Shoulder {
-                    (self.arm.l1_mm, self.pose.shoulder_rad, self.arm.l2_mm * self.pose.elbow_rad.sin())
+                    (
+                        self.arm.l1_mm,
+                        self.pose.shoulder_rad,
+                        self.arm.l2_mm * self.pose.elbow_rad.sin(),
+                    )
                 } else {
-                    (self.arm.l2_mm, self.pose.elbow_rad, self.arm.l1_mm * self.pose.shoulder_rad.sin())
+                    (
+                        self.arm.l2_mm,
+                        self.pose.elbow_rad,
+                        self.arm.l1_mm * self.pose.shoulder_rad.sin(),
+                    )
                 };
                 self.arm.h_mm + rest + l * crate::model::lowest_sin(from, from + delta_rad)
                     - self.arm.l3_mm
             }
         };
         if lowest < 0.0 {
-            return Err(RigError::Collision { height_mm: lowest, request: format!("{request:?}") });
+            return Err(RigError::Collision {
+                height_mm: lowest,
+                request: format!("{request:?}"),
+            });
         }
         Ok(())
     }
 
     fn seek(&mut self, s: &Seek, request: &Request) -> Result<Observation, RigError> {
         let wanted = s.until == Until::Fired;
-        let start = self.pose;
-        let at = |t: f64| start.moved(s.joint, t);
-        let holds = |t: f64| self.fired_at(&at(t)) == wanted;
-        if holds(0.0) {
+        if self.fired == wanted {
             return Ok(self.observe(Some(SeekOutcome::Found { travel_rad: 0.0 })));
         }
-        let n = ((s.delta_rad.abs() * Self::SAMPLES_PER_RAD).ceil() as usize).max(1);
+        let start = self.pose;
+        let at = |t: f64| start.moved(s.joint, t);
+        // Until it changes, the output keeps its state: the first change is the stop.
+        let holds = |t: f64| self.next_state(!wanted, &at(t)) == wanted;
+        let n = Self::samples(s.delta_rad);
         let mut lo = 0.0;
         let mut hit = None;
         for i in 1..=n {
@@ -157,6 +230,7 @@ impl AnalyticRig {
         let Some(mut hi) = hit else {
             self.check_path(s.joint, s.delta_rad, request)?;
             self.pose = at(s.delta_rad);
+            self.fired = !wanted;
             return Ok(self.observe(Some(SeekOutcome::Exhausted)));
         };
         // Bisect to adjacent doubles: `hi` is the first position found in the wanted state.
@@ -173,7 +247,10 @@ impl AnalyticRig {
         }
         self.check_path(s.joint, hi, request)?;
         self.pose = at(hi);
-        Ok(self.observe(Some(SeekOutcome::Found { travel_rad: hi.abs() })))
+        self.fired = wanted;
+        Ok(self.observe(Some(SeekOutcome::Found {
+            travel_rad: hi.abs(),
+        })))
     }
 }
 
@@ -186,7 +263,14 @@ impl Rig for AnalyticRig {
                     return Err(RigError::InvalidRequest(format!("{request:?}")));
                 }
                 self.check_path(*joint, *delta_rad, request)?;
-                self.pose = self.pose.moved(*joint, *delta_rad);
+                // Follow the trigger output along the path (it has hysteresis).
+                let start = self.pose;
+                let n = Self::samples(*delta_rad);
+                for i in 1..=n {
+                    let p = start.moved(*joint, delta_rad * (i as f64 / n as f64));
+                    self.fired = self.next_state(self.fired, &p);
+                }
+                self.pose = start.moved(*joint, *delta_rad);
                 Ok(self.observe(None))
             }
             Request::Seek(s) => {

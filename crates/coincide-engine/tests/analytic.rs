@@ -1,10 +1,12 @@
 //! The engine against the analytic rig (root finding on the kinematics), checked against
 //! the report's closed-form model and its stated properties.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers fail loudly by design
+
 use coincide_arm::{ArmConfig, Joints};
 use coincide_engine::{
-    run, AnalyticRig, Engine, EngineConfig, EngineError, Event, Geometry, IdealSensor, Outcome,
-    Observation, Phase, Request, Rig, RigError, RunError,
+    run, AnalyticRig, Engine, EngineConfig, EngineError, Event, Geometry, IdealSensor, Observation,
+    Outcome, Phase, Request, Rig, RigError, RunError,
 };
 use coincide_target::TargetDescriptor;
 
@@ -31,7 +33,7 @@ impl Run {
 
 fn run_on(target: TargetDescriptor, start: Joints, config: EngineConfig) -> Run {
     let arm = ArmConfig::teachmover();
-    let sensor = IdealSensor { trigger_height_mm: config.trigger_height_mm };
+    let sensor = IdealSensor::new(config.trigger_height_mm);
     let mut rig = AnalyticRig::new(arm.clone(), target.clone(), sensor, start);
     let mut engine = Engine::new(arm, &TargetDescriptor::teachmover_t(), config, start).unwrap();
     let mut events = Vec::new();
@@ -61,7 +63,11 @@ fn every_step2_ends_on_line_b_at_k_over_cos_delta() {
     assert_eq!(truths.len(), 4, "cycles 0..=3 each end with a step 2");
     for t in truths {
         let x = arm.wrist(&t).radial_mm;
-        assert!((x - k_eff()).abs() < 1e-9, "X = {x} mm, line B at {} mm", k_eff());
+        assert!(
+            (x - k_eff()).abs() < 1e-9,
+            "X = {x} mm, line B at {} mm",
+            k_eff()
+        );
         assert!((t.waist_rad + DELTA.to_radians()).abs() < 1e-12);
     }
     assert!((r.outcome().line_b_radial_mm - k_eff()).abs() < 1e-12);
@@ -77,7 +83,11 @@ fn engine_and_closed_form_model_agree_cycle_by_cycle() {
     let model = g.iterate(start.elbow_rad, 5f64.to_radians(), 3).unwrap();
     for (truth, m) in r.step2_truths().iter().zip(&model) {
         let y = arm.wrist(truth).height_mm;
-        assert!((y - m.y_g_mm).abs() < 1e-9, "engine {y} mm, model {} mm", m.y_g_mm);
+        assert!(
+            (y - m.y_g_mm).abs() < 1e-9,
+            "engine {y} mm, model {} mm",
+            m.y_g_mm
+        );
     }
 }
 
@@ -88,7 +98,12 @@ fn final_pose_is_the_fixed_point_within_a_micron_after_three_cycles() {
     let w = arm.wrist(&r.final_truth());
     let o = r.outcome();
     assert!((w.radial_mm - o.wrist.radial_mm).abs() < 1e-9);
-    assert!((w.height_mm - o.wrist.height_mm).abs() < 1e-3, "{} vs {}", w.height_mm, o.wrist.height_mm);
+    assert!(
+        (w.height_mm - o.wrist.height_mm).abs() < 1e-3,
+        "{} vs {}",
+        w.height_mm,
+        o.wrist.height_mm
+    );
     // Offsets turn the final registers into the work-space pose.
     let ws = o.registers + o.offsets;
     assert!((ws.shoulder_rad - o.pose.shoulder_rad).abs() < 1e-15);
@@ -104,8 +119,14 @@ fn final_heights(cycles: u32) -> Vec<f64> {
         .iter()
         .map(|b: &f64| {
             // The shoulder for a 20 mm start height at this elbow angle.
-            let a = Geometry::new(&arm, 0.0, 129.0).step1(b.to_radians()).unwrap().to_degrees();
-            let cfg = EngineConfig { cycles, ..Default::default() };
+            let a = Geometry::new(&arm, 0.0, 129.0)
+                .step1(b.to_radians())
+                .unwrap()
+                .to_degrees();
+            let cfg = EngineConfig {
+                cycles,
+                ..Default::default()
+            };
             let r = run_from(Joints::from_deg(-8.0, a, *b), cfg);
             assert!(r.result.is_ok(), "start B = {b}°: {:?}", r.result);
             arm.wrist(&r.final_truth()).height_mm
@@ -134,7 +155,10 @@ fn the_result_does_not_depend_on_a_r() {
     let ys: Vec<f64> = [0.0, 1.5, 2.0, 4.0, 8.0]
         .iter()
         .map(|a_r| {
-            let cfg = EngineConfig { back_rotation_shoulder_deg: *a_r, ..Default::default() };
+            let cfg = EngineConfig {
+                back_rotation_shoulder_deg: *a_r,
+                ..Default::default()
+            };
             let r = run_from(default_start(), cfg);
             arm.wrist(&r.final_truth()).height_mm
         })
@@ -149,17 +173,31 @@ fn b_r_zero_does_not_converge_the_hand_stays_at_the_first_b_g() {
     // With a pure shoulder back rotation, step 2 left W below D exactly on line B; the
     // shoulder's lift moves the sensor inward over the head, and step 1 brings it back
     // out, firing on the edge at the very point step 2 ended: nothing moves on.
-    let cfg = EngineConfig { back_rotation_elbow_deg: 0.0, ..Default::default() };
+    let cfg = EngineConfig {
+        back_rotation_elbow_deg: 0.0,
+        ..Default::default()
+    };
     let r = run_from(default_start(), cfg);
     assert!(r.result.is_ok(), "{:?}", r.result);
     let arm = ArmConfig::teachmover();
-    let heights: Vec<f64> = r.step2_truths().iter().map(|t| arm.wrist(t).height_mm).collect();
+    let heights: Vec<f64> = r
+        .step2_truths()
+        .iter()
+        .map(|t| arm.wrist(t).height_mm)
+        .collect();
     for y in &heights {
         assert!((y - heights[0]).abs() < 1e-9, "step-2 heights {heights:?}");
     }
     // ...and that is far from where the procedure with B_r = 5° converges.
-    let fixed = Geometry::new(&arm, k_eff(), 117.0).fixed_point(5f64.to_radians()).unwrap();
-    assert!((heights[0] - fixed.y_g_mm).abs() > 0.5, "{} vs {}", heights[0], fixed.y_g_mm);
+    let fixed = Geometry::new(&arm, k_eff(), 117.0)
+        .fixed_point(5f64.to_radians())
+        .unwrap();
+    assert!(
+        (heights[0] - fixed.y_g_mm).abs() > 0.5,
+        "{} vs {}",
+        heights[0],
+        fixed.y_g_mm
+    );
 }
 
 /// A rig whose sensor output sticks on after `after` requests.
@@ -183,17 +221,30 @@ fn step1_already_fired_is_refused_with_the_arm_left_where_it_is() {
     let arm = ArmConfig::teachmover();
     let target = TargetDescriptor::teachmover_t();
     let start = default_start();
-    let inner = AnalyticRig::new(arm.clone(), target.clone(), IdealSensor { trigger_height_mm: 8.0 }, start);
+    let inner = AnalyticRig::new(arm.clone(), target.clone(), IdealSensor::new(8.0), start);
     // Stuck on after the first step 2 (request 8): the back rotation cannot clear it.
-    let mut rig = StuckFired { inner, after: 8, seen: 0 };
+    let mut rig = StuckFired {
+        inner,
+        after: 8,
+        seen: 0,
+    };
     let mut engine = Engine::new(arm, &target, EngineConfig::default(), start).unwrap();
     let mut phases = Vec::new();
     let err = run(&mut engine, &mut rig, |e| phases.push(e.phase)).unwrap_err();
     assert!(
-        matches!(err, RunError::Engine(EngineError::AlreadyFired { phase: Phase::Step1(1) })),
+        matches!(
+            err,
+            RunError::Engine(EngineError::AlreadyFired {
+                phase: Phase::Step1(1)
+            })
+        ),
         "{err:?} after {phases:?}"
     );
-    assert_eq!(phases.last(), Some(&Phase::Lift(1)), "it tried to lift clear first");
+    assert_eq!(
+        phases.last(),
+        Some(&Phase::Lift(1)),
+        "it tried to lift clear first"
+    );
 }
 
 #[test]
@@ -207,7 +258,10 @@ fn a_start_beyond_the_tolerance_is_refused_before_any_motion() {
         Err(RunError::Engine(e @ EngineError::StartOutsideTolerance { .. })) => {
             assert!(e.is_bad_input());
             let msg = e.to_string();
-            assert!(msg.contains("B_o = 16.13") && msg.contains("17.25°") && msg.contains("-2.72 mm"), "{msg}");
+            assert!(
+                msg.contains("B_o = 16.13") && msg.contains("17.25°") && msg.contains("-2.72 mm"),
+                "{msg}"
+            );
         }
         other => panic!("expected a tolerance error, got {other:?}"),
     }
@@ -216,13 +270,19 @@ fn a_start_beyond_the_tolerance_is_refused_before_any_motion() {
 #[test]
 fn without_the_safety_check_the_rig_crashes() {
     // Disable the engine's clearance: the rig reports the collision the check prevents.
-    let cfg = EngineConfig { min_clearance_mm: -1000.0, ..Default::default() };
+    let cfg = EngineConfig {
+        min_clearance_mm: -1000.0,
+        ..Default::default()
+    };
     let arm = ArmConfig::teachmover();
     let g = Geometry::new(&arm, 0.0, 129.0);
     let a = g.step1(292f64.to_radians()).unwrap().to_degrees();
     let r = run_from(Joints::from_deg(-8.0, a, 292.0), cfg);
     match r.result {
-        Err(RunError::Rig { source: RigError::Collision { height_mm, .. }, .. }) => {
+        Err(RunError::Rig {
+            source: RigError::Collision { height_mm, .. },
+            ..
+        }) => {
             assert!(height_mm < 0.0)
         }
         other => panic!("expected a collision, got {other:?}"),
@@ -245,7 +305,10 @@ fn start_checks_name_what_is_wrong() {
 
 #[test]
 fn precise_waist_procedure_finds_the_same_line_a() {
-    let cfg = EngineConfig { precise_waist: true, ..Default::default() };
+    let cfg = EngineConfig {
+        precise_waist: true,
+        ..Default::default()
+    };
     let r = run_from(default_start(), cfg);
     let phases: Vec<Phase> = r.events.iter().map(|e| e.phase).collect();
     assert!(phases.contains(&Phase::PreciseElbowToHead));
@@ -265,7 +328,10 @@ fn precise_waist_narrows_the_spread_from_a_misplaced_line_a() {
                 let arm = ArmConfig::teachmover();
                 let g = Geometry::new(&arm, 0.0, 129.0);
                 let a = g.step1(f64::to_radians(*b)).unwrap().to_degrees();
-                let cfg = EngineConfig { precise_waist: precise, ..Default::default() };
+                let cfg = EngineConfig {
+                    precise_waist: precise,
+                    ..Default::default()
+                };
                 let r = run_on(misplaced.clone(), Joints::from_deg(-8.0, a, *b), cfg);
                 assert!(r.result.is_ok(), "{:?}", r.result);
                 r.final_truth().waist_rad
@@ -276,5 +342,8 @@ fn precise_waist_narrows_the_spread_from_a_misplaced_line_a() {
     let plain = spread(false);
     let precise = spread(true);
     assert!(plain > 1e-5, "plain spread {plain} rad");
-    assert!(precise < 0.2 * plain, "precise {precise} rad vs plain {plain} rad");
+    assert!(
+        precise < 0.2 * plain,
+        "precise {precise} rad vs plain {plain} rad"
+    );
 }

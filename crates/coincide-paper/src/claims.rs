@@ -51,19 +51,28 @@ pub fn claims() -> Vec<Claim> {
             .clone()
             .map(|(c, r, _)| ((t.cycles[*c as usize].error_um - r) / r).abs())
             .fold(0.0, f64::max);
-        let all_match =
-            rows.clone().all(|(c, r, d)| matches_printed(t.cycles[*c as usize].error_um, *r, *d));
+        let all_match = rows
+            .clone()
+            .all(|(c, r, d)| matches_printed(t.cycles[*c as usize].error_um, *r, *d));
         out.push(Claim {
             section: "2, Table 2-1",
             report: "errors −10138, 178.2, −5.635, 0.1766, −5.5e-3, 1.7e-4, −5.6e-6 µm".into(),
             model: format!(
                 "{} µm; worst relative difference at cycles 0–5: {:.2} % (cycle 5 is printed \
                  with two digits); Y^(∞) = {:.4} mm",
-                t.cycles.iter().map(|r| format!("{:.4e}", r.error_um)).collect::<Vec<_>>().join(", "),
+                t.cycles
+                    .iter()
+                    .map(|r| format!("{:.4e}", r.error_um))
+                    .collect::<Vec<_>>()
+                    .join(", "),
                 100.0 * worst,
                 t.y_inf_mm
             ),
-            verdict: if all_match { Verdict::Agrees } else { Verdict::Disagrees },
+            verdict: if all_match {
+                Verdict::Agrees
+            } else {
+                Verdict::Disagrees
+            },
         });
         let lowest = t.cycles[0].step2_lowest_sensor_mm;
         out.push(Claim {
@@ -82,24 +91,51 @@ pub fn claims() -> Vec<Claim> {
     out.push(Claim {
         section: "6",
         report: "B_o = cos⁻¹((L2 − h)/L2) = 17°15'".into(),
-        model: format!("{b_o:.3}° = {}°{minutes:.0}' (L2 = 177.8 mm, h = 8 mm)", b_o.trunc()),
-        verdict: if (b_o - 17.25).abs() < 1.0 / 60.0 { Verdict::Agrees } else { Verdict::Disagrees },
+        model: format!(
+            "{b_o:.3}° = {}°{minutes:.0}' (L2 = 177.8 mm, h = 8 mm)",
+            b_o.trunc()
+        ),
+        verdict: if (b_o - 17.25).abs() < 1.0 / 60.0 {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
-    let dc = TargetDescriptor::waist_spread_rad(1.0, 140.0, 180.0).abs().to_degrees();
+    let dc = TargetDescriptor::waist_spread_rad(1.0, 140.0, 180.0)
+        .abs()
+        .to_degrees();
     out.push(Claim {
         section: "4 (waist)",
         report: "R_1 = 140 mm, R_2 = 180 mm, e < 1 mm: ΔC < 0.1°".into(),
-        model: format!("ΔC = {dc:.4}° at e = 1 mm"),
-        verdict: if dc < 0.1 { Verdict::Agrees } else { Verdict::Disagrees },
+        model: format!("ΔC = {dc:.3}° at e = 1 mm"),
+        verdict: if dc < 0.1 {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
     let wide: Vec<f64> = (280..=360)
-        .filter_map(|b| TableParams { b_initial_deg: f64::from(b), ..p }.error_um_after(3).ok())
+        .filter_map(|b| {
+            TableParams {
+                b_initial_deg: f64::from(b),
+                ..p
+            }
+            .error_um_after(3)
+            .ok()
+        })
         .collect();
     let worst_wide = max_abs(wide.iter().copied());
     let safe: Vec<f64> = (280..=287)
-        .filter_map(|b| TableParams { b_initial_deg: f64::from(b), ..p }.error_um_after(3).ok())
+        .filter_map(|b| {
+            TableParams {
+                b_initial_deg: f64::from(b),
+                ..p
+            }
+            .error_um_after(3)
+            .ok()
+        })
         .collect();
     out.push(Claim {
         section: "5, Figure 7",
@@ -110,7 +146,11 @@ pub fn claims() -> Vec<Claim> {
              past 287° collide in cycle 0.",
             max_abs(safe.iter().copied())
         ),
-        verdict: if worst_wide < 0.1 * half_step_um { Verdict::Agrees } else { Verdict::Disagrees },
+        verdict: if worst_wide < 0.1 * half_step_um {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
     let d2 = p.error_um_after(2).unwrap_or(f64::NAN);
@@ -125,16 +165,30 @@ pub fn claims() -> Vec<Claim> {
             d3.abs(),
             1000.0 * arm.l2_mm / arm.half_steps_per_rad.elbow
         ),
-        verdict: if d2.abs() < 0.1 * half_step_um { Verdict::Agrees } else { Verdict::Disagrees },
+        verdict: if d2.abs() < 0.1 * half_step_um {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
     let br: Vec<(f64, f64)> = (1..=20)
         .filter_map(|b| {
             let b = f64::from(b);
-            TableParams { back_rotation_deg: b, ..p }.error_um_after(3).ok().map(|e| (b, e.abs()))
+            TableParams {
+                back_rotation_deg: b,
+                ..p
+            }
+            .error_um_after(3)
+            .ok()
+            .map(|e| (b, e.abs()))
         })
         .collect();
-    let at = |x: f64| br.iter().find(|(b, _)| *b == x).map_or(f64::NAN, |(_, e)| *e);
+    let at = |x: f64| {
+        br.iter()
+            .find(|(b, _)| *b == x)
+            .map_or(f64::NAN, |(_, e)| *e)
+    };
     out.push(Claim {
         section: "5, Figure 8",
         report: "the best B_r is under 10°; B_r = 5° chosen".into(),
@@ -146,13 +200,22 @@ pub fn claims() -> Vec<Claim> {
             at(10.0),
             at(20.0)
         ),
-        verdict: if at(5.0) < at(10.0) && at(10.0) < at(20.0) { Verdict::Agrees } else { Verdict::Disagrees },
+        verdict: if at(5.0) < at(10.0) && at(10.0) < at(20.0) {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
-    let k = |k: f64| TableParams { k_mm: k, ..p }.error_um_after(3).unwrap_or(f64::NAN);
+    let k = |k: f64| {
+        TableParams { k_mm: k, ..p }
+            .error_um_after(3)
+            .unwrap_or(f64::NAN)
+    };
     out.push(Claim {
         section: "5, Figure 9",
-        report: "a target too close to or too far from the base increases the error; K = 140 mm".into(),
+        report: "a target too close to or too far from the base increases the error; K = 140 mm"
+            .into(),
         model: format!(
             "δ^(3) = {:.3} µm at K = 120, {:.3} µm at 140, {:.2} µm at 160, {:.1} µm at 175 mm",
             k(120.0),
@@ -167,20 +230,33 @@ pub fn claims() -> Vec<Claim> {
         },
     });
 
-    let worst_d = max_abs(
-        (104..=119).filter_map(|d| TableParams { d_mm: f64::from(d), ..p }.error_um_after(3).ok()),
-    );
+    let worst_d = max_abs((104..=119).filter_map(|d| {
+        TableParams {
+            d_mm: f64::from(d),
+            ..p
+        }
+        .error_um_after(3)
+        .ok()
+    }));
     out.push(Claim {
         section: "5, Figure 10",
         report: "D between 104 and 119 mm is a good range; D = 117 mm".into(),
         model: format!("largest |δ^(3)| for D in 104–119 mm: {worst_d:.3} µm"),
-        verdict: if worst_d < 1.0 { Verdict::Agrees } else { Verdict::Disagrees },
+        verdict: if worst_d < 1.0 {
+            Verdict::Agrees
+        } else {
+            Verdict::Disagrees
+        },
     });
 
     // Section 4.4: elbow orientation error ΔB_i = 0.1° at B_i = −75° (285°), two cycles.
     let g = p.geometry();
     let b_r = 5f64.to_radians();
-    let y2 = |b_deg: f64| g.iterate(b_deg.to_radians(), b_r, 2).ok().map(|c| c[2].y_g_mm);
+    let y2 = |b_deg: f64| {
+        g.iterate(b_deg.to_radians(), b_r, 2)
+            .ok()
+            .map(|c| c[2].y_g_mm)
+    };
     let d44 = y2(285.1).zip(y2(285.0)).map(|(a, b)| 1000.0 * (a - b));
     out.push(Claim {
         section: "4.4",
@@ -200,9 +276,14 @@ pub fn claims() -> Vec<Claim> {
     let dd_q0 = 1000.0 * l3 * (1.0 - 1f64.to_radians().cos());
     let dd_read = 1000.0 * l3 * (1f64.to_radians().cos() - 1.1f64.to_radians().cos());
     let y2d = |d: f64| {
-        Geometry { d_mm: d, ..g }.iterate(290f64.to_radians(), b_r, 2).ok().map(|c| c[2].y_g_mm)
+        Geometry { d_mm: d, ..g }
+            .iterate(290f64.to_radians(), b_r, 2)
+            .ok()
+            .map(|c| c[2].y_g_mm)
     };
-    let dy = y2d(117.0).zip(y2d(117.0 - dd_read / 1000.0)).map(|(a, b)| 1000.0 * (a - b));
+    let dy = y2d(117.0)
+        .zip(y2d(117.0 - dd_read / 1000.0))
+        .map(|(a, b)| 1000.0 * (a - b));
     out.push(Claim {
         section: "4.5",
         report: "wrist 1° from vertical: ΔD = L3(cos Q − cos(Q + ΔQ)) = 3 µm, and \

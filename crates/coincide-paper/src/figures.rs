@@ -1,64 +1,8 @@
 use coincide_engine::Geometry;
+pub use coincide_plot::{Figure, Series};
 use coincide_target::TargetDescriptor;
-use serde::Serialize;
 
 use crate::TableParams;
-
-/// One curve: points `(x, y)`; a `None` y is a gap where the model has no answer.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Series {
-    pub name: String,
-    pub points: Vec<(f64, Option<f64>)>,
-}
-
-/// The data of one figure, with labelled axes (units in the labels).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Figure {
-    /// File stem, e.g. `fig07-error-vs-b-initial`.
-    pub id: &'static str,
-    pub title: String,
-    pub x_label: &'static str,
-    pub y_label: &'static str,
-    pub series: Vec<Series>,
-    /// Horizontal reference lines `(label, y)`.
-    pub reference_lines: Vec<(String, f64)>,
-    /// What the figure shows and where the report's own figure differs.
-    pub caption: String,
-}
-
-impl Figure {
-    /// The figure as CSV: one `x` column and one column per series (empty = gap).
-    /// All series share the x grid.
-    pub fn to_csv(&self) -> String {
-        let mut out = String::new();
-        out.push_str(&csv_field(self.x_label));
-        for s in &self.series {
-            out.push(',');
-            out.push_str(&csv_field(&format!("{} [{}]", s.name, self.y_label)));
-        }
-        out.push('\n');
-        let rows = self.series.first().map_or(0, |s| s.points.len());
-        for i in 0..rows {
-            out.push_str(&format!("{}", self.series[0].points[i].0));
-            for s in &self.series {
-                out.push(',');
-                if let Some(Some(y)) = s.points.get(i).map(|p| p.1) {
-                    out.push_str(&format!("{y}"));
-                }
-            }
-            out.push('\n');
-        }
-        out
-    }
-}
-
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
-}
 
 fn grid(from: f64, to: f64, step: f64) -> Vec<f64> {
     let n = ((to - from) / step).round() as usize;
@@ -66,7 +10,10 @@ fn grid(from: f64, to: f64, step: f64) -> Vec<f64> {
 }
 
 fn sweep(xs: &[f64], name: &str, f: impl Fn(f64) -> Option<f64>) -> Series {
-    Series { name: name.to_string(), points: xs.iter().map(|&x| (x, f(x))).collect() }
+    Series {
+        name: name.to_string(),
+        points: xs.iter().map(|&x| (x, f(x))).collect(),
+    }
 }
 
 /// Figures 5, 6, 7, 8, 9, 10 and 12 from the model, around the parameters `p`
@@ -81,7 +28,13 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
     let fig5 = {
         let es = grid(0.0, 5.0, 0.05);
         let spread = |r1: f64, r2: f64| {
-            move |e: f64| Some(TargetDescriptor::waist_spread_rad(e, r1, r2).abs().to_degrees())
+            move |e: f64| {
+                Some(
+                    TargetDescriptor::waist_spread_rad(e, r1, r2)
+                        .abs()
+                        .to_degrees(),
+                )
+            }
         };
         Figure {
             id: "fig05-waist-spread",
@@ -90,7 +43,11 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
             y_label: "ΔC (deg)",
             series: vec![
                 sweep(&es, "start radius 140-180 mm", spread(140.0, 180.0)),
-                sweep(&es, "140-150 mm (precise waist procedure)", spread(140.0, 150.0)),
+                sweep(
+                    &es,
+                    "140-150 mm (precise waist procedure)",
+                    spread(140.0, 150.0),
+                ),
             ],
             reference_lines: vec![("0.1° (the report's bound at e < 1 mm)".into(), 0.1)],
             caption: "ΔC = cos⁻¹(e/R₂) − cos⁻¹(e/R₁): 0.091° at e = 1 mm for R 140 to 180 mm. \
@@ -101,13 +58,18 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
 
     let fig6 = Figure {
         id: "fig06-y-vs-b-initial",
-        title: format!("Figure 6: wrist height after step 2, Y_Wg^(n)(B_i), B_r = {}°", p.back_rotation_deg),
+        title: format!(
+            "Figure 6: wrist height after step 2, Y_Wg^(n)(B_i), B_r = {}°",
+            p.back_rotation_deg
+        ),
         x_label: "initial elbow angle B_i (deg)",
         y_label: "Y_Wg (mm)",
         series: (0..=3)
             .map(|n| {
                 sweep(&b_grid, &format!("n = {n}"), |b| {
-                    g.iterate(b.to_radians(), b_r, n).ok().map(|c| c[n as usize].y_g_mm)
+                    g.iterate(b.to_radians(), b_r, n)
+                        .ok()
+                        .map(|c| c[n as usize].y_g_mm)
                 })
             })
             .collect(),
@@ -122,7 +84,12 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
         title: "Figure 7: three-cycle error vs initial elbow angle".into(),
         x_label: "initial elbow angle B_i (deg)",
         y_label: "δ = Y^(3) − Y^(∞) (µm)",
-        series: vec![sweep(&b_grid, "3 cycles", |b| err3(TableParams { b_initial_deg: b, ..*p }))],
+        series: vec![sweep(&b_grid, "3 cycles", |b| {
+            err3(TableParams {
+                b_initial_deg: b,
+                ..*p
+            })
+        })],
         reference_lines: vec![],
         caption: "The dependence on B_i looks strong but stays small: B_i = 280° gives 0.067 µm, \
                   330° gives −1.08 µm; starts beyond B_o of vertical collide in cycle 0."
@@ -131,11 +98,17 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
 
     let fig8 = Figure {
         id: "fig08-error-vs-back-rotation",
-        title: format!("Figure 8: three-cycle error vs elbow back rotation, B_1 = {}°", p.b_initial_deg),
+        title: format!(
+            "Figure 8: three-cycle error vs elbow back rotation, B_1 = {}°",
+            p.b_initial_deg
+        ),
         x_label: "elbow back rotation B_r (deg)",
         y_label: "δ = Y^(3) − Y^(∞) (µm)",
         series: vec![sweep(&grid(1.0, 20.0, 0.25), "3 cycles", |br| {
-            err3(TableParams { back_rotation_deg: br, ..*p })
+            err3(TableParams {
+                back_rotation_deg: br,
+                ..*p
+            })
         })],
         reference_lines: vec![],
         caption: "Small back rotations converge fastest; the error grows with B_r (4.6 µm at 10°)."
@@ -178,9 +151,14 @@ pub fn figures(p: &TableParams) -> Vec<Figure> {
         x_label: "initial elbow angle B_1 (deg)",
         y_label: "lowest sensor height in step 2 (mm)",
         series: vec![sweep(&grid(250.0, 300.0, 0.25), "first step 2", |b| {
-            g.cycle(b.to_radians()).ok().map(|c| c.step2_lowest_wrist_mm - p.l3_mm)
+            g.cycle(b.to_radians())
+                .ok()
+                .map(|c| c.step2_lowest_wrist_mm - p.l3_mm)
         })],
-        reference_lines: vec![("work surface".into(), 0.0), (format!("trigger height h = {h} mm"), h)],
+        reference_lines: vec![
+            ("work surface".into(), 0.0),
+            (format!("trigger height h = {h} mm"), h),
+        ],
         caption: format!(
             "Step 2 passes the forearm through vertical, lowering the sensor by L2(1 − |sin B_1|). \
              Beyond B_o = cos⁻¹((L2 − h)/L2) = {b_o:.2}° from vertical the sensor hits the surface \
@@ -204,7 +182,12 @@ mod tests {
             let csv = f.to_csv();
             let header = csv.lines().next().unwrap();
             assert_eq!(header.matches(',').count(), f.series.len(), "{}", f.id);
-            let filled = f.series.iter().flat_map(|s| &s.points).filter(|p| p.1.is_some()).count();
+            let filled = f
+                .series
+                .iter()
+                .flat_map(|s| &s.points)
+                .filter(|p| p.1.is_some())
+                .count();
             assert!(filled > 20, "{} has only {filled} points", f.id);
         }
     }
@@ -214,7 +197,15 @@ mod tests {
         let figs = figures(&TableParams::default());
         let f = figs.iter().find(|f| f.id == "fig12-tolerance").unwrap();
         // The lowest height is h at 270° and falls to 0 at 270° + B_o.
-        let at = |b: f64| f.series[0].points.iter().find(|p| (p.0 - b).abs() < 1e-9).unwrap().1.unwrap();
+        let at = |b: f64| {
+            f.series[0]
+                .points
+                .iter()
+                .find(|p| (p.0 - b).abs() < 1e-9)
+                .unwrap()
+                .1
+                .unwrap()
+        };
         assert!((at(270.0) - 8.0).abs() < 1e-9);
         assert!(at(287.0) > 0.0 && at(287.5) < 0.0);
     }

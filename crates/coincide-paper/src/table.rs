@@ -1,3 +1,4 @@
+use coincide_arm::ConfigError;
 use coincide_engine::{Geometry, ModelError};
 use serde::Serialize;
 
@@ -51,6 +52,82 @@ impl Default for TableParams {
 }
 
 impl TableParams {
+    /// Checks the parameters before any computation; the error names the parameter,
+    /// its value and the range in which the model has an answer.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (name, v) in [
+            ("l1_mm", self.l1_mm),
+            ("l2_mm", self.l2_mm),
+            ("h_mm", self.h_mm),
+            ("l3_mm", self.l3_mm),
+            ("k (mm)", self.k_mm),
+            ("d (mm)", self.d_mm),
+        ] {
+            coincide_arm::check_positive(name, v, "mm")?;
+        }
+        for (name, v) in [
+            ("b-initial (deg)", self.b_initial_deg),
+            ("back-rotation (deg)", self.back_rotation_deg),
+        ] {
+            if !v.is_finite() {
+                return Err(ConfigError::out_of_range(name, v, "must be a finite angle"));
+            }
+        }
+        if !(0.0..=45.0).contains(&self.back_rotation_deg) {
+            return Err(ConfigError::out_of_range(
+                "back-rotation (deg)",
+                self.back_rotation_deg,
+                "must lie in [0, 45]",
+            ));
+        }
+        if self.cycles > 100 {
+            return Err(ConfigError::out_of_range(
+                "cycles",
+                f64::from(self.cycles),
+                "must lie in [0, 100]",
+            ));
+        }
+        // D: step 1 must reach it with the forearm at B_1 (and near vertical, where the
+        // procedure converges).
+        let g = self.geometry();
+        for (b_deg, what) in [
+            (self.b_initial_deg, "at B_1"),
+            (270.0, "with the forearm vertical"),
+        ] {
+            let s = self.l2_mm * f64::to_radians(b_deg).sin();
+            let (lo, hi) = (self.h_mm + s - self.l1_mm, self.h_mm + s + self.l1_mm);
+            if !(lo..=hi).contains(&self.d_mm) {
+                return Err(ConfigError::out_of_range(
+                    "d (mm)",
+                    self.d_mm,
+                    format!("step 1 can reach D {what} only for D in [{lo:.1}, {hi:.1}] mm"),
+                ));
+            }
+        }
+        // K: step 2 must reach it from where step 1 leaves the upper arm.
+        for (b_deg, what) in [
+            (self.b_initial_deg, "from B_1"),
+            (270.0, "with the forearm vertical"),
+        ] {
+            let Ok(a) = g.step1(b_deg.to_radians()) else {
+                continue;
+            };
+            let c = self.l1_mm * a.cos();
+            let (lo, hi) = (c - self.l2_mm, c + self.l2_mm);
+            if !(lo..=hi).contains(&self.k_mm) {
+                return Err(ConfigError::out_of_range(
+                    "k (mm)",
+                    self.k_mm,
+                    format!(
+                        "step 2 can reach line B {what} only for K in [{:.1}, {hi:.1}] mm",
+                        lo.max(0.0)
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
     pub fn geometry(&self) -> Geometry {
         Geometry {
             l1_mm: self.l1_mm,
@@ -130,7 +207,10 @@ mod tests {
         let t = table(&TableParams::default()).unwrap();
         for (cycle, printed, digit) in REPORT_TABLE_2_1_UM.iter().take(6) {
             let got = t.cycles[*cycle as usize].error_um;
-            assert!(matches_printed(got, *printed, *digit), "cycle {cycle}: model {got} µm, report {printed} µm");
+            assert!(
+                matches_printed(got, *printed, *digit),
+                "cycle {cycle}: model {got} µm, report {printed} µm"
+            );
         }
         // The same within 1 % of the five-digit values worked out independently in
         // shared/notes/reading-the-paper.md.
@@ -147,6 +227,38 @@ mod tests {
     }
 
     #[test]
+    fn unreachable_k_and_d_name_the_valid_range() {
+        let p = TableParams {
+            k_mm: 400.0,
+            ..Default::default()
+        };
+        let msg = p.validate().unwrap_err().to_string();
+        assert!(
+            msg.starts_with("k (mm) = 400: ") && msg.contains("only for K in ["),
+            "{msg}"
+        );
+        let p = TableParams {
+            d_mm: 500.0,
+            ..Default::default()
+        };
+        let msg = p.validate().unwrap_err().to_string();
+        assert!(
+            msg.contains("d (mm) = 500") && msg.contains("only for D in ["),
+            "{msg}"
+        );
+        let p = TableParams {
+            l2_mm: f64::NAN,
+            ..Default::default()
+        };
+        assert!(p
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("l2_mm = NaN"));
+        TableParams::default().validate().unwrap();
+    }
+
+    #[test]
     fn b1_290_collides_in_cycle_0_only() {
         let t = table(&TableParams::default()).unwrap();
         assert!(t.cycles[0].collides);
@@ -159,10 +271,34 @@ mod tests {
         // Independent arithmetic in shared/notes/reading-the-paper.md.
         let p = TableParams::default();
         let cases = [
-            (TableParams { b_initial_deg: 280.0, ..p }, 0.0666),
-            (TableParams { b_initial_deg: 300.0, ..p }, 0.1079),
-            (TableParams { b_initial_deg: 330.0, ..p }, -1.081),
-            (TableParams { back_rotation_deg: 10.0, ..p }, 4.62),
+            (
+                TableParams {
+                    b_initial_deg: 280.0,
+                    ..p
+                },
+                0.0666,
+            ),
+            (
+                TableParams {
+                    b_initial_deg: 300.0,
+                    ..p
+                },
+                0.1079,
+            ),
+            (
+                TableParams {
+                    b_initial_deg: 330.0,
+                    ..p
+                },
+                -1.081,
+            ),
+            (
+                TableParams {
+                    back_rotation_deg: 10.0,
+                    ..p
+                },
+                4.62,
+            ),
             (TableParams { k_mm: 120.0, ..p }, -1.083),
             (TableParams { k_mm: 160.0, ..p }, 7.70),
             (TableParams { d_mm: 110.0, ..p }, 0.00451),
@@ -170,7 +306,10 @@ mod tests {
         ];
         for (params, expected) in cases {
             let got = params.error_um_after(3).unwrap();
-            assert!(((got - expected) / expected).abs() < 0.01, "{params:?}: {got} vs {expected}");
+            assert!(
+                ((got - expected) / expected).abs() < 0.01,
+                "{params:?}: {got} vs {expected}"
+            );
         }
     }
 }

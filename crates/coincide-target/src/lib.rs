@@ -131,7 +131,11 @@ impl TargetDescriptor {
         positive_mm("target.body.outer_radius_mm", self.body.outer_radius_mm)?;
         let w = self.body.width_deg;
         if !(w.is_finite() && w > 0.0 && w < 90.0) {
-            return Err(E::out_of_range("target.body.width_deg", w, "must lie in (0°, 90°)"));
+            return Err(E::out_of_range(
+                "target.body.width_deg",
+                w,
+                "must lie in (0°, 90°)",
+            ));
         }
         if self.head.depth_mm >= self.line_b.k_mm {
             return Err(E::out_of_range(
@@ -191,8 +195,7 @@ impl TargetDescriptor {
         let ratio = self.line_a.e_mm / radius_mm;
         (radius_mm > 0.0 && ratio.abs() <= 1.0).then(|| {
             wrap_pi(
-                self.line_a.azimuth_deg.to_radians()
-                    + self.line_a.body_side.sign() * ratio.asin(),
+                self.line_a.azimuth_deg.to_radians() + self.line_a.body_side.sign() * ratio.asin(),
             )
         })
     }
@@ -273,9 +276,16 @@ mod tests {
         let spread = TargetDescriptor::waist_spread_rad(1.0, 140.0, 180.0);
         assert!(((c1 - c2) - spread).abs() < 1e-15);
         // The report: R1 = 140, R2 = 180, e < 1 mm gives ΔC < 0.1°; 0.091° at e = 1 mm.
-        assert!((spread.to_degrees() - 0.0910).abs() < 5e-4, "{}", spread.to_degrees());
+        assert!(
+            (spread.to_degrees() - 0.0910).abs() < 5e-4,
+            "{}",
+            spread.to_degrees()
+        );
         // And the crossing really is on the edge of the printed body.
-        let p = at(160.0, t.line_a_azimuth_at_radius(160.0).unwrap().to_degrees());
+        let p = at(
+            160.0,
+            t.line_a_azimuth_at_radius(160.0).unwrap().to_degrees(),
+        );
         let (_, v) = t.to_target_frame(p);
         assert!((v - 1.0).abs() < 1e-9);
         assert!(t.is_dark([p[0], p[1] + 0.001]));
@@ -286,9 +296,17 @@ mod tests {
     fn bad_values_are_named() {
         let mut t = t();
         t.line_b.k_mm = f64::NAN;
-        assert!(t.validate().unwrap_err().to_string().contains("target.line_b.k_mm = NaN"));
+        assert!(t
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("target.line_b.k_mm = NaN"));
         let mut t2 = TargetDescriptor::teachmover_t();
         t2.head.depth_mm = 200.0;
-        assert!(t2.validate().unwrap_err().to_string().contains("head.depth_mm"));
+        assert!(t2
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("head.depth_mm"));
     }
 }

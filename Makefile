@@ -1,0 +1,37 @@
+# coincide: the two commands of the README's quick start, and the checks CI runs.
+#
+#   make run    the main job: a full simulated initialization on the default robot,
+#               sensor and target (installs missing Debian packages first)
+#   make test   every check: formatting, clippy with warnings denied, the tests, and a
+#               one-shot smoke run of every criterion bench
+#
+# Both install the Debian packages coincide needs where they are missing
+# (scripts/setup-system.sh: HDF5, libudev, Mesa's Vulkan driver).
+
+CARGO ?= cargo
+export XDG_RUNTIME_DIR ?= /tmp
+
+.PHONY: run test setup fmt clippy unit bench
+
+run: setup
+	$(CARGO) run --quiet --bin coincide -- init
+
+test: setup fmt clippy unit
+
+setup:
+	@bash scripts/setup-system.sh
+
+fmt:
+	$(CARGO) fmt --all -- --check
+
+clippy:
+	$(CARGO) clippy --workspace --all-targets --quiet -- -D warnings
+
+# --all-targets also builds the criterion benches and runs each once (criterion's test mode).
+unit:
+	$(CARGO) test --workspace --all-targets
+	$(CARGO) test --workspace --doc
+
+# Full benchmark runs (numbers for the README).
+bench:
+	$(CARGO) bench -p coincide-benches

@@ -1,0 +1,345 @@
+//! `coincide init`: the procedure against a rig.
+
+use std::io::Write;
+
+use clap::{Args, ValueEnum};
+use coincide_arm::{wrap_360_deg, ArmConfig, HalfSteps, Joints};
+use coincide_engine::{
+    run as run_engine, AnalyticRig, Engine, Event, Geometry, IdealSensor, Phase, RunError,
+};
+use serde_json::json;
+
+use crate::settings::Settings;
+use crate::{CliError, ConfigFiles, Format};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum RigKind {
+    /// The report's model: continuous joints, the ideal sensor, exact crossings.
+    Analytic,
+}
+
+#[derive(Debug, Args)]
+pub struct InitArgs {
+    /// Which rig answers the engine's requests.
+    #[arg(long, value_enum, default_value = "analytic")]
+    pub rig: RigKind,
+    /// Start pose in degrees, any of waist=DEG,shoulder=DEG,elbow=DEG; omitted joints
+    /// keep the default start (waist -8, shoulder 38, elbow 280: the sensor 20 mm above
+    /// white paper, beyond line B, on the free side of line A).
+    #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
+    pub start: Option<String>,
+    #[command(flatten)]
+    pub files: ConfigFiles,
+    /// Shoulder/elbow cycles after the first step 2 [default: 3, or the engine file's].
+    #[arg(long, value_name = "N")]
+    pub cycles: Option<u32>,
+    /// Sensor face height at which the sensor fires, h (mm) [default: 8]; D = L3 + h.
+    #[arg(long, value_name = "MM", allow_negative_numbers = true)]
+    pub trigger_height: Option<f64>,
+    /// Step 3's shoulder back rotation A_r (deg) [default: 2].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub back_rotation_shoulder: Option<f64>,
+    /// Step 3's elbow back rotation B_r (deg) [default: 5].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub back_rotation_elbow: Option<f64>,
+    /// Waist offset δ back into the start quadrant after line A (deg) [default: 5].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub waist_offset: Option<f64>,
+    /// Run the report's precise waist procedure (section 4) before the waist search.
+    #[arg(long)]
+    pub precise_waist: bool,
+    /// Simulate a target misplaced by this offset of line A from the waist axis (mm):
+    /// the rig's target has it, the engine still assumes the descriptor's e.
+    #[arg(
+        long,
+        value_name = "MM",
+        default_value_t = 0.0,
+        allow_negative_numbers = true,
+        allow_negative_numbers = true
+    )]
+    pub misplace_e: f64,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
+}
+
+/// The default start: sensor 20 mm above white paper beyond line B, 8° off line A.
+pub const DEFAULT_START_DEG: [f64; 3] = [-8.0, 38.0, 280.0];
+
+/// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.
+pub fn parse_start(text: Option<&str>) -> Result<Joints, CliError> {
+    let mut deg = DEFAULT_START_DEG;
+    for part in text
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+    {
+        let (key, value) = part.split_once('=').ok_or_else(|| {
+            CliError::bad_input(format!(
+                "--start: '{part}' is not KEY=DEG; use e.g. --start waist=-8,shoulder=38,elbow=280"
+            ))
+        })?;
+        let index = match key.trim() {
+            "waist" => 0,
+            "shoulder" => 1,
+            "elbow" => 2,
+            other => {
+                return Err(CliError::bad_input(format!(
+                    "--start: unknown joint '{other}'; the joints are waist, shoulder and elbow"
+                )))
+            }
+        };
+        let v: f64 = value.trim().parse().map_err(|_| {
+            CliError::bad_input(format!(
+                "--start: {key} = '{value}' is not a number of degrees"
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(CliError::bad_input(format!(
+                "--start: {key} = {v}: must be a finite angle in degrees"
+            )));
+        }
+        deg[index] = v;
+    }
+    Ok(Joints::from_deg(deg[0], deg[1], deg[2]))
+}
+
+fn pose_json(j: &Joints) -> serde_json::Value {
+    json!({
+        "waist_deg": j.waist_rad.to_degrees(),
+        "shoulder_deg": j.shoulder_rad.to_degrees(),
+        "elbow_deg": wrap_360_deg(j.elbow_rad.to_degrees()),
+    })
+}
+
+fn steps_json(s: &HalfSteps) -> serde_json::Value {
+    json!({"waist": s.waist, "shoulder": s.shoulder, "elbow": s.elbow})
+}
+
+fn pose_text(j: &Joints) -> String {
+    format!(
+        "waist {:8.3}°  shoulder {:8.3}°  elbow {:8.3}°",
+        j.waist_rad.to_degrees(),
+        j.shoulder_rad.to_degrees(),
+        wrap_360_deg(j.elbow_rad.to_degrees())
+    )
+}
+
+pub fn run(
+    args: &InitArgs,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
+    let mut s = Settings::load(&args.files)?;
+    let e = &mut s.engine;
+    if let Some(v) = args.cycles {
+        e.cycles = v;
+    }
+    if let Some(v) = args.trigger_height {
+        e.trigger_height_mm = v;
+    }
+    if let Some(v) = args.back_rotation_shoulder {
+        e.back_rotation_shoulder_deg = v;
+    }
+    if let Some(v) = args.back_rotation_elbow {
+        e.back_rotation_elbow_deg = v;
+    }
+    if let Some(v) = args.waist_offset {
+        e.waist_offset_deg = v;
+    }
+    e.precise_waist |= args.precise_waist;
+    // Name the option rather than the file key where the value came from an option.
+    e.validate()
+        .map_err(|x| CliError::bad_input(x.to_string().replace("engine.", "engine setting ")))?;
+    let start = parse_start(args.start.as_deref())?;
+
+    let mut rig_target = s.target.clone();
+    rig_target.line_a.e_mm += args.misplace_e;
+    rig_target
+        .validate()
+        .map_err(|x| CliError::bad_input(format!("--misplace-e: {x}")))?;
+    let sensor = IdealSensor::new(s.engine.trigger_height_mm);
+    let mut rig = AnalyticRig::new(s.arm.clone(), rig_target, sensor, start);
+    let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
+        .map_err(CliError::bad_input)?;
+
+    let mut events: Vec<Event> = Vec::new();
+    let arm = s.arm.clone();
+    let result = run_engine(&mut engine, &mut rig, |ev| {
+        if verbose {
+            let face = ev
+                .truth
+                .map(|t| arm.sensor_face(&t).height_mm)
+                .unwrap_or(f64::NAN);
+            let _ = writeln!(
+                err,
+                "[{:3}] {:<58} fired={:<5} sensor {:8.3} mm  {:?}",
+                ev.index,
+                ev.phase.to_string(),
+                ev.observation.fired,
+                face,
+                ev.request
+            );
+        }
+        events.push(ev.clone());
+    });
+    let outcome = match result {
+        Ok(o) => o,
+        Err(e) => {
+            let bad = matches!(&e, RunError::Engine(x) if x.is_bad_input());
+            let where_ = events.last().and_then(|ev| ev.truth).map(|t| pose_text(&t));
+            if args.format == Format::Json {
+                let j = json!({"status": "error", "error": e.to_string(), "bad_input": bad,
+                               "pose": events.last().and_then(|ev| ev.truth).map(|t| pose_json(&t))});
+                let _ = writeln!(
+                    out,
+                    "{}",
+                    serde_json::to_string_pretty(&j).unwrap_or_default()
+                );
+            }
+            let msg = match where_ {
+                Some(p) if !bad => format!("{e}\n  the arm is at {p}"),
+                _ => e.to_string(),
+            };
+            return Err(if bad {
+                CliError::bad_input(msg)
+            } else {
+                CliError::failed(msg)
+            });
+        }
+    };
+
+    let truth = rig.truth_pose();
+    let wrist = s.arm.wrist(&truth);
+    let err_um = (
+        1000.0 * (wrist.radial_mm - outcome.wrist.radial_mm),
+        1000.0 * (wrist.height_mm - outcome.wrist.height_mm),
+    );
+    let cycle_heights: Vec<f64> = events
+        .iter()
+        .filter(|ev| matches!(ev.phase, Phase::Step2(_)))
+        .filter_map(|ev| ev.truth.map(|t| s.arm.wrist(&t).height_mm))
+        .collect();
+    let offsets_steps =
+        s.arm.to_half_steps(&outcome.pose) - s.arm.to_half_steps(&outcome.registers);
+    let d_mm = s.arm.l3_mm + s.engine.trigger_height_mm;
+
+    match args.format {
+        Format::Json => {
+            let j = json!({
+                "status": "ok",
+                "rig": "analytic",
+                "sensor": {"kind": "ideal", "trigger_height_mm": s.engine.trigger_height_mm, "d_mm": d_mm},
+                "start": pose_json(&start),
+                "final_pose": pose_json(&truth),
+                "wrist_mm": {"x": wrist.radial_mm, "y": wrist.height_mm},
+                "fixed_point": {"pose": pose_json(&outcome.pose),
+                                "wrist_mm": {"x": outcome.wrist.radial_mm, "y": outcome.wrist.height_mm}},
+                "error_um": {"x": err_um.0, "y": err_um.1},
+                "offsets": {"pose": pose_json(&outcome.offsets), "half_steps": steps_json(&offsets_steps)},
+                "registers": {"pose": pose_json(&outcome.registers),
+                              "half_steps": steps_json(&s.arm.to_half_steps(&outcome.registers))},
+                "cycles": outcome.cycles,
+                "cycle_wrist_heights_mm": cycle_heights,
+                "line_b_radial_mm": outcome.line_b_radial_mm,
+                "requests": outcome.requests,
+                "seeks": outcome.seeks,
+                "engine": s.engine,
+                "target": s.target.name,
+                "misplace_e_mm": args.misplace_e,
+            });
+            writeln!(
+                out,
+                "{}",
+                serde_json::to_string_pretty(&j).unwrap_or_default()
+            )
+            .map_err(CliError::io("standard output"))?;
+        }
+        Format::Text | Format::Csv => {
+            if args.format == Format::Csv {
+                return Err(CliError::bad_input(
+                    "--format csv is not available for init; use text or json",
+                ));
+            }
+            write_text(
+                out,
+                &s.arm,
+                &s,
+                &start,
+                &truth,
+                &outcome,
+                &cycle_heights,
+                err_um,
+                offsets_steps,
+            )
+            .map_err(CliError::io("standard output"))?;
+        }
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn write_text(
+    out: &mut dyn Write,
+    arm: &ArmConfig,
+    s: &Settings,
+    start: &Joints,
+    truth: &Joints,
+    o: &coincide_engine::Outcome,
+    heights: &[f64],
+    err_um: (f64, f64),
+    offsets_steps: HalfSteps,
+) -> std::io::Result<()> {
+    let h = s.engine.trigger_height_mm;
+    let d = arm.l3_mm + h;
+    let fixed = Geometry::new(arm, o.line_b_radial_mm, d)
+        .fixed_point(s.engine.back_rotation_elbow_deg.to_radians());
+    writeln!(out, "coincide init: analytic rig, ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm), target {}", s.target.name)?;
+    writeln!(
+        out,
+        "start        {}   sensor {:.2} mm above the surface",
+        pose_text(start),
+        arm.sensor_face(start).height_mm
+    )?;
+    for (i, y) in heights.iter().enumerate() {
+        let e = fixed
+            .as_ref()
+            .map(|f| format!("{:+12.4} µm from Y∞", 1000.0 * (y - f.y_g_mm)))
+            .unwrap_or_default();
+        writeln!(
+            out,
+            "  cycle {i}    step 2 ends on line B with W at Y = {y:.6} mm  {e}"
+        )?;
+    }
+    writeln!(out, "final pose   {}", pose_text(truth))?;
+    let w = arm.wrist(truth);
+    writeln!(
+        out,
+        "wrist W      X = {:.4} mm   Y = {:.4} mm",
+        w.radial_mm, w.height_mm
+    )?;
+    writeln!(
+        out,
+        "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B at K / cos δ = {:.4} mm; the estimate the engine reports)",
+        o.wrist.radial_mm, o.wrist.height_mm, o.line_b_radial_mm
+    )?;
+    writeln!(
+        out,
+        "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − fixed point, after {} cycles)",
+        err_um.0, err_um.1, o.cycles
+    )?;
+    writeln!(out, "offsets      {}   (registers + offsets = work-space angles; the registers count from power-on)", pose_text(&o.offsets))?;
+    writeln!(
+        out,
+        "             half-steps: waist {:+}  shoulder {:+}  elbow {:+}",
+        offsets_steps.waist, offsets_steps.shoulder, offsets_steps.elbow
+    )?;
+    writeln!(
+        out,
+        "engine       {} requests, {} seeks",
+        o.requests, o.seeks
+    )?;
+    Ok(())
+}

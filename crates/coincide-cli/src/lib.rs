@@ -1,0 +1,123 @@
+//! The `coincide` command line. [`main_with`] runs it with given arguments and output
+//! streams, so tests drive it in-process as well as through the binary.
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+mod error;
+mod init;
+mod paper;
+mod settings;
+
+pub use error::CliError;
+
+/// Exit status for a run that failed (a refused motion, a rig error, an I/O error).
+pub const EXIT_FAILED: u8 = 1;
+/// Exit status for bad input: an unknown option, a malformed file, a value out of range.
+pub const EXIT_BAD_INPUT: u8 = 2;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "coincide",
+    version,
+    about = "Automatic robot initialization with a planar T target and a reflection sensor \
+             (Yang & Siegel, CMU-RI-TR-87-9, 1987)",
+    long_about = "Automatic robot initialization with a planar T target and a reflection sensor \
+                  (Yang & Siegel, CMU-RI-TR-87-9, 1987).\n\n\
+                  Units: lengths in millimetres, angles in degrees on the command line and in \
+                  files. Joint angles follow the report: shoulder = angle of link L1 above the \
+                  horizontal (A), elbow = absolute angle of link L2 from the forward horizontal \
+                  (B, 270° = forearm straight down), waist = azimuth from line A's direction.\n\n\
+                  Exit status: 0 success, 1 the run failed, 2 bad input.",
+    after_help = "Start with:  coincide init        (a full initialization on the analytic rig)\n             \
+                  coincide paper table (the report's Table 2-1 from its model)"
+)]
+pub struct Cli {
+    /// Print every request the engine makes and what the rig answered (to stderr).
+    #[arg(long, short, global = true)]
+    pub verbose: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the initialization procedure from a start pose and report the coincidence pose.
+    Init(init::InitArgs),
+    /// Reproduce the report: Table 2-1, its figures, and a page of its claims vs the model.
+    #[command(subcommand)]
+    Paper(paper::PaperCommand),
+    /// Print the active configuration (arm, target, engine) as TOML.
+    Config(ConfigArgs),
+}
+
+/// Where the arm, target and engine settings come from.
+#[derive(Debug, Clone, Args)]
+pub struct ConfigFiles {
+    /// Arm settings (TOML; keys left out keep the TeachMover defaults). See `coincide config`.
+    #[arg(long, value_name = "FILE")]
+    pub arm: Option<PathBuf>,
+    /// Target descriptor (TOML), e.g. targets/teachmover-t.toml (the built-in default).
+    #[arg(long, value_name = "FILE")]
+    pub target: Option<PathBuf>,
+    /// Engine settings (TOML; keys left out keep their defaults). See `coincide config`.
+    #[arg(long, value_name = "FILE")]
+    pub engine: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
+pub struct ConfigArgs {
+    #[command(flatten)]
+    pub files: ConfigFiles,
+}
+
+/// Output format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Format {
+    Text,
+    Csv,
+    Json,
+}
+
+/// Runs the command line; returns the exit status.
+pub fn main_with<I, T>(args: I, out: &mut dyn Write, err: &mut dyn Write) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let text = e.render().to_string();
+            return if e.use_stderr() {
+                let _ = write!(err, "{text}");
+                EXIT_BAD_INPUT
+            } else {
+                let _ = write!(out, "{text}");
+                0
+            };
+        }
+    };
+    match run(&cli, out, err) {
+        Ok(()) => 0,
+        Err(e) => {
+            let _ = writeln!(err, "error: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    match &cli.command {
+        Command::Init(args) => init::run(args, cli.verbose, out, err),
+        Command::Paper(cmd) => paper::run(cmd, out, err),
+        Command::Config(args) => {
+            let s = settings::Settings::load(&args.files)?;
+            write!(out, "{}", s.to_toml()).map_err(CliError::io("standard output"))
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! Cross-crate tests: one test binary (`root`), one module per theme.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers fail loudly by design
+
+mod cli;
+mod report;

@@ -184,6 +184,30 @@ mod tests {
     }
 
     #[test]
+    fn pure_motions_in_half_steps_move_one_register_and_keep_the_others() {
+        let a = arm();
+        let start = HalfSteps::new(-157, 746, 3234);
+        for joint in Joint::ALL {
+            let moved = start + HalfSteps::along(joint, -25);
+            let (j0, j1) = (a.from_half_steps(&start), a.from_half_steps(&moved));
+            for other in Joint::ALL.into_iter().filter(|o| *o != joint) {
+                assert_eq!(j0.get(other), j1.get(other), "{joint} moved {other}");
+            }
+            let step = 1.0 / a.half_steps_per_rad.get(joint);
+            assert!((j0.get(joint) - j1.get(joint) - 25.0 * step).abs() < 1e-12);
+        }
+        // A pure shoulder motion keeps the forearm's absolute angle, so W moves on a
+        // circle of radius L1 about the elbow's old centre.
+        let j0 = Joints::from_deg(0.0, 34.0, 268.0);
+        let j1 = j0.moved(Joint::Shoulder, -0.05);
+        let (w0, w1) = (a.wrist(&j0), a.wrist(&j1));
+        let chord = 2.0 * a.l1_mm * (0.025f64).sin();
+        assert!(
+            ((w1.radial_mm - w0.radial_mm).hypot(w1.height_mm - w0.height_mm) - chord).abs() < 1e-9
+        );
+    }
+
+    #[test]
     fn half_steps_round_trip_within_half_a_step() {
         let a = arm();
         let j = Joints::from_deg(12.3, 34.5, 267.8);

@@ -310,13 +310,15 @@ fn report_markdown(p: &TableParams) -> Result<String, CliError> {
         "| section | the report says | the model gives | verdict |"
     );
     let _ = writeln!(s, "|---|---|---|---|");
+    // A '|' inside a cell (|δ|) would end the cell: escape it.
+    let cell = |t: &str| t.replace('|', "\\|");
     for c in claims() {
         let _ = writeln!(
             s,
             "| {} | {} | {} | **{}** |",
-            c.section,
-            c.report,
-            c.model,
+            cell(c.section),
+            cell(&c.report),
+            cell(&c.model),
             c.verdict.label()
         );
     }

@@ -12,9 +12,17 @@ fn coincide(args: &[&str]) -> std::process::Output {
 #[test]
 fn main_job_exits_0_and_prints_the_result() {
     let o = coincide(&["init"]);
-    assert_eq!(o.status.code(), Some(0), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let out = String::from_utf8_lossy(&o.stdout);
-    assert!(out.contains("residual") && out.contains("final pose"), "{out}");
+    assert!(
+        out.contains("residual") && out.contains("final pose"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -32,7 +40,11 @@ fn bad_input_exits_2_with_one_message_on_stderr() {
 
 #[test]
 fn help_and_version_exit_0() {
-    for args in [&["--help"][..], &["--version"], &["paper", "table", "--help"]] {
+    for args in [
+        &["--help"][..],
+        &["--version"],
+        &["paper", "table", "--help"],
+    ] {
         let o = coincide(args);
         assert_eq!(o.status.code(), Some(0), "{args:?}");
         assert!(!o.stdout.is_empty());

@@ -77,7 +77,9 @@ pub fn claims() -> Vec<Claim> {
         let lowest = t.cycles[0].step2_lowest_sensor_mm;
         out.push(Claim {
             section: "2, Table 2-1 vs 6",
-            report: "B_1 = 290° is used for Table 2-1; B_o = 17°15' is the tolerance".into(),
+            report: "Table 2-1 starts from B_1 = 290°; section 6 gives the tolerance B_o = 17°15' \
+                     on the start's elbow angle from vertical"
+                .into(),
             model: format!(
                 "B_1 = 290° is 20° from vertical, beyond B_o: cycle 0's step 2 would take the \
                  sensor to {lowest:.2} mm, into the surface. The table is a numerical experiment."

@@ -227,10 +227,7 @@ fn paper_figures_and_report_write_csv_png_and_a_page() {
     }
     assert!(!dir.join("report.partial").exists());
     // Every row of the claims table has exactly its four cells (no stray '|').
-    for line in page
-        .lines()
-        .filter(|l| l.starts_with("| 4") || l.starts_with("| 5"))
-    {
+    for line in page.lines().filter(|l| l.ends_with("** |")) {
         assert_eq!(line.replace("\\|", "").matches('|').count(), 5, "{line}");
     }
 }

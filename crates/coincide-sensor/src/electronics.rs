@@ -1,0 +1,168 @@
+//! The electronics and the Schmitt trigger, and the sensor as a whole.
+
+use coincide_arm::ConfigError;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::{flux, SensorConfig, SensorPose, Surface, Uniform};
+
+/// A Schmitt trigger: on when the signal rises to `v_on`, off when it falls below
+/// `v_off` (< `v_on`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trigger {
+    pub v_on: f64,
+    pub v_off: f64,
+    pub fired: bool,
+}
+
+impl Trigger {
+    /// The output after seeing `signal_v`.
+    pub fn update(&mut self, signal_v: f64) -> bool {
+        if self.fired {
+            self.fired = signal_v >= self.v_off;
+        } else {
+            self.fired = signal_v >= self.v_on;
+        }
+        self.fired
+    }
+}
+
+/// A sensor ready to use: its configuration, thresholds and noise generator.
+#[derive(Debug, Clone)]
+pub struct Sensor {
+    config: SensorConfig,
+    v_on: f64,
+    v_off: f64,
+    rng: ChaCha8Rng,
+    noise: Option<Normal<f64>>,
+}
+
+/// Heights (mm) scanned when looking for the detection window.
+const WINDOW_SCAN: (f64, f64, f64) = (0.2, 40.0, 0.4);
+
+impl Sensor {
+    /// Validates the configuration and sets the thresholds: explicit ones, or the
+    /// calibration's (fire at `trigger_height_mm` over `background_reflectance`).
+    pub fn new(config: SensorConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let e = &config.electronics;
+        let noise = (e.noise_v_rms > 0.0)
+            .then(|| Normal::new(0.0, e.noise_v_rms))
+            .transpose()
+            .map_err(|_| {
+                ConfigError::out_of_range(
+                    "sensor.electronics.noise_v_rms",
+                    e.noise_v_rms,
+                    "must be ≥ 0",
+                )
+            })?;
+        let mut s = Self {
+            rng: ChaCha8Rng::seed_from_u64(e.seed),
+            v_on: 0.0,
+            v_off: 0.0,
+            noise,
+            config,
+        };
+        let c = s.config.calibration.clone();
+        let v_on = match s.config.electronics.v_on {
+            Some(v) => v,
+            None => s.signal_v(s.uniform_flux_w(c.trigger_height_mm, c.background_reflectance)),
+        };
+        s.v_on = v_on;
+        s.v_off = s
+            .config
+            .electronics
+            .v_off
+            .unwrap_or(v_on * (1.0 - c.hysteresis));
+        Ok(s)
+    }
+
+    pub fn config(&self) -> &SensorConfig {
+        &self.config
+    }
+
+    /// A trigger in the off state with this sensor's thresholds.
+    pub fn trigger(&self) -> Trigger {
+        Trigger {
+            v_on: self.v_on,
+            v_off: self.v_off,
+            fired: false,
+        }
+    }
+
+    /// The reflected flux (W) for `pose` over `surface` (the reference integrator).
+    pub fn flux_w(&self, pose: &SensorPose, surface: &dyn Surface) -> f64 {
+        flux(&self.config, pose, surface)
+    }
+
+    /// The flux over a uniform surface at face height `height_mm`.
+    pub fn uniform_flux_w(&self, height_mm: f64, reflectance: f64) -> f64 {
+        self.flux_w(&SensorPose::at_height(height_mm), &Uniform(reflectance))
+    }
+
+    /// The noiseless signal (V) for a reflected flux: load × (responsivity × (flux +
+    /// ambient + crosstalk) + dark current).
+    pub fn signal_v(&self, flux_w: f64) -> f64 {
+        let e = &self.config.electronics;
+        let light = flux_w + self.config.optics.ambient_w + e.crosstalk_w;
+        e.load_ohm * (e.responsivity_a_per_w * light + e.dark_current_a)
+    }
+
+    /// The signal with the seeded noise added (the generator advances).
+    pub fn noisy_signal_v(&mut self, flux_w: f64) -> f64 {
+        let v = self.signal_v(flux_w);
+        match &self.noise {
+            Some(n) => v + n.sample(&mut self.rng),
+            None => v,
+        }
+    }
+
+    /// The detection window over a uniform surface: the nearest and farthest face
+    /// heights (mm) at which the noiseless signal reaches V_on; `None` if it never does
+    /// (a surface too dark to fire).
+    pub fn window_mm(&self, reflectance: f64) -> Option<(f64, f64)> {
+        let above = |h: f64| self.signal_v(self.uniform_flux_w(h, reflectance)) >= self.v_on;
+        let (lo, hi, step) = WINDOW_SCAN;
+        let n = ((hi - lo) / step).round() as usize;
+        let hs: Vec<f64> = (0..=n).map(|i| lo + step * i as f64).collect();
+        let first = hs.iter().position(|h| above(*h))?;
+        let last = hs.iter().rposition(|h| above(*h))?;
+        let bisect = |mut inside: f64, mut outside: f64| {
+            for _ in 0..32 {
+                let mid = 0.5 * (inside + outside);
+                if above(mid) {
+                    inside = mid;
+                } else {
+                    outside = mid;
+                }
+            }
+            inside
+        };
+        let near = if first == 0 {
+            hs[0]
+        } else {
+            bisect(hs[first], hs[first - 1])
+        };
+        let far = if last == n {
+            hs[n]
+        } else {
+            bisect(hs[last], hs[last + 1])
+        };
+        Some((near, far))
+    }
+
+    /// The height at which the sensor fires coming down from above over a uniform
+    /// surface: the far end of the detection window.
+    pub fn trigger_height_mm(&self, reflectance: f64) -> Option<f64> {
+        self.window_mm(reflectance).map(|w| w.1)
+    }
+
+    pub fn v_on(&self) -> f64 {
+        self.v_on
+    }
+
+    pub fn v_off(&self) -> f64 {
+        self.v_off
+    }
+}

@@ -1,0 +1,26 @@
+//! The optical reflection sensor of the report, modelled physically
+//! (`shared/notes/sensor-physics.md`): an IR LED and a phototransistor side by side,
+//! their axes crossing in front of the package; a cos^m emitter with a cutoff, a cos^k
+//! receiver with a hard acceptance limit and a point or disk aperture; a Lambertian
+//! surface with an optional specular lobe; ambient IR; tilt; and the electronics:
+//! responsivity, load, dark current, seeded noise and a Schmitt trigger.
+//!
+//! This crate knows nothing of GPUs, files or ports. Surfaces come in through the
+//! [`Surface`] trait; the flux is computed by the CPU reference integrator
+//! ([`flux`]), double precision, accuracy first.
+//!
+//! Units: millimetres, watts, watts per steradian, volts, amperes, ohms.
+
+mod config;
+mod electronics;
+mod integrate;
+mod pose;
+mod surface;
+
+pub use config::{
+    Aperture, Calibration, Electronics, Emitter, Geometry, Optics, Receiver, SensorConfig, Specular,
+};
+pub use electronics::{Sensor, Trigger};
+pub use integrate::{brute_force_flux, flux, IntegratorSettings};
+pub use pose::{Package, SensorPose};
+pub use surface::{EdgeSurface, Surface, Uniform};

@@ -1,0 +1,117 @@
+//! Artwork rendered, written, read back and seen by the sensor, against the vector target.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use coincide_artwork::{render, svg, ArtworkError, ArtworkSurface, Inks, Raster};
+use coincide_sensor::{flux, SensorConfig, SensorPose, Surface};
+use coincide_target::TargetDescriptor;
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("coincide-artwork-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn rendered_artwork_has_the_targets_scale_and_place() {
+    let t = TargetDescriptor::teachmover_t();
+    let r = render(&t, 100.0).unwrap();
+    assert!((r.dpi() - 100.0).abs() < 1e-9);
+    // Line B at x = 140 mm: dark just inside, white just outside (beyond the body).
+    assert_eq!(r.grey_at([139.0, -30.0]), Some(0));
+    assert_eq!(r.grey_at([141.0, -30.0]), Some(255));
+    // The body, beyond line B, counter-clockwise of line A.
+    assert_eq!(r.grey_at([200.0, 10.0]), Some(0));
+    assert_eq!(r.grey_at([200.0, -3.0]), Some(255));
+    // The sheet ends 15 mm beyond the outline.
+    assert!(r.grey_at([275.0 + 20.0, 0.0]).is_none());
+}
+
+#[test]
+fn png_round_trip_keeps_every_pixel() {
+    let r = render(&TargetDescriptor::teachmover_t(), 50.0).unwrap();
+    let dir = scratch("png");
+    let p = dir.join("t.png");
+    r.write_png(&p).unwrap();
+    let back = Raster::read_png(&p, r.top_left_mm, 50.0).unwrap();
+    assert_eq!(back, r);
+}
+
+#[test]
+fn the_sensor_sees_the_artwork_as_it_sees_the_vector_target() {
+    let t = TargetDescriptor::teachmover_t();
+    let inks = Inks::default();
+    let (ink, paper) = (
+        inks.get("carbon-black").unwrap(),
+        inks.get("paper").unwrap(),
+    );
+    let art = ArtworkSurface::new(render(&t, 300.0).unwrap(), ink, paper, 0.5).unwrap();
+    let vector = |xy: [f64; 2]| if t.is_dark(xy) { ink } else { paper };
+    let c = SensorConfig::default();
+    // White, line B (either side), line A, inside the head.
+    // Away from edges the two agree to the integrator's accuracy. Near an edge the
+    // artwork's edge is where its 4 × 4 antialiasing samples put it, within p/8 = 11 µm
+    // of the vector edge at 300 dpi; the flux there changes by up to 0.7 % per 10 µm.
+    for (xy, h, tol) in [
+        ([180.0, -20.0], 8.0, 1e-4),
+        ([125.0, 0.0], 10.0, 1e-4),
+        ([141.0, -12.0], 8.0, 1e-2),
+        ([139.5, -12.0], 6.0, 1e-2),
+        ([200.0, 0.5], 8.0, 1e-2),
+    ] {
+        let pose = SensorPose {
+            xy_mm: xy,
+            height_mm: h,
+            baseline_rad: 0.0,
+        };
+        let a = flux(&c, &pose, &art);
+        let v = flux(&c, &pose, &vector);
+        assert!((a - v).abs() <= tol * v, "{xy:?}: artwork {a}, vector {v}");
+    }
+    assert_eq!(
+        art.reflectance([1000.0, 0.0]),
+        0.5,
+        "beyond the sheet: the work surface"
+    );
+}
+
+#[test]
+fn svg_is_at_one_to_one_scale() {
+    let s = svg(&TargetDescriptor::teachmover_t());
+    assert!(s.starts_with("<?xml") && s.contains("width=\"") && s.contains("mm\""));
+    assert_eq!(s.matches("<path").count(), 2);
+}
+
+#[test]
+fn bad_artwork_and_inks_are_named() {
+    let e =
+        Raster::read_png(std::path::Path::new("/nonexistent.png"), [0.0; 2], 600.0).unwrap_err();
+    assert!(matches!(e, ArtworkError::Read { .. }) && e.to_string().contains("/nonexistent.png"));
+    let dir = scratch("bad");
+    let p = dir.join("not.png");
+    std::fs::write(&p, b"not a png").unwrap();
+    assert!(Raster::read_png(&p, [0.0; 2], 600.0)
+        .unwrap_err()
+        .to_string()
+        .contains("cannot read the artwork"));
+    let e = Inks::default().get("sepia").unwrap_err().to_string();
+    assert!(
+        e.contains("unknown ink 'sepia'") && e.contains("carbon-black"),
+        "{e}"
+    );
+    let inks = dir.join("inks.toml");
+    std::fs::write(&inks, "toner = 1.5\n").unwrap();
+    let e = Inks::with_file(&inks).unwrap_err().to_string();
+    assert!(
+        e.contains("inks.toner = 1.5: a reflectance must lie in [0, 1]"),
+        "{e}"
+    );
+    assert!(ArtworkSurface::new(
+        render(&TargetDescriptor::teachmover_t(), 20.0).unwrap(),
+        -0.1,
+        0.8,
+        0.5
+    )
+    .is_err());
+}

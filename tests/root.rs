@@ -4,3 +4,4 @@
 
 mod cli;
 mod report;
+mod sensor_cli;

@@ -10,7 +10,9 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 mod error;
 mod init;
 mod paper;
+mod sensor;
 mod settings;
+mod target;
 
 pub use error::CliError;
 
@@ -50,6 +52,12 @@ pub enum Command {
     /// Reproduce the report: Table 2-1, its figures, and a page of its claims vs the model.
     #[command(subcommand)]
     Paper(paper::PaperCommand),
+    /// The physical sensor: its configuration, and studies of height, edges and reflectance.
+    #[command(subcommand)]
+    Sensor(sensor::SensorCommand),
+    /// Target artwork: render a descriptor to PNG (and SVG) for printing and for the sensor.
+    #[command(subcommand)]
+    Target(target::TargetCommand),
     /// Print the active configuration (arm, target, engine) as TOML.
     Config(ConfigArgs),
 }
@@ -115,6 +123,8 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     match &cli.command {
         Command::Init(args) => init::run(args, cli.verbose, out, err),
         Command::Paper(cmd) => paper::run(cmd, out, err),
+        Command::Sensor(cmd) => sensor::run(cmd, out, err),
+        Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
             let s = settings::Settings::load(&args.files)?;
             write!(out, "{}", s.to_toml()).map_err(CliError::io("standard output"))

@@ -155,7 +155,44 @@ impl Sensor {
     /// The height at which the sensor fires coming down from above over a uniform
     /// surface: the far end of the detection window.
     pub fn trigger_height_mm(&self, reflectance: f64) -> Option<f64> {
-        self.window_mm(reflectance).map(|w| w.1)
+        self.trigger_height_at(reflectance, &SensorPose::at_height(0.0))
+    }
+
+    /// [`Sensor::trigger_height_mm`] for a sensor over `[x, y]` of `pose` with its
+    /// baseline azimuth (the height in `pose` is ignored): scans down from 40 mm in
+    /// 1 mm steps (beyond the peak the signal only grows on the way down), then bisects
+    /// the crossing of V_on to 1e-8 mm.
+    pub fn trigger_height_at(&self, reflectance: f64, pose: &SensorPose) -> Option<f64> {
+        let above = |h: f64| {
+            let p = SensorPose {
+                height_mm: h,
+                ..*pose
+            };
+            self.signal_v(self.flux_w(&p, &Uniform(reflectance))) >= self.v_on
+        };
+        let (lo, hi, step) = (WINDOW_SCAN.0, WINDOW_SCAN.1, 1.0);
+        let n = ((hi - lo) / step).round() as usize;
+        let mut prev = hi;
+        if above(hi) {
+            return Some(hi);
+        }
+        for i in (0..n).rev() {
+            let h = lo + step * i as f64;
+            if above(h) {
+                let (mut inside, mut outside) = (h, prev);
+                for _ in 0..27 {
+                    let mid = 0.5 * (inside + outside);
+                    if above(mid) {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                return Some(inside);
+            }
+            prev = h;
+        }
+        None
     }
 
     pub fn v_on(&self) -> f64 {

@@ -22,6 +22,9 @@ pub struct IntegratorSettings {
     pub panels: usize,
     /// Gauss-Legendre nodes along each side of a panel.
     pub order: usize,
+    /// Nodes along each side of the sub-panels, from the third halving on, made where a
+    /// panel is not smooth (they resolve an edge; the kernel is smooth on their scale).
+    pub refined_order: usize,
     /// Halvings of a panel where the reflectance changes inside it (an edge).
     pub max_depth: u32,
     /// Halvings of a panel cut by the emitter's cutoff or the receiver's acceptance
@@ -34,7 +37,8 @@ impl Default for IntegratorSettings {
         Self {
             panels: 16,
             order: 6,
-            max_depth: 9,
+            refined_order: 3,
+            max_depth: 8,
             cone_depth: 3,
         }
     }
@@ -212,22 +216,35 @@ impl<'a> Kernel<'a> {
     }
 }
 
+/// The Gauss-Legendre rules for the top-level panels and for refined ones.
+struct Rules {
+    top: Vec<(f64, f64)>,
+    refined: Vec<(f64, f64)>,
+}
+
 fn panel(
     k: &Kernel,
     surface: &dyn Surface,
-    rule: &[(f64, f64)],
+    rules: &Rules,
     [x0, x1, y0, y1]: [f64; 4],
     depth: u32,
     settings: &IntegratorSettings,
 ) -> f64 {
+    // The full rule down to an eighth of a panel, then the light one: the deep
+    // sub-panels are small enough for the kernel to be nearly linear on them.
+    let rule = if depth <= 2 {
+        &rules.top
+    } else {
+        &rules.refined
+    };
     let (cx, hx) = (0.5 * (x0 + x1), 0.5 * (x1 - x0));
     let (cy, hy) = (0.5 * (y0 + y1), 0.5 * (y1 - y0));
     let mut sum = 0.0;
     let mut first_inside: Option<u32> = None;
     let mut cone_changes = false;
     let (mut rho_min, mut rho_max) = (f64::INFINITY, f64::NEG_INFINITY);
-    for &(ty, wy) in rule {
-        for &(tx, wx) in rule {
+    for &(ty, wy) in rule.iter() {
+        for &(tx, wx) in rule.iter() {
             let (x, y) = (cx + hx * tx, cy + hy * ty);
             let s = k.sample(x, y);
             cone_changes |= *first_inside.get_or_insert(s.inside) != s.inside;
@@ -241,6 +258,14 @@ fn panel(
                 0.0
             };
             sum += wx * wy * (rho * s.diffuse + s.specular);
+        }
+    }
+    // The corners too: an edge can pass between the outer nodes and the panel's side.
+    if rho_min <= rho_max {
+        for (x, y) in [(x0, y0), (x1, y0), (x0, y1), (x1, y1)] {
+            let rho = surface.reflectance([x, y]);
+            rho_min = rho_min.min(rho);
+            rho_max = rho_max.max(rho);
         }
     }
     let rho_changes = rho_min < rho_max;
@@ -259,7 +284,7 @@ fn panel(
             [xm, x1, ym, y1],
         ]
         .iter()
-        .map(|b| panel(k, surface, rule, *b, depth + 1, settings))
+        .map(|b| panel(k, surface, rules, *b, depth + 1, settings))
         .sum();
     }
     sum * hx * hy
@@ -282,7 +307,10 @@ pub fn flux_with(
     let Some([x0, x1, y0, y1]) = k.footprint() else {
         return 0.0;
     };
-    let rule = gauss_legendre(settings.order.max(1));
+    let rules = Rules {
+        top: gauss_legendre(settings.order.max(1)),
+        refined: gauss_legendre(settings.refined_order.max(1)),
+    };
     let n = settings.panels.max(1);
     let (dx, dy) = ((x1 - x0) / n as f64, (y1 - y0) / n as f64);
     let mut total = 0.0;
@@ -294,7 +322,7 @@ pub fn flux_with(
                 y0 + dy * j as f64,
                 y0 + dy * (j + 1) as f64,
             ];
-            total += panel(&k, surface, &rule, b, 0, settings);
+            total += panel(&k, surface, &rules, b, 0, settings);
         }
     }
     total

@@ -544,7 +544,7 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
 
 fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     let s = load(&a.file)?;
-    let rhos: Vec<f64> = (1..=19).map(|i| 0.05 * i as f64).collect();
+    let rhos: Vec<f64> = (1..=19).map(|i| f64::from(i) / 20.0).collect();
     let tilts: Vec<f64> = (0..=20).map(f64::from).collect();
     let n = rhos.len() + 2 * tilts.len();
     let mut k = 0;

@@ -9,6 +9,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 mod error;
 mod init;
+mod output;
 mod paper;
 mod sensor;
 mod settings;

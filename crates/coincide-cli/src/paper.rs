@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 use coincide_arm::{wrap_360_deg, ArmConfig};
-use coincide_paper::{claims, figures, table, Figure, Table, TableParams, REPORT_TABLE_2_1_UM};
+use coincide_paper::{claims, figures, table, Table, TableParams, REPORT_TABLE_2_1_UM};
 
+use crate::output::{create_dir, write_atomically, write_figure};
 use crate::{CliError, Format};
 
 #[derive(Debug, Subcommand)]
@@ -223,21 +224,8 @@ fn write_table(
     Ok(())
 }
 
-/// Writes `bytes` to `path` through a temporary file and a rename, so that no
-/// half-written file is left under the final name.
-fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), CliError> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).map_err(CliError::io(tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(CliError::io(path.display()))
-}
-
 fn write_figures(p: &TableParams, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
-    std::fs::create_dir_all(dir).map_err(|e| {
-        CliError::failed(format!(
-            "cannot create the output folder {}: {e}",
-            dir.display()
-        ))
-    })?;
+    create_dir(dir)?;
     let mut written = Vec::new();
     for f in figures(p) {
         written.extend(write_figure(&f, dir)?);
@@ -249,16 +237,6 @@ fn write_figures(p: &TableParams, dir: &Path) -> Result<Vec<PathBuf>, CliError> 
     write_atomically(&path, &csv)?;
     written.push(path);
     Ok(written)
-}
-
-fn write_figure(f: &Figure, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
-    let csv = dir.join(format!("{}.csv", f.id));
-    write_atomically(&csv, f.to_csv().as_bytes())?;
-    let png = dir.join(format!("{}.png", f.id));
-    let tmp = dir.join(format!("{}.partial.png", f.id));
-    coincide_plot::write_png(f, &tmp).map_err(CliError::failed)?;
-    std::fs::rename(&tmp, &png).map_err(CliError::io(png.display()))?;
-    Ok(vec![csv, png])
 }
 
 fn report_markdown(p: &TableParams) -> Result<String, CliError> {

@@ -8,6 +8,7 @@ use coincide_plot::{Figure, Series};
 use coincide_sensor::{EdgeSurface, Sensor, SensorConfig, SensorPose};
 use serde_json::json;
 
+use crate::output::{create_dir, write_atomically, write_png};
 use crate::{CliError, Format};
 
 #[derive(Debug, Subcommand)]
@@ -236,34 +237,45 @@ fn write_outputs(
     csv: &str,
     json: &serde_json::Value,
 ) -> Result<Vec<PathBuf>, CliError> {
-    std::fs::create_dir_all(dir).map_err(|e| {
-        CliError::failed(format!(
-            "cannot create the output folder {}: {e}",
-            dir.display()
-        ))
-    })?;
-    let mut written = Vec::new();
-    let write = |path: PathBuf, bytes: &[u8]| -> Result<PathBuf, CliError> {
-        let tmp = path.with_extension("partial");
-        std::fs::write(&tmp, bytes).map_err(CliError::io(tmp.display()))?;
-        std::fs::rename(&tmp, &path).map_err(CliError::io(path.display()))?;
-        Ok(path)
-    };
-    written.push(write(dir.join(format!("{stem}.csv")), csv.as_bytes())?);
-    written.push(write(
-        dir.join(format!("{stem}.json")),
-        serde_json::to_string_pretty(json)
-            .unwrap_or_default()
-            .as_bytes(),
-    )?);
+    create_dir(dir)?;
+    let mut written = vec![
+        write_atomically(&dir.join(format!("{stem}.csv")), csv.as_bytes())?,
+        write_atomically(
+            &dir.join(format!("{stem}.json")),
+            serde_json::to_string_pretty(json)
+                .unwrap_or_default()
+                .as_bytes(),
+        )?,
+    ];
     for f in figures {
-        let png = dir.join(format!("{}.png", f.id));
-        let tmp = dir.join(format!("{}.partial.png", f.id));
-        coincide_plot::write_png(f, &tmp).map_err(CliError::failed)?;
-        std::fs::rename(&tmp, &png).map_err(CliError::io(png.display()))?;
-        written.push(png);
+        written.push(write_png(f, dir)?);
     }
     Ok(written)
+}
+
+/// A signal-vs-something plot with the trigger thresholds drawn in.
+fn signal_figure(
+    id: &'static str,
+    title: String,
+    x_label: &'static str,
+    points: Vec<(f64, Option<f64>)>,
+    s: &Sensor,
+) -> Figure {
+    Figure {
+        id,
+        title,
+        x_label,
+        y_label: "signal (V)",
+        series: vec![Series {
+            name: "signal".into(),
+            points,
+        }],
+        reference_lines: vec![
+            (format!("V_on = {:.3} V", s.v_on()), s.v_on()),
+            (format!("V_off = {:.3} V", s.v_off()), s.v_off()),
+        ],
+        caption: String::new(),
+    }
 }
 
 /// What a study produced, in every format.
@@ -377,26 +389,17 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
         Some((n, f)) => format!("\ndetection window: {n:.3} mm to {f:.3} mm (the sensor fires at {f:.3} mm coming down; below {n:.3} mm this surface reads dark)\n"),
         None => "\ndetection window: none (this surface never fires the sensor)\n".to_string(),
     });
-    let refs = vec![
-        (format!("V_on = {:.3} V", s.v_on()), s.v_on()),
-        (format!("V_off = {:.3} V", s.v_off()), s.v_off()),
-    ];
-    let fig = Figure {
-        id: "sensor-curve",
-        title: format!("Sensor signal vs height, uniform ρ = {rho}"),
-        x_label: "sensor face height (mm)",
-        y_label: "signal (V)",
-        series: vec![Series {
-            name: "signal".into(),
-            points: heights
-                .iter()
-                .zip(&flux)
-                .map(|(h, f)| (*h, Some(s.signal_v(*f))))
-                .collect(),
-        }],
-        reference_lines: refs,
-        caption: String::new(),
-    };
+    let fig = signal_figure(
+        "sensor-curve",
+        format!("Sensor signal vs height, uniform ρ = {rho}"),
+        "sensor face height (mm)",
+        heights
+            .iter()
+            .zip(&flux)
+            .map(|(h, f)| (*h, Some(s.signal_v(*f))))
+            .collect(),
+        &s,
+    );
     emit(
         &a.study,
         out,
@@ -509,25 +512,17 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     if let (Some(on), Some(off)) = (on, off) {
         text.push_str(&format!("hysteresis in position: {:.4} mm\n", on - off));
     }
-    let fig = Figure {
-        id: "sensor-edge",
-        title: format!("Edge response at {} mm, ρ {dark} / {light}", a.height),
-        x_label: "position along the baseline (mm, dark side negative)",
-        y_label: "signal (V)",
-        series: vec![Series {
-            name: "signal".into(),
-            points: positions
-                .iter()
-                .zip(&flux)
-                .map(|(p, f)| (*p, Some(s.signal_v(*f))))
-                .collect(),
-        }],
-        reference_lines: vec![
-            (format!("V_on = {:.3} V", s.v_on()), s.v_on()),
-            (format!("V_off = {:.3} V", s.v_off()), s.v_off()),
-        ],
-        caption: String::new(),
-    };
+    let fig = signal_figure(
+        "sensor-edge",
+        format!("Edge response at {} mm, ρ {dark} / {light}", a.height),
+        "position along the baseline (mm, dark side negative)",
+        positions
+            .iter()
+            .zip(&flux)
+            .map(|(p, f)| (*p, Some(s.signal_v(*f))))
+            .collect(),
+        &s,
+    );
     emit(
         &a.study,
         out,
@@ -603,7 +598,7 @@ fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Re
     let figs = [
         Figure {
             id: "trigger-height-vs-reflectance",
-            title: "Trigger height vs background reflectance".into(),
+            title: "Trigger height vs background reflectance (no point: never fires)".into(),
             x_label: "background reflectance ρ",
             y_label: "trigger height (mm)",
             series: vec![Series {
@@ -747,24 +742,15 @@ fn scan(a: &ScanArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
             if *b { "yes" } else { "no" }
         ));
     }
-    let fig = Figure {
-        id: "sensor-scan",
-        title: format!("Scan over artwork at {} mm", a.height),
-        x_label: "distance along the path (mm)",
-        y_label: "signal (V)",
-        series: vec![Series {
-            name: "signal".into(),
-            points: rows
-                .iter()
-                .map(|(d, _, f, _)| (*d, Some(s.signal_v(*f))))
-                .collect(),
-        }],
-        reference_lines: vec![
-            (format!("V_on = {:.3} V", s.v_on()), s.v_on()),
-            (format!("V_off = {:.3} V", s.v_off()), s.v_off()),
-        ],
-        caption: String::new(),
-    };
+    let fig = signal_figure(
+        "sensor-scan",
+        format!("Scan over artwork at {} mm", a.height),
+        "distance along the path (mm)",
+        rows.iter()
+            .map(|(d, _, f, _)| (*d, Some(s.signal_v(*f))))
+            .collect(),
+        &s,
+    );
     emit(
         &a.study,
         out,

@@ -193,3 +193,29 @@ fn non_physical_optics_are_named() {
         "{m}"
     );
 }
+
+#[test]
+fn noise_is_seeded_repeatable_and_of_the_stated_size() {
+    let mut c = SensorConfig::default();
+    c.electronics.noise_v_rms = 0.01;
+    let draw = |c: &SensorConfig| {
+        let mut s = Sensor::new(c.clone()).unwrap();
+        (0..2000)
+            .map(|_| s.noisy_signal_v(1e-6))
+            .collect::<Vec<f64>>()
+    };
+    let a = draw(&c);
+    assert_eq!(a, draw(&c), "same seed, same noise, bit for bit");
+    c.electronics.seed = 2;
+    assert_ne!(a, draw(&c), "another seed, other noise");
+    let clean = Sensor::new(SensorConfig::default()).unwrap().signal_v(1e-6);
+    let n = a.len() as f64;
+    let mean = a.iter().sum::<f64>() / n;
+    let rms = (a.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+    // 2000 draws: the mean within 4σ/√n, the RMS within 10 %.
+    assert!(
+        (mean - clean).abs() < 4.0 * 0.01 / n.sqrt(),
+        "{mean} vs {clean}"
+    );
+    assert!((rms - 0.01).abs() < 1e-3, "{rms}");
+}

@@ -311,6 +311,42 @@ fn emit(
     Ok(())
 }
 
+/// The flux at every pose, on all cores, in blocks so that progress can be shown.
+fn fluxes(
+    s: &Sensor,
+    poses: &[SensorPose],
+    surface: &(dyn coincide_sensor::Surface + Sync),
+    err: &mut dyn Write,
+    what: &str,
+) -> Vec<f64> {
+    let mut out = Vec::with_capacity(poses.len());
+    for block in poses.chunks(32) {
+        out.extend(coincide_sensor::flux_many(s.config(), block, surface));
+        progress(err, what, out.len() - 1, poses.len());
+    }
+    out
+}
+
+/// `f` over `items` on all cores, results in order.
+fn par_map<T: Sync, R: Send + Default + Clone>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, items.len().max(1));
+    let chunk = items.len().div_ceil(threads).max(1);
+    let mut out = vec![R::default(); items.len()];
+    std::thread::scope(|scope| {
+        for (is, os) in items.chunks(chunk).zip(out.chunks_mut(chunk)) {
+            let f = &f;
+            scope.spawn(move || {
+                for (i, o) in is.iter().zip(os.iter_mut()) {
+                    *o = f(i);
+                }
+            });
+        }
+    });
+    out
+}
+
 fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
     if n >= 20 && (i + 1).is_multiple_of((n / 20).max(1)) || i + 1 == n {
         let _ = write!(err, "\r{what}: {:>3} % ({}/{n})", 100 * (i + 1) / n, i + 1);
@@ -354,11 +390,14 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
         )));
     }
     let s = load(&a.study.file)?;
-    let mut flux = vec![0.0; heights.len()];
-    for (i, h) in heights.iter().enumerate() {
-        flux[i] = s.uniform_flux_w(*h, rho);
-        progress(err, "sensor curve", i, heights.len());
-    }
+    let poses: Vec<SensorPose> = heights.iter().map(|h| SensorPose::at_height(*h)).collect();
+    let flux = fluxes(
+        &s,
+        &poses,
+        &coincide_sensor::Uniform(rho),
+        err,
+        "sensor curve",
+    );
     // The trigger state coming down from above, as in step 1.
     let mut trig = s.trigger();
     let mut fired = vec![false; heights.len()];
@@ -442,11 +481,8 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         height_mm: a.height,
         baseline_rad: 0.0,
     };
-    let mut flux = vec![0.0; positions.len()];
-    for (i, p) in positions.iter().enumerate() {
-        flux[i] = s.flux_w(&pose(*p), &surface);
-        progress(err, "sensor edge", i, positions.len());
-    }
+    let poses: Vec<SensorPose> = positions.iter().map(|p| pose(*p)).collect();
+    let flux = fluxes(&s, &poses, &surface, err, "sensor edge");
     let (mut rising, mut falling) = (vec![false; positions.len()], vec![false; positions.len()]);
     let mut t = s.trigger();
     for i in 0..positions.len() {
@@ -541,29 +577,36 @@ fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Re
     let s = load(&a.file)?;
     let rhos: Vec<f64> = (1..=19).map(|i| f64::from(i) / 20.0).collect();
     let tilts: Vec<f64> = (0..=20).map(f64::from).collect();
-    let n = rhos.len() + 2 * tilts.len();
-    let mut k = 0;
-    let mut by_rho = Vec::new();
-    for r in &rhos {
-        by_rho.push(s.trigger_height_mm(*r));
-        progress(err, "trigger height", k, n);
-        k += 1;
-    }
+    // 61 independent searches: one job each, over all cores.
     let background = s.config().calibration.background_reflectance;
-    let mut by_tilt = [Vec::new(), Vec::new()];
-    for (axis, list) in by_tilt.iter_mut().enumerate() {
-        for t in &tilts {
-            let mut c = s.config().clone();
-            c.optics.tilt_deg[axis] = *t;
+    let mut jobs: Vec<(Option<usize>, f64)> = rhos.iter().map(|r| (None, *r)).collect();
+    for axis in 0..2 {
+        jobs.extend(tilts.iter().map(|t| (Some(axis), *t)));
+    }
+    let _ = writeln!(
+        err,
+        "trigger height: {} searches on all cores...",
+        jobs.len()
+    );
+    let base = s.config().clone();
+    let results: Vec<Option<f64>> = par_map(&jobs, |(axis, x)| match axis {
+        None => s.trigger_height_mm(*x),
+        Some(axis) => {
+            let mut c = base.clone();
+            c.optics.tilt_deg[*axis] = *x;
             // The same thresholds: the sensor was calibrated untilted.
             c.electronics.v_on = Some(s.v_on());
             c.electronics.v_off = Some(s.v_off());
-            let tilted = Sensor::new(c).map_err(CliError::bad_input)?;
-            list.push(tilted.trigger_height_mm(background));
-            progress(err, "trigger height", k, n);
-            k += 1;
+            Sensor::new(c)
+                .ok()
+                .and_then(|t| t.trigger_height_mm(background))
         }
-    }
+    });
+    let by_rho = results[..rhos.len()].to_vec();
+    let by_tilt = [
+        results[rhos.len()..rhos.len() + tilts.len()].to_vec(),
+        results[rhos.len() + tilts.len()..].to_vec(),
+    ];
     let j = json!({
         "calibration": s.config().calibration,
         "vs_reflectance": rhos.iter().zip(&by_rho).map(|(r, h)| json!({"reflectance": r, "trigger_height_mm": h})).collect::<Vec<_>>(),
@@ -707,22 +750,28 @@ fn scan(a: &ScanArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         (to[0] - from[0]) / length.max(1e-12),
         (to[1] - from[1]) / length.max(1e-12),
     ];
+    let baseline = dir[1].atan2(dir[0]);
+    let points: Vec<(f64, [f64; 2])> = (0..n)
+        .map(|i| {
+            let d = a.step * i as f64;
+            (d, [from[0] + d * dir[0], from[1] + d * dir[1]])
+        })
+        .collect();
+    let poses: Vec<SensorPose> = points
+        .iter()
+        .map(|(_, xy)| SensorPose {
+            xy_mm: *xy,
+            height_mm: a.height,
+            baseline_rad: baseline,
+        })
+        .collect();
+    let flux = fluxes(&s, &poses, &art, err, "sensor scan");
     let mut trig = s.trigger();
-    let mut rows = Vec::with_capacity(n);
-    for i in 0..n {
-        let d = a.step * i as f64;
-        let xy = [from[0] + d * dir[0], from[1] + d * dir[1]];
-        let f = s.flux_w(
-            &SensorPose {
-                xy_mm: xy,
-                height_mm: a.height,
-                baseline_rad: dir[1].atan2(dir[0]),
-            },
-            &art,
-        );
-        rows.push((d, xy, f, trig.update(s.signal_v(f))));
-        progress(err, "sensor scan", i, n);
-    }
+    let rows: Vec<(f64, [f64; 2], f64, bool)> = points
+        .iter()
+        .zip(&flux)
+        .map(|((d, xy), f)| (*d, *xy, *f, trig.update(s.signal_v(*f))))
+        .collect();
     let j = json!({"height_mm": a.height, "ink": a.ink, "ink_reflectance": ink, "paper": a.paper, "paper_reflectance": paper,
                    "points": rows.iter().map(|(d, xy, f, b)| json!({"distance_mm": d, "x_mm": xy[0], "y_mm": xy[1], "flux_w": f, "signal_v": s.signal_v(*f), "fired": b})).collect::<Vec<_>>()});
     let mut csv = String::from("distance_mm,x_mm,y_mm,flux_w,signal_v,fired\n");

@@ -328,6 +328,34 @@ pub fn flux_with(
     total
 }
 
+/// [`flux`] for many poses over one surface, spread over the machine's cores
+/// (`std::thread::available_parallelism`); the results are in the order of `poses`
+/// and identical to calling [`flux`] for each.
+pub fn flux_many(
+    config: &SensorConfig,
+    poses: &[SensorPose],
+    surface: &(dyn Surface + Sync),
+) -> Vec<f64> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(poses.len().max(1));
+    if threads <= 1 {
+        return poses.iter().map(|p| flux(config, p, surface)).collect();
+    }
+    let chunk = poses.len().div_ceil(threads);
+    let mut out = vec![0.0; poses.len()];
+    std::thread::scope(|scope| {
+        for (ps, os) in poses.chunks(chunk).zip(out.chunks_mut(chunk)) {
+            scope.spawn(move || {
+                for (p, o) in ps.iter().zip(os.iter_mut()) {
+                    *o = flux(config, p, surface);
+                }
+            });
+        }
+    });
+    out
+}
+
 /// A brute-force midpoint rule on a uniform grid of `cells` × `cells` over
 /// `[x0, x1] × [y0, y1]`: the independent reference the tests converge.
 pub fn brute_force_flux(

@@ -175,7 +175,7 @@ pub fn run(
                 .unwrap_or(f64::NAN);
             let _ = writeln!(
                 err,
-                "[{:3}] {:<58} fired={:<5} sensor {:8.3} mm  {:?}",
+                "[{:3}] {:<58} fired={:<5} sensor {:8.3} mm  {}",
                 ev.index,
                 ev.phase.to_string(),
                 ev.observation.fired,

@@ -140,6 +140,27 @@ pub enum Request {
     Seek(Seek),
 }
 
+impl std::fmt::Display for Request {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Request::Read => write!(f, "read"),
+            Request::Move { joint, delta_rad } => {
+                write!(f, "move {joint} by {:+.4}°", delta_rad.to_degrees())
+            }
+            Request::Seek(s) => write!(
+                f,
+                "seek {} at most {:+.4}° until {}",
+                s.joint,
+                s.delta_rad.to_degrees(),
+                match s.until {
+                    Until::Fired => "fired",
+                    Until::Released => "released",
+                }
+            ),
+        }
+    }
+}
+
 /// A motion that stops when the sensor changes state.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Seek {

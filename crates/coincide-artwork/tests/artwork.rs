@@ -78,9 +78,24 @@ fn the_sensor_sees_the_artwork_as_it_sees_the_vector_target() {
 
 #[test]
 fn svg_is_at_one_to_one_scale() {
-    let s = svg(&TargetDescriptor::teachmover_t());
-    assert!(s.starts_with("<?xml") && s.contains("width=\"") && s.contains("mm\""));
+    let t = TargetDescriptor::teachmover_t();
+    let s = svg(&t);
+    assert!(s.starts_with("<?xml"));
     assert_eq!(s.matches("<path").count(), 2);
+    // Width and height in millimetres: the outline plus the sheet's margin on each side.
+    let [x0, x1, y0, y1] = coincide_artwork::target_bounds(&t);
+    let m = coincide_artwork::BACKGROUND_MARGIN_MM;
+    let attr = |name: &str| -> f64 {
+        let start = s.find(&format!("{name}=\"")).unwrap() + name.len() + 2;
+        let end = start + s[start..].find("mm\"").unwrap();
+        s[start..end].parse().unwrap()
+    };
+    assert!((attr("width") - (x1 - x0 + 2.0 * m)).abs() < 1e-3);
+    assert!((attr("height") - (y1 - y0 + 2.0 * m)).abs() < 1e-3);
+    // Line B (u = K = 140 mm) is 140 - (x0 - m) mm from the sheet's left edge: the head's
+    // outer corners are drawn there.
+    let b = format!("{:.4},", 140.0 - (x0 - m));
+    assert!(s.contains(&b), "no vertex on line B at x = {b}");
 }
 
 #[test]

@@ -414,7 +414,7 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
     let j = json!({"reflectance": rho, "v_on": s.v_on(), "v_off": s.v_off(), "points": points,
                    "window_mm": window.map(|(n, f)| vec![n, f]), "sensor": s.config()});
     let mut csv = String::from("height_mm,flux_w,signal_v,fired\n");
-    let mut text = format!("sensor curve over a uniform surface, ρ = {rho}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", s.v_on(), s.v_off());
+    let mut text = format!("sensor curve over a uniform surface, ρ = {rho}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above; noiseless signal)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", s.v_on(), s.v_off());
     for ((h, f), b) in heights.iter().zip(&flux).zip(&fired) {
         csv.push_str(&format!("{h},{f},{},{b}\n", s.signal_v(*f)));
         text.push_str(&format!(
@@ -527,7 +527,7 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     let mut csv = String::from("position_mm,flux_w,signal_v,fired,fired_light_to_dark\n");
     let mut text = format!(
         "sensor edge at height {} mm, dark ρ = {dark}, light ρ = {light}, edge {}° from perpendicular to the baseline\n\
-         positions along the baseline, dark side negative; fired: travelling dark to light\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
+         positions along the baseline, dark side negative; fired: travelling dark to light; noiseless signal\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
         a.height, a.edge_angle
     );
     for (((p, f), r), d) in positions.iter().zip(&flux).zip(&rising).zip(&falling) {

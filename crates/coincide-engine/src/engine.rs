@@ -366,9 +366,9 @@ impl From<ConfigError> for EngineError {
 pub struct Engine {
     arm: ArmConfig,
     config: EngineConfig,
-    /// Nominal line A azimuth (rad), e, K and which way the body lies.
+    /// The nominal target, and from it line A's azimuth (rad), K and the body's side.
+    target: TargetDescriptor,
     line_a_azimuth_rad: f64,
-    line_a_e_mm: f64,
     k_mm: f64,
     side: Side,
     /// Work-space angles = registers + offset.
@@ -429,8 +429,8 @@ impl Engine {
         Ok(Self {
             arm,
             config,
+            target: target.clone(),
             line_a_azimuth_rad: target.line_a.azimuth_deg.to_radians(),
-            line_a_e_mm: target.line_a.e_mm,
             k_mm: target.line_b.k_mm,
             side: target.line_a.body_side,
             offset: Joints::default(),
@@ -575,11 +575,12 @@ impl Engine {
                 // α + side·asin(e/R) (the report's Figure 5).
                 let pose = self.pose()?;
                 let radius = self.arm.wrist(&pose).radial_mm;
-                let ratio = (self.line_a_e_mm / radius).clamp(-1.0, 1.0);
-                self.fix(
-                    Joint::Waist,
-                    self.line_a_azimuth_rad + self.side.sign() * ratio.asin(),
-                )?;
+                // The target's validation keeps |e| < K/2 < R, so the crossing exists.
+                let azimuth = self
+                    .target
+                    .line_a_azimuth_at_radius(radius)
+                    .unwrap_or(self.line_a_azimuth_rad);
+                self.fix(Joint::Waist, azimuth)?;
                 let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
             }

@@ -180,11 +180,6 @@ pub fn lowest_sin(a: f64, b: f64) -> f64 {
     }
 }
 
-/// The highest value of sin θ for θ between `a` and `b`.
-pub fn highest_sin(a: f64, b: f64) -> f64 {
-    -lowest_sin(a + PI, b + PI)
-}
-
 /// How far the forearm at `b_rad` is from pointing straight down (rad, ≥ 0).
 pub fn from_vertical_rad(b_rad: f64) -> f64 {
     coincide_arm::wrap_pi(b_rad - 1.5 * PI).abs()
@@ -201,7 +196,6 @@ mod tests {
         assert_eq!(lowest_sin(4.0 + TAU, 5.0 + TAU), -1.0);
         assert!((lowest_sin(0.1, 0.2) - 0.1f64.sin()).abs() < 1e-15);
         assert!((lowest_sin(5.0, 5.5) - 5.0f64.sin()).abs() < 1e-15);
-        assert!((highest_sin(1.0, 2.0) - 1.0).abs() < 1e-15);
     }
 
     #[test]

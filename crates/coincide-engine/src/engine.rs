@@ -116,11 +116,15 @@ impl EngineConfig {
         ];
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
-                return Err(ConfigError::out_of_range(
-                    name,
-                    value,
-                    format!("must lie in [{lo}, {hi}]"),
-                ));
+                let why = if name == "engine.min_clearance_mm" {
+                    format!(
+                        "must lie in [{lo}, {hi}] mm: below the trigger height \
+                         (engine.trigger_height_mm = {hi} mm)"
+                    )
+                } else {
+                    format!("must lie in [{lo}, {hi}]")
+                };
+                return Err(ConfigError::out_of_range(name, value, why));
             }
         }
         Ok(())

@@ -8,10 +8,13 @@
 //!   model, a stepped simulation, a recorded run or the live robot.
 //! - [`rig`]: the [`Rig`] trait, the loop that connects an engine to a rig, and the
 //!   analytic rig (continuous joints, the report's ideal sensor, exact crossings).
+//! - [`stepped`]: the stepped rig (integer half-steps, backlash, missed steps, the
+//!   ideal sensor after every half-step).
 
 pub mod engine;
 pub mod model;
 pub mod rig;
+pub mod stepped;
 
 pub use engine::{
     Action, Engine, EngineConfig, EngineError, Observation, Outcome, Phase, Request, Seek,
@@ -19,3 +22,4 @@ pub use engine::{
 };
 pub use model::{CycleState, Geometry, ModelError};
 pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RunError};
+pub use stepped::{Actuators, SteppedRig};

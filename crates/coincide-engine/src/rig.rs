@@ -105,6 +105,18 @@ impl IdealSensor {
             hysteresis_mm: Self::DEFAULT_HYSTERESIS_MM,
         }
     }
+
+    /// The trigger output with the face centre at world `face` over `target`, for a
+    /// sensor that was `fired` just before.
+    pub fn next_state(&self, fired: bool, face: [f64; 3], target: &TargetDescriptor) -> bool {
+        let [x, y, z] = face;
+        let limit = if fired {
+            self.trigger_height_mm + self.hysteresis_mm
+        } else {
+            self.trigger_height_mm
+        };
+        z <= limit && !target.is_dark([x, y])
+    }
 }
 
 /// The analytic rig: continuous joints, the ideal sensor, crossings found to double
@@ -151,13 +163,8 @@ impl AnalyticRig {
 
     /// The trigger output at `pose` for a sensor that was `fired` just before.
     pub fn next_state(&self, fired: bool, pose: &Joints) -> bool {
-        let [x, y, z] = self.arm.sensor_world(pose);
-        let dark = self.target.is_dark([x, y]);
-        if fired {
-            !dark && z <= self.sensor.trigger_height_mm + self.sensor.hysteresis_mm
-        } else {
-            !dark && z <= self.sensor.trigger_height_mm
-        }
+        self.sensor
+            .next_state(fired, self.arm.sensor_world(pose), &self.target)
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {

@@ -205,6 +205,19 @@ pub fn render(t: &TargetDescriptor, dpi: f64) -> Result<Raster, ArtworkError> {
     let width = ((x1 - x0 + 2.0 * m) / p).ceil() as u32;
     let height = ((y1 - y0 + 2.0 * m) / p).ceil() as u32;
     let top_left = [x0 - m, y1 + m];
+    const MAX_PIXELS: u64 = 400_000_000;
+    if u64::from(width) * u64::from(height) > MAX_PIXELS {
+        return Err(ConfigError::out_of_range(
+            "--dpi",
+            dpi,
+            format!(
+                "the sheet ({:.0} × {:.0} mm) would be {width} × {height} px, more than {MAX_PIXELS} pixels; lower the resolution",
+                x1 - x0 + 2.0 * m,
+                y1 - y0 + 2.0 * m
+            ),
+        )
+        .into());
+    }
     let mut grey = Vec::with_capacity(width as usize * height as usize);
     const S: usize = 4;
     for row in 0..height {

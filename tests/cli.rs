@@ -259,3 +259,40 @@ fn toml_from<T: serde::de::DeserializeOwned>(text: &str) -> T {
     assert_eq!(code, 0, "{err}\n{text}");
     coincide_arm::ConfigError::load_toml(&p, "arm").unwrap()
 }
+
+#[test]
+fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
+    let args = [
+        "init",
+        "--rig",
+        "sim",
+        "--backlash",
+        "2",
+        "--missed-steps",
+        "0.005",
+        "--seed",
+        "11",
+        "--format",
+        "json",
+    ];
+    let (code, a, err) = coincide(&args);
+    assert_eq!(code, 0, "{err}");
+    let (_, b, _) = coincide(&args);
+    assert_eq!(a, b, "same seed, same result, bit for bit");
+    let (code, ideal, err) = coincide(&["init", "--rig", "sim", "--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    let j = json(&ideal);
+    assert_eq!(j["rig"], "sim");
+    assert!(j["half_steps_moved"].as_i64().unwrap() > 500);
+    // One shoulder half-step moves the hand 158 µm: ideal actuators end within it.
+    for k in ["x", "y"] {
+        let e = j["error_um"][k].as_f64().unwrap();
+        assert!(e.abs() < 158.0, "{k}: {e} µm");
+    }
+    let (code, _, err) = coincide(&["init", "--backlash", "3"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("add --rig sim"), "{err}");
+    let (code, _, err) = coincide(&["init", "--rig", "sim", "--missed-steps", "1.5"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--missed-steps = 1.5"), "{err}");
+}

@@ -5,7 +5,8 @@ use std::io::Write;
 use clap::{Args, ValueEnum};
 use coincide_arm::{wrap_360_deg, ArmConfig, HalfSteps, Joints};
 use coincide_engine::{
-    run as run_engine, AnalyticRig, Engine, Event, Geometry, IdealSensor, Phase, RunError,
+    run as run_engine, Actuators, AnalyticRig, Engine, Event, Geometry, IdealSensor, Phase, Rig,
+    RunError, SteppedRig,
 };
 use serde_json::json;
 
@@ -16,6 +17,25 @@ use crate::{CliError, ConfigFiles, Format};
 pub enum RigKind {
     /// The report's model: continuous joints, the ideal sensor, exact crossings.
     Analytic,
+    /// A simulated TeachMover: joints in integer half-steps (with --backlash and
+    /// --missed-steps), the ideal sensor evaluated after every half-step.
+    Sim,
+}
+
+impl RigKind {
+    fn name(self) -> &'static str {
+        match self {
+            RigKind::Analytic => "analytic",
+            RigKind::Sim => "sim",
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            RigKind::Analytic => "analytic rig (continuous joints)",
+            RigKind::Sim => "simulated rig (half-steps)",
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -58,6 +78,16 @@ pub struct InitArgs {
         allow_negative_numbers = true
     )]
     pub misplace_e: f64,
+    /// With --rig sim: play between each motor and its joint (half-steps).
+    #[arg(long, value_name = "HALF-STEPS", default_value_t = 0)]
+    pub backlash: u32,
+    /// With --rig sim: probability that a commanded half-step is lost (the register
+    /// still counts it), in [0, 1).
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub missed_steps: f64,
+    /// With --rig sim: seed of the missed-step generator (same seed, same run).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seed: u64,
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     pub format: Format,
@@ -161,13 +191,47 @@ pub fn run(
         .validate()
         .map_err(|x| CliError::bad_input(format!("--misplace-e: {x}")))?;
     let sensor = IdealSensor::new(s.engine.trigger_height_mm);
-    let mut rig = AnalyticRig::new(s.arm.clone(), rig_target, sensor, start);
+    if !(0.0..1.0).contains(&args.missed_steps) {
+        return Err(CliError::bad_input(format!(
+            "--missed-steps = {}: a probability in [0, 1)",
+            args.missed_steps
+        )));
+    }
+    if args.backlash > 10_000 {
+        return Err(CliError::bad_input(format!(
+            "--backlash = {}: must lie in [0, 10000] half-steps",
+            args.backlash
+        )));
+    }
+    if args.rig == RigKind::Analytic && (args.backlash > 0 || args.missed_steps > 0.0) {
+        return Err(CliError::bad_input(
+            "--backlash and --missed-steps need a stepped rig: add --rig sim",
+        ));
+    }
+    let mut rig: Box<dyn Rig> = match args.rig {
+        RigKind::Analytic => Box::new(AnalyticRig::new(s.arm.clone(), rig_target, sensor, start)),
+        RigKind::Sim => {
+            let b = i64::from(args.backlash);
+            let actuators = Actuators {
+                backlash_half_steps: [b, b, b],
+                missed_step_probability: args.missed_steps,
+                seed: args.seed,
+            };
+            Box::new(SteppedRig::new(
+                s.arm.clone(),
+                rig_target,
+                sensor,
+                actuators,
+                start,
+            ))
+        }
+    };
     let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
         .map_err(CliError::bad_input)?;
 
     let mut events: Vec<Event> = Vec::new();
     let arm = s.arm.clone();
-    let result = run_engine(&mut engine, &mut rig, |ev| {
+    let result = run_engine(&mut engine, rig.as_mut(), |ev| {
         if verbose {
             let face = ev
                 .truth
@@ -211,7 +275,16 @@ pub fn run(
         }
     };
 
-    let truth = rig.truth_pose();
+    let truth = rig.truth().unwrap_or(start);
+    // Half-steps commanded, from the registers' changes between observations.
+    let mut half_steps_moved: i64 = 0;
+    let mut previous = s.arm.to_half_steps(&Joints::default());
+    for ev in &events {
+        let now = s.arm.to_half_steps(&ev.observation.registers);
+        let d = now - previous;
+        half_steps_moved += d.waist.abs() + d.shoulder.abs() + d.elbow.abs();
+        previous = now;
+    }
     let wrist = s.arm.wrist(&truth);
     let err_um = (
         1000.0 * (wrist.radial_mm - outcome.wrist.radial_mm),
@@ -230,7 +303,8 @@ pub fn run(
         Format::Json => {
             let j = json!({
                 "status": "ok",
-                "rig": "analytic",
+                "rig": args.rig.name(),
+                "half_steps_moved": half_steps_moved,
                 "sensor": {"kind": "ideal", "trigger_height_mm": s.engine.trigger_height_mm, "d_mm": d_mm},
                 "start": pose_json(&start),
                 "final_pose": pose_json(&truth),
@@ -273,6 +347,7 @@ pub fn run(
                 &cycle_heights,
                 err_um,
                 offsets_steps,
+                args.rig,
             )
             .map_err(CliError::io("standard output"))?;
         }
@@ -291,12 +366,18 @@ fn write_text(
     heights: &[f64],
     err_um: (f64, f64),
     offsets_steps: HalfSteps,
+    rig: RigKind,
 ) -> std::io::Result<()> {
     let h = s.engine.trigger_height_mm;
     let d = arm.l3_mm + h;
     let fixed = Geometry::new(arm, o.line_b_radial_mm, d)
         .fixed_point(s.engine.back_rotation_elbow_deg.to_radians());
-    writeln!(out, "coincide init: analytic rig, ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm), target {}", s.target.name)?;
+    writeln!(
+        out,
+        "coincide init: {}, ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm), target {}",
+        rig.describe(),
+        s.target.name
+    )?;
     writeln!(
         out,
         "start        {}   sensor {:.2} mm above the surface",

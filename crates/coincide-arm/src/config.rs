@@ -62,6 +62,23 @@ impl ConfigError {
     }
 }
 
+/// Reads a TOML settings file and checks it with `validate`: the one way every
+/// settings file (arm, target, engine, sensor) is loaded.
+pub fn load_validated<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    what: &'static str,
+    validate: impl Fn(&T) -> Result<(), ConfigError>,
+) -> Result<T, ConfigError> {
+    let value: T = ConfigError::load_toml(path, what)?;
+    validate(&value)?;
+    Ok(value)
+}
+
+/// Settings as TOML, as a file would hold them.
+pub fn to_toml_string<T: Serialize>(value: &T) -> String {
+    toml::to_string(value).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+}
+
 /// Checks that a length is finite and strictly positive.
 pub fn check_positive(parameter: &str, value: f64, unit: &str) -> Result<(), ConfigError> {
     if value.is_finite() && value > 0.0 {
@@ -153,14 +170,12 @@ impl ArmConfig {
 
     /// Loads a TOML file; keys left out keep the TeachMover defaults.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
-        let arm: ArmConfig = ConfigError::load_toml(path, "arm")?;
-        arm.validate()?;
-        Ok(arm)
+        load_validated(path, "arm", Self::validate)
     }
 
     /// The configuration as TOML, as a file would hold it.
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+        to_toml_string(self)
     }
 
     /// Checks every value; the error names the parameter, its value and the valid range.

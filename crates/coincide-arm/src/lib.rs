@@ -20,7 +20,10 @@ mod config;
 mod joints;
 mod kinematics;
 
-pub use config::{check_positive, ArmConfig, ConfigError, HalfStepsPerRad, JointLimits};
+pub use config::{
+    check_positive, load_validated, to_toml_string, ArmConfig, ConfigError, HalfStepsPerRad,
+    JointLimits,
+};
 pub use joints::{HalfSteps, Joint, Joints};
 pub use kinematics::{LimitError, PlanePoint};
 

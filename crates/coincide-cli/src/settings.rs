@@ -1,6 +1,6 @@
 //! The active configuration: arm, target and engine, from files or the defaults.
 
-use coincide_arm::{ArmConfig, ConfigError};
+use coincide_arm::{load_validated, ArmConfig};
 use coincide_engine::EngineConfig;
 use coincide_target::TargetDescriptor;
 use serde::Serialize;
@@ -25,11 +25,7 @@ impl Settings {
             None => TargetDescriptor::teachmover_t(),
         };
         let engine = match &files.engine {
-            Some(p) => {
-                let e: EngineConfig = ConfigError::load_toml(p, "engine settings")?;
-                e.validate()?;
-                e
-            }
+            Some(p) => load_validated(p, "engine settings", EngineConfig::validate)?,
             None => EngineConfig::default(),
         };
         Ok(Self {
@@ -54,10 +50,9 @@ impl Settings {
              # ---- engine (--engine FILE) ----\n{}",
             self.arm.to_toml(),
             self.target.to_toml(),
-            toml::to_string(&Engine {
+            coincide_arm::to_toml_string(&Engine {
                 engine: &self.engine
             })
-            .unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
             .trim_start_matches("[engine]\n")
         )
     }

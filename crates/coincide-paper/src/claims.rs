@@ -34,6 +34,14 @@ pub struct Claim {
     pub verdict: Verdict,
 }
 
+/// The largest |δ^(3)| (µm) over whole-number values of one parameter, set by `with`.
+fn worst_three_cycle_error_um(
+    values: std::ops::RangeInclusive<i32>,
+    with: impl Fn(f64) -> TableParams,
+) -> f64 {
+    max_abs(values.filter_map(|v| with(f64::from(v)).error_um_after(3).ok()))
+}
+
 fn max_abs(values: impl Iterator<Item = f64>) -> f64 {
     values.fold(0.0, |m: f64, v| m.max(v.abs()))
 }
@@ -118,27 +126,12 @@ pub fn claims() -> Vec<Claim> {
         },
     });
 
-    let wide: Vec<f64> = (280..=360)
-        .filter_map(|b| {
-            TableParams {
-                b_initial_deg: f64::from(b),
-                ..p
-            }
-            .error_um_after(3)
-            .ok()
-        })
-        .collect();
-    let worst_wide = max_abs(wide.iter().copied());
-    let safe: Vec<f64> = (280..=287)
-        .filter_map(|b| {
-            TableParams {
-                b_initial_deg: f64::from(b),
-                ..p
-            }
-            .error_um_after(3)
-            .ok()
-        })
-        .collect();
+    let with_b1 = |b| TableParams {
+        b_initial_deg: b,
+        ..p
+    };
+    let worst_wide = worst_three_cycle_error_um(280..=360, with_b1);
+    let worst_safe = worst_three_cycle_error_um(280..=287, with_b1);
     out.push(Claim {
         section: "5, Figure 7",
         report: "any B_1 from 280° to 360° gives negligible error after three cycles".into(),
@@ -146,7 +139,7 @@ pub fn claims() -> Vec<Claim> {
             "largest |δ^(3)| over 280–360°: {worst_wide:.2} µm (over the collision-free 280–287°: \
              {:.3} µm), against one shoulder half-step of {half_step_um:.0} µm at the hand. Starts \
              past 287° collide in cycle 0.",
-            max_abs(safe.iter().copied())
+            worst_safe
         ),
         verdict: if worst_wide < 0.1 * half_step_um {
             Verdict::Agrees
@@ -232,14 +225,7 @@ pub fn claims() -> Vec<Claim> {
         },
     });
 
-    let worst_d = max_abs((104..=119).filter_map(|d| {
-        TableParams {
-            d_mm: f64::from(d),
-            ..p
-        }
-        .error_um_after(3)
-        .ok()
-    }));
+    let worst_d = worst_three_cycle_error_um(104..=119, |d| TableParams { d_mm: d, ..p });
     out.push(Claim {
         section: "5, Figure 10",
         report: "D between 104 and 119 mm is a good range; D = 117 mm".into(),

@@ -235,13 +235,11 @@ fn vector(name: &str, v: &Option<[f64; 3]>, nonzero: bool) -> Result<(), ConfigE
 impl SensorConfig {
     /// Loads a TOML file; keys left out keep the reference sensor's values.
     pub fn from_toml_file(path: &std::path::Path) -> Result<Self, ConfigError> {
-        let c: SensorConfig = ConfigError::load_toml(path, "sensor")?;
-        c.validate()?;
-        Ok(c)
+        coincide_arm::load_validated(path, "sensor", Self::validate)
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+        coincide_arm::to_toml_string(self)
     }
 
     /// Checks every value; the error names the parameter, its value and the valid range.

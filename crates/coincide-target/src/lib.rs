@@ -104,13 +104,11 @@ impl TargetDescriptor {
 
     /// Loads and validates a descriptor.
     pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
-        let t: TargetDescriptor = ConfigError::load_toml(path, "target descriptor")?;
-        t.validate()?;
-        Ok(t)
+        coincide_arm::load_validated(path, "target descriptor", Self::validate)
     }
 
     pub fn to_toml(&self) -> String {
-        toml::to_string(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+        coincide_arm::to_toml_string(self)
     }
 
     /// Checks every value; the error names the parameter, its value and the valid range.

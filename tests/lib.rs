@@ -21,3 +21,19 @@ pub fn scratch_dir(name: &str) -> std::path::PathBuf {
         .unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
     dir
 }
+
+/// A GPU renderer for a test, or `None` with a loud note where there is no adapter.
+/// Under CI (`CI` set) a missing adapter fails the test: the GPU tests must run there.
+pub fn gpu_renderer(test: &str) -> Option<coincide_render::FluxRenderer> {
+    let made = coincide_render::GpuContext::new().and_then(coincide_render::FluxRenderer::new);
+    match made {
+        Ok(r) => Some(r),
+        Err(e) if std::env::var_os("CI").is_some() => {
+            panic!("{test}: CI must run the GPU tests, but: {e}")
+        }
+        Err(e) => {
+            eprintln!("\n*** SKIPPED {test}: no GPU adapter ({e}) ***\n");
+            None
+        }
+    }
+}

@@ -3,5 +3,6 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers fail loudly by design
 
 mod cli;
+mod gpu;
 mod report;
 mod sensor_cli;

@@ -39,7 +39,8 @@ pub const EXIT_BAD_INPUT: u8 = 2;
                   coincide paper table (the report's Table 2-1 from its model)"
 )]
 pub struct Cli {
-    /// Print every request the engine makes and what the rig answered (to stderr).
+    /// Print every request the engine makes and what the rig answered, and the GPU
+    /// adapter in use (to stderr).
     #[arg(long, short, global = true)]
     pub verbose: bool,
     #[command(subcommand)]
@@ -124,7 +125,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     match &cli.command {
         Command::Init(args) => init::run(args, cli.verbose, out, err),
         Command::Paper(cmd) => paper::run(cmd, out, err),
-        Command::Sensor(cmd) => sensor::run(cmd, out, err),
+        Command::Sensor(cmd) => sensor::run(cmd, cli.verbose, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
             let s = settings::Settings::load(&args.files)?;

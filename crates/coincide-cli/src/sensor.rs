@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 use coincide_plot::{Figure, Series};
+use coincide_render::{BackendChoice, FluxBackend, PreparedScene, RenderError, Scene};
 use coincide_sensor::{EdgeSurface, Sensor, SensorConfig, SensorPose};
 use serde_json::json;
 
@@ -125,6 +126,55 @@ pub struct StudyArgs {
     /// Folder for the plot (PNG) and the data (CSV, JSON); created if missing.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Flux backend: cpu = the reference integrator (f64, adaptive, all cores); gpu =
+    /// the wgpu renderer (f32, batched; lavapipe where there is no GPU), within 0.5 % of
+    /// the peak flux of the reference; auto = the GPU where an adapter exists.
+    #[arg(long, value_enum, default_value = "cpu")]
+    pub backend: Backend,
+}
+
+/// `--backend`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    Cpu,
+    Gpu,
+    Auto,
+}
+
+impl Backend {
+    /// Opens the backend, telling the user once where `auto` fell back to the CPU, and
+    /// naming the adapter with `--verbose`.
+    pub fn open(self, verbose: bool, err: &mut dyn Write) -> Result<FluxBackend, CliError> {
+        let choice = match self {
+            Backend::Cpu => BackendChoice::Cpu,
+            Backend::Gpu => BackendChoice::Gpu,
+            Backend::Auto => BackendChoice::Auto,
+        };
+        let (b, note) = FluxBackend::open(choice).map_err(render_error)?;
+        if let Some(note) = note {
+            let _ = writeln!(err, "{note}");
+        }
+        if verbose {
+            let _ = match b.adapter() {
+                Some(a) => writeln!(err, "backend: gpu on {a}"),
+                None => writeln!(err, "backend: cpu (the reference integrator)"),
+            };
+        }
+        Ok(b)
+    }
+}
+
+/// The backend as JSON output records it.
+pub fn backend_json(b: &FluxBackend) -> serde_json::Value {
+    json!({"name": b.name(), "adapter": b.adapter()})
+}
+
+/// A renderer error as the command reports it: artwork it cannot take is bad input.
+pub fn render_error(e: RenderError) -> CliError {
+    match e {
+        RenderError::BadArtwork(_) => CliError::bad_input(e),
+        _ => CliError::failed(e),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -311,40 +361,22 @@ fn emit(
     Ok(())
 }
 
-/// The flux at every pose, on all cores, in blocks so that progress can be shown.
+/// The flux at every pose on the backend, in blocks so that progress can be shown.
 fn fluxes(
+    b: &mut FluxBackend,
     s: &Sensor,
     poses: &[SensorPose],
-    surface: &(dyn coincide_sensor::Surface + Sync),
+    scene: &PreparedScene,
     err: &mut dyn Write,
     what: &str,
-) -> Vec<f64> {
+) -> Result<Vec<f64>, CliError> {
+    let block = if b.name() == "gpu" { 4096 } else { 32 };
     let mut out = Vec::with_capacity(poses.len());
-    for block in poses.chunks(32) {
-        out.extend(coincide_sensor::flux_many(s.config(), block, surface));
+    for chunk in poses.chunks(block) {
+        out.extend(b.flux(s.config(), scene, chunk).map_err(render_error)?);
         progress(err, what, out.len() - 1, poses.len());
     }
-    out
-}
-
-/// `f` over `items` on all cores, results in order.
-fn par_map<T: Sync, R: Send + Default + Clone>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .clamp(1, items.len().max(1));
-    let chunk = items.len().div_ceil(threads).max(1);
-    let mut out = vec![R::default(); items.len()];
-    std::thread::scope(|scope| {
-        for (is, os) in items.chunks(chunk).zip(out.chunks_mut(chunk)) {
-            let f = &f;
-            scope.spawn(move || {
-                for (i, o) in is.iter().zip(os.iter_mut()) {
-                    *o = f(i);
-                }
-            });
-        }
-    });
-    out
+    Ok(out)
 }
 
 fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
@@ -356,7 +388,12 @@ fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
     }
 }
 
-pub fn run(cmd: &SensorCommand, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub fn run(
+    cmd: &SensorCommand,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     match cmd {
         SensorCommand::Config(f) => {
             let s = load(f)?;
@@ -373,14 +410,19 @@ pub fn run(cmd: &SensorCommand, out: &mut dyn Write, err: &mut dyn Write) -> Res
             )
             .map_err(CliError::io("standard output"))
         }
-        SensorCommand::Curve(a) => curve(a, out, err),
-        SensorCommand::Edge(a) => edge(a, out, err),
-        SensorCommand::TriggerHeight(a) => trigger_height(a, out, err),
-        SensorCommand::Scan(a) => scan(a, out, err),
+        SensorCommand::Curve(a) => curve(a, verbose, out, err),
+        SensorCommand::Edge(a) => edge(a, verbose, out, err),
+        SensorCommand::TriggerHeight(a) => trigger_height(a, verbose, out, err),
+        SensorCommand::Scan(a) => scan(a, verbose, out, err),
     }
 }
 
-fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn curve(
+    a: &CurveArgs,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     let rho = reflectance("--reflectance", a.reflectance)?;
     let heights = parse_range("--heights", &a.heights)?;
     if heights[0] <= 0.0 {
@@ -390,21 +432,22 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
         )));
     }
     let s = load(&a.study.file)?;
+    let mut b = a.study.backend.open(verbose, err)?;
+    let scene = b.prepare(Scene::Uniform(rho)).map_err(render_error)?;
     let poses: Vec<SensorPose> = heights.iter().map(|h| SensorPose::at_height(*h)).collect();
-    let flux = fluxes(
-        &s,
-        &poses,
-        &coincide_sensor::Uniform(rho),
-        err,
-        "sensor curve",
-    );
+    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor curve")?;
     // The trigger state coming down from above, as in step 1.
     let mut trig = s.trigger();
     let mut fired = vec![false; heights.len()];
     for i in (0..heights.len()).rev() {
         fired[i] = trig.update(s.signal_v(flux[i]));
     }
-    let window = s.window_mm(rho);
+    let width = b.batch_width();
+    let window = s
+        .window_over(&SensorPose::at_height(0.0), width, |p| {
+            b.flux(s.config(), &scene, p)
+        })
+        .map_err(render_error)?;
     let points: Vec<_> = heights
         .iter()
         .zip(&flux)
@@ -412,9 +455,10 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
         .map(|((h, f), b)| json!({"height_mm": h, "flux_w": f, "signal_v": s.signal_v(*f), "fired": b}))
         .collect();
     let j = json!({"reflectance": rho, "v_on": s.v_on(), "v_off": s.v_off(), "points": points,
-                   "window_mm": window.map(|(n, f)| vec![n, f]), "sensor": s.config()});
+                   "window_mm": window.map(|(n, f)| vec![n, f]), "sensor": s.config(),
+                   "backend": backend_json(&b)});
     let mut csv = String::from("height_mm,flux_w,signal_v,fired\n");
-    let mut text = format!("sensor curve over a uniform surface, ρ = {rho}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above; noiseless signal)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", s.v_on(), s.v_off());
+    let mut text = format!("sensor curve over a uniform surface, ρ = {rho}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above; noiseless signal; {} backend)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", s.v_on(), s.v_off(), b.name());
     for ((h, f), b) in heights.iter().zip(&flux).zip(&fired) {
         csv.push_str(&format!("{h},{f},{},{b}\n", s.signal_v(*f)));
         text.push_str(&format!(
@@ -453,7 +497,12 @@ fn curve(a: &CurveArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), 
     )
 }
 
-fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn edge(
+    a: &EdgeArgs,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     let dark = reflectance("--dark", a.dark)?;
     let light = reflectance("--light", a.light)?;
     if !(a.height.is_finite() && a.height > 0.0) {
@@ -481,8 +530,10 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         height_mm: a.height,
         baseline_rad: 0.0,
     };
+    let mut b = a.study.backend.open(verbose, err)?;
+    let scene = b.prepare(Scene::Edge(surface)).map_err(render_error)?;
     let poses: Vec<SensorPose> = positions.iter().map(|p| pose(*p)).collect();
-    let flux = fluxes(&s, &poses, &surface, err, "sensor edge");
+    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor edge")?;
     let (mut rising, mut falling) = (vec![false; positions.len()], vec![false; positions.len()]);
     let mut t = s.trigger();
     for i in 0..positions.len() {
@@ -494,27 +545,34 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         falling[i] = t.update(s.signal_v(flux[i]));
     }
     // Switch points, refined by bisection between the grid positions that bracket them.
-    let refine = |i: usize, threshold: f64| {
+    let mut refine = |i: usize, threshold: f64| -> Result<f64, CliError> {
         let (mut lo, mut hi) = (positions[i - 1], positions[i]);
-        let above = |p: f64| s.signal_v(s.flux_w(&pose(p), &surface)) >= threshold;
-        let lo_above = above(lo);
+        let mut above = |p: f64| -> Result<bool, CliError> {
+            let f = b
+                .flux(s.config(), &scene, &[pose(p)])
+                .map_err(render_error)?;
+            Ok(f.first().is_some_and(|f| s.signal_v(*f) >= threshold))
+        };
+        let lo_above = above(lo)?;
         for _ in 0..30 {
             let mid = 0.5 * (lo + hi);
-            if above(mid) == lo_above {
+            if above(mid)? == lo_above {
                 lo = mid;
             } else {
                 hi = mid;
             }
         }
-        0.5 * (lo + hi)
+        Ok(0.5 * (lo + hi))
     };
     let on = (1..positions.len())
         .find(|&i| rising[i] && !rising[i - 1])
-        .map(|i| refine(i, s.v_on()));
+        .map(|i| refine(i, s.v_on()))
+        .transpose()?;
     let off = (1..positions.len())
         .rev()
         .find(|&i| falling[i] && !falling[i - 1])
-        .map(|i| refine(i, s.v_off()));
+        .map(|i| refine(i, s.v_off()))
+        .transpose()?;
     let points: Vec<_> = positions
         .iter()
         .zip(&flux)
@@ -523,7 +581,8 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         .collect();
     let j = json!({"height_mm": a.height, "dark": dark, "light": light, "edge_angle_deg": a.edge_angle,
                    "v_on": s.v_on(), "v_off": s.v_off(), "points": points,
-                   "switch_mm": {"dark_to_light": on, "light_to_dark": off}, "sensor": s.config()});
+                   "switch_mm": {"dark_to_light": on, "light_to_dark": off}, "sensor": s.config(),
+                   "backend": backend_json(&b)});
     let mut csv = String::from("position_mm,flux_w,signal_v,fired,fired_light_to_dark\n");
     let mut text = format!(
         "sensor edge at height {} mm, dark ρ = {dark}, light ρ = {light}, edge {}° from perpendicular to the baseline\n\
@@ -573,35 +632,45 @@ fn edge(a: &EdgeArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     )
 }
 
-fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn trigger_height(
+    a: &StudyArgs,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     let s = load(&a.file)?;
     let rhos: Vec<f64> = (1..=19).map(|i| f64::from(i) / 20.0).collect();
     let tilts: Vec<f64> = (0..=20).map(f64::from).collect();
-    // 61 independent searches: one job each, over all cores.
+    // 61 searches, each a few batches on the backend.
     let background = s.config().calibration.background_reflectance;
     let mut jobs: Vec<(Option<usize>, f64)> = rhos.iter().map(|r| (None, *r)).collect();
     for axis in 0..2 {
         jobs.extend(tilts.iter().map(|t| (Some(axis), *t)));
     }
-    let _ = writeln!(
-        err,
-        "trigger height: {} searches on all cores...",
-        jobs.len()
-    );
-    let base = s.config().clone();
-    let results: Vec<Option<f64>> = par_map(&jobs, |(axis, x)| match axis {
-        None => s.trigger_height_mm(*x),
-        Some(axis) => {
-            let mut c = base.clone();
-            c.optics.tilt_deg[*axis] = *x;
-            // The same thresholds: the sensor was calibrated untilted.
-            c.electronics.v_on = Some(s.v_on());
-            c.electronics.v_off = Some(s.v_off());
-            Sensor::new(c)
-                .ok()
-                .and_then(|t| t.trigger_height_mm(background))
-        }
-    });
+    let mut b = a.backend.open(verbose, err)?;
+    let width = b.batch_width();
+    let mut results: Vec<Option<f64>> = Vec::with_capacity(jobs.len());
+    for (i, (axis, x)) in jobs.iter().enumerate() {
+        let (sensor, rho) = match axis {
+            None => (s.clone(), *x),
+            Some(axis) => {
+                let mut c = s.config().clone();
+                c.optics.tilt_deg[*axis] = *x;
+                // The same thresholds: the sensor was calibrated untilted.
+                c.electronics.v_on = Some(s.v_on());
+                c.electronics.v_off = Some(s.v_off());
+                (Sensor::new(c).map_err(CliError::bad_input)?, background)
+            }
+        };
+        let scene = b.prepare(Scene::Uniform(rho)).map_err(render_error)?;
+        let h = sensor
+            .trigger_height_over(&SensorPose::at_height(0.0), width, |p| {
+                b.flux(sensor.config(), &scene, p)
+            })
+            .map_err(render_error)?;
+        results.push(h);
+        progress(err, "trigger height", i, jobs.len());
+    }
     let by_rho = results[..rhos.len()].to_vec();
     let by_tilt = [
         results[rhos.len()..rhos.len() + tilts.len()].to_vec(),
@@ -609,6 +678,7 @@ fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Re
     ];
     let j = json!({
         "calibration": s.config().calibration,
+        "backend": backend_json(&b),
         "vs_reflectance": rhos.iter().zip(&by_rho).map(|(r, h)| json!({"reflectance": r, "trigger_height_mm": h})).collect::<Vec<_>>(),
         "vs_tilt": tilts.iter().enumerate().map(|(i, t)| json!({"tilt_deg": t, "about_baseline_mm": by_tilt[0][i], "across_baseline_mm": by_tilt[1][i]})).collect::<Vec<_>>(),
     });
@@ -698,7 +768,12 @@ fn trigger_height(a: &StudyArgs, out: &mut dyn Write, err: &mut dyn Write) -> Re
     )
 }
 
-fn scan(a: &ScanArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+fn scan(
+    a: &ScanArgs,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     use coincide_artwork::{ArtworkSurface, Inks, Raster};
     let inks = match &a.inks {
         Some(p) => Inks::with_file(p).map_err(CliError::bad_input)?,
@@ -765,14 +840,16 @@ fn scan(a: &ScanArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
             baseline_rad: baseline,
         })
         .collect();
-    let flux = fluxes(&s, &poses, &art, err, "sensor scan");
+    let mut b = a.study.backend.open(verbose, err)?;
+    let scene = b.prepare(Scene::Artwork(&art)).map_err(render_error)?;
+    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor scan")?;
     let mut trig = s.trigger();
     let rows: Vec<(f64, [f64; 2], f64, bool)> = points
         .iter()
         .zip(&flux)
         .map(|((d, xy), f)| (*d, *xy, *f, trig.update(s.signal_v(*f))))
         .collect();
-    let j = json!({"height_mm": a.height, "ink": a.ink, "ink_reflectance": ink, "paper": a.paper, "paper_reflectance": paper,
+    let j = json!({"height_mm": a.height, "ink": a.ink, "ink_reflectance": ink, "paper": a.paper, "paper_reflectance": paper, "backend": backend_json(&b),
                    "points": rows.iter().map(|(d, xy, f, b)| json!({"distance_mm": d, "x_mm": xy[0], "y_mm": xy[1], "flux_w": f, "signal_v": s.signal_v(*f), "fired": b})).collect::<Vec<_>>()});
     let mut csv = String::from("distance_mm,x_mm,y_mm,flux_w,signal_v,fired\n");
     let mut text = format!("sensor scan over artwork at {} mm ({} ρ = {ink}, {} ρ = {paper}); baseline along the path\n\n  distance (mm)        x (mm)        y (mm)     flux (nW)  fired\n", a.height, a.ink, a.paper);

@@ -5,7 +5,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-use crate::{flux, SensorConfig, SensorPose, Surface, Uniform};
+use std::convert::Infallible;
+
+use crate::{flux, flux_many, SensorConfig, SensorPose, Surface, Uniform};
+
+/// Heights a refinement round evaluates on the CPU: one per core.
+fn cpu_width() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
 
 /// A Schmitt trigger: on when the signal rises to `v_on`, off when it falls below
 /// `v_off` (< `v_on`).
@@ -120,36 +127,46 @@ impl Sensor {
 
     /// The detection window over a uniform surface: the nearest and farthest face
     /// heights (mm) at which the noiseless signal reaches V_on; `None` if it never does
-    /// (a surface too dark to fire).
+    /// (a surface too dark to fire). The CPU reference on all cores.
     pub fn window_mm(&self, reflectance: f64) -> Option<(f64, f64)> {
-        let above = |h: f64| self.signal_v(self.uniform_flux_w(h, reflectance)) >= self.v_on;
+        let flux = |poses: &[SensorPose]| {
+            Ok::<_, Infallible>(flux_many(&self.config, poses, &Uniform(reflectance)))
+        };
+        match self.window_over(&SensorPose::at_height(0.0), cpu_width(), flux) {
+            Ok(w) => w,
+        }
+    }
+
+    /// [`Sensor::window_mm`] with the flux from `flux`, a batch of poses at a time (up
+    /// to `width` in a refinement round; the first round scans 100 heights from 0.2 to
+    /// 40 mm): the GPU renderer answers with one dispatch per round.
+    pub fn window_over<E>(
+        &self,
+        pose: &SensorPose,
+        width: usize,
+        mut flux: impl FnMut(&[SensorPose]) -> Result<Vec<f64>, E>,
+    ) -> Result<Option<(f64, f64)>, E> {
         let (lo, hi, step) = WINDOW_SCAN;
         let n = ((hi - lo) / step).round() as usize;
         let hs: Vec<f64> = (0..=n).map(|i| lo + step * i as f64).collect();
-        let first = hs.iter().position(|h| above(*h))?;
-        let last = hs.iter().rposition(|h| above(*h))?;
-        let bisect = |mut inside: f64, mut outside: f64| {
-            for _ in 0..32 {
-                let mid = 0.5 * (inside + outside);
-                if above(mid) {
-                    inside = mid;
-                } else {
-                    outside = mid;
-                }
-            }
-            inside
+        let above = self.above_at(pose, &hs, &mut flux)?;
+        let (Some(first), Some(last)) = (
+            above.iter().position(|a| *a),
+            above.iter().rposition(|a| *a),
+        ) else {
+            return Ok(None);
         };
         let near = if first == 0 {
             hs[0]
         } else {
-            bisect(hs[first], hs[first - 1])
+            self.refine(pose, hs[first], hs[first - 1], width, &mut flux)?
         };
         let far = if last == n {
             hs[n]
         } else {
-            bisect(hs[last], hs[last + 1])
+            self.refine(pose, hs[last], hs[last + 1], width, &mut flux)?
         };
-        Some((near, far))
+        Ok(Some((near, far)))
     }
 
     /// The height at which the sensor fires coming down from above over a uniform
@@ -159,40 +176,87 @@ impl Sensor {
     }
 
     /// [`Sensor::trigger_height_mm`] for a sensor over `[x, y]` of `pose` with its
-    /// baseline azimuth (the height in `pose` is ignored): scans down from 40 mm in
-    /// 1 mm steps (beyond the peak the signal only grows on the way down), then bisects
-    /// the crossing of V_on to 1e-8 mm.
+    /// baseline azimuth (the height in `pose` is ignored). The CPU reference on all cores.
     pub fn trigger_height_at(&self, reflectance: f64, pose: &SensorPose) -> Option<f64> {
-        let above = |h: f64| {
-            let p = SensorPose {
-                height_mm: h,
-                ..*pose
-            };
-            self.signal_v(self.flux_w(&p, &Uniform(reflectance))) >= self.v_on
+        let flux = |poses: &[SensorPose]| {
+            Ok::<_, Infallible>(flux_many(&self.config, poses, &Uniform(reflectance)))
         };
+        match self.trigger_height_over(pose, cpu_width(), flux) {
+            Ok(h) => h,
+        }
+    }
+
+    /// [`Sensor::trigger_height_at`] with the flux from `flux`: scans the heights from
+    /// 40 mm down to 0.2 mm in 1 mm steps in one batch (beyond the peak the signal only
+    /// grows on the way down), takes the highest that reaches V_on, then narrows the
+    /// crossing to 1e-8 mm with `width` heights a round.
+    pub fn trigger_height_over<E>(
+        &self,
+        pose: &SensorPose,
+        width: usize,
+        mut flux: impl FnMut(&[SensorPose]) -> Result<Vec<f64>, E>,
+    ) -> Result<Option<f64>, E> {
         let (lo, hi, step) = (WINDOW_SCAN.0, WINDOW_SCAN.1, 1.0);
         let n = ((hi - lo) / step).round() as usize;
-        let mut prev = hi;
-        if above(hi) {
-            return Some(hi);
+        // hs[0] = 40 mm, descending.
+        let hs: Vec<f64> = (0..=n).map(|i| hi - step * i as f64).collect();
+        let above = self.above_at(pose, &hs, &mut flux)?;
+        match above.iter().position(|a| *a) {
+            None => Ok(None),
+            Some(0) => Ok(Some(hi)),
+            Some(i) => self
+                .refine(pose, hs[i], hs[i - 1], width, &mut flux)
+                .map(Some),
         }
-        for i in (0..n).rev() {
-            let h = lo + step * i as f64;
-            if above(h) {
-                let (mut inside, mut outside) = (h, prev);
-                for _ in 0..27 {
-                    let mid = 0.5 * (inside + outside);
-                    if above(mid) {
-                        inside = mid;
-                    } else {
-                        outside = mid;
+    }
+
+    /// Whether the noiseless signal reaches V_on at each height above `pose`'s `[x, y]`.
+    fn above_at<E>(
+        &self,
+        pose: &SensorPose,
+        heights: &[f64],
+        flux: &mut impl FnMut(&[SensorPose]) -> Result<Vec<f64>, E>,
+    ) -> Result<Vec<bool>, E> {
+        let poses: Vec<SensorPose> = heights
+            .iter()
+            .map(|h| SensorPose {
+                height_mm: *h,
+                ..*pose
+            })
+            .collect();
+        Ok(flux(&poses)?
+            .iter()
+            .map(|f| self.signal_v(*f) >= self.v_on)
+            .collect())
+    }
+
+    /// Narrows a crossing of V_on between `inside` (reaches it) and `outside` (does
+    /// not) to 1e-8 mm: each round evaluates `width` evenly spaced heights between them
+    /// and keeps the piece where the state changes first, going out from `inside`.
+    fn refine<E>(
+        &self,
+        pose: &SensorPose,
+        mut inside: f64,
+        mut outside: f64,
+        width: usize,
+        flux: &mut impl FnMut(&[SensorPose]) -> Result<Vec<f64>, E>,
+    ) -> Result<f64, E> {
+        let width = width.max(1);
+        while (outside - inside).abs() > 1e-8 {
+            let d = (outside - inside) / (width + 1) as f64;
+            let hs: Vec<f64> = (1..=width).map(|k| inside + d * k as f64).collect();
+            let above = self.above_at(pose, &hs, flux)?;
+            match above.iter().position(|a| !*a) {
+                Some(k) => {
+                    outside = hs[k];
+                    if k > 0 {
+                        inside = hs[k - 1];
                     }
                 }
-                return Some(inside);
+                None => inside = hs[width - 1],
             }
-            prev = h;
         }
-        None
+        Ok(inside)
     }
 
     pub fn v_on(&self) -> f64 {

@@ -44,6 +44,21 @@ impl Default for IntegratorSettings {
     }
 }
 
+impl IntegratorSettings {
+    /// Coarse settings, for throughput comparisons near the GPU renderer's accuracy:
+    /// within 0.1 % of the peak flux of the default settings across edges (the renderer
+    /// at its default: 0.06 %), ~6× faster; `tests/gpu.rs` measures both.
+    pub const fn coarse() -> Self {
+        Self {
+            panels: 8,
+            order: 4,
+            refined_order: 2,
+            max_depth: 7,
+            cone_depth: 2,
+        }
+    }
+}
+
 /// Gauss-Legendre nodes and weights on [-1, 1] (Newton on the Legendre recurrence).
 fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
     let mut out = Vec::with_capacity(n);
@@ -89,11 +104,38 @@ fn aperture_points(config: &SensorConfig, pkg: &Package) -> Vec<(DVec3, f64)> {
     }
 }
 
+/// One pose made ready for quadrature: where the package is, the receiver's aperture
+/// as weighted points, and a box holding the emitter's footprint. The CPU reference and
+/// the GPU renderer both start from this, so the two cannot disagree on the geometry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedPose {
+    pub package: Package,
+    /// Points of the receiver's aperture (world, mm) and their weights (summing to 1).
+    pub apertures: Vec<(DVec3, f64)>,
+    /// `[x0, x1, y0, y1]` (world, mm) holding the emitter's footprint on the surface;
+    /// `None` when the emitter is not above the surface.
+    pub footprint_mm: Option<[f64; 4]>,
+}
+
+impl PreparedPose {
+    pub fn new(config: &SensorConfig, pose: &SensorPose) -> Self {
+        let package = Package::new(config, pose);
+        let apertures = aperture_points(config, &package);
+        let footprint_mm = footprint(config, &package);
+        Self {
+            package,
+            apertures,
+            footprint_mm,
+        }
+    }
+}
+
 /// The integrand without ρ, evaluated once per pose.
 struct Kernel<'a> {
     config: &'a SensorConfig,
     pkg: Package,
     apertures: Vec<(DVec3, f64)>,
+    footprint: Option<[f64; 4]>,
     cos_cutoff: f64,
     cos_accept: f64,
     area: f64,
@@ -110,12 +152,12 @@ struct Sample {
 
 impl<'a> Kernel<'a> {
     fn new(config: &'a SensorConfig, pose: &SensorPose) -> Self {
-        let pkg = Package::new(config, pose);
-        let apertures = aperture_points(config, &pkg);
+        let prepared = PreparedPose::new(config, pose);
         Self {
             config,
-            pkg,
-            apertures,
+            pkg: prepared.package,
+            apertures: prepared.apertures,
+            footprint: prepared.footprint_mm,
             cos_cutoff: config.emitter.cutoff_deg.to_radians().cos(),
             cos_accept: config.receiver.acceptance_deg.to_radians().cos(),
             area: config.receiver.aperture.area_mm2(),
@@ -170,50 +212,50 @@ impl<'a> Kernel<'a> {
         }
         s
     }
+}
 
-    /// A box `[x0, x1] × [y0, y1]` holding the emitter's footprint on the surface.
-    fn footprint(&self) -> Option<[f64; 4]> {
-        let e = self.pkg.emitter;
-        if e.z <= 0.0 {
-            return None;
-        }
-        let a = self.pkg.emitter_axis;
-        let (u, v) = (
-            a.any_orthonormal_vector(),
-            a.cross(a.any_orthonormal_vector()),
-        );
-        // The cutoff, or where cos^m θ has fallen below 1e-12 of the axis (the rest
-        // carries nothing a double can hold next to the peak).
-        let m = self.config.emitter.exponent;
-        let lobe = if m > 0.0 {
-            (1e-12f64).powf(1.0 / m).acos()
-        } else {
-            std::f64::consts::FRAC_PI_2
-        };
-        let c = self.config.emitter.cutoff_deg.to_radians().min(lobe);
-        // Rays near the horizon reach far: bound the footprint at 20 heights away.
-        let reach = 20.0 * e.z;
-        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for k in 0..=128 {
-            let phi = k as f64 / 128.0 * std::f64::consts::TAU;
-            for frac in [0.0, 0.5, 1.0] {
-                let t = c * frac;
-                let d = t.cos() * a + t.sin() * (phi.cos() * u + phi.sin() * v);
-                let hit = if d.z < -1e-9 {
-                    e + (e.z / -d.z).min(reach) * d
-                } else {
-                    e + reach * d
-                };
-                x0 = x0.min(hit.x);
-                x1 = x1.max(hit.x);
-                y0 = y0.min(hit.y);
-                y1 = y1.max(hit.y);
-            }
-        }
-        // A margin so that the cutoff boundary lies inside the box.
-        let m = 0.02 * (x1 - x0).max(y1 - y0) + 1e-6;
-        Some([x0 - m, x1 + m, y0 - m, y1 + m])
+/// A box `[x0, x1] × [y0, y1]` holding the emitter's footprint on the surface.
+fn footprint(config: &SensorConfig, pkg: &Package) -> Option<[f64; 4]> {
+    let e = pkg.emitter;
+    if e.z <= 0.0 {
+        return None;
     }
+    let a = pkg.emitter_axis;
+    let (u, v) = (
+        a.any_orthonormal_vector(),
+        a.cross(a.any_orthonormal_vector()),
+    );
+    // The cutoff, or where cos^m θ has fallen below 1e-12 of the axis (the rest
+    // carries nothing a double can hold next to the peak).
+    let m = config.emitter.exponent;
+    let lobe = if m > 0.0 {
+        (1e-12f64).powf(1.0 / m).acos()
+    } else {
+        std::f64::consts::FRAC_PI_2
+    };
+    let c = config.emitter.cutoff_deg.to_radians().min(lobe);
+    // Rays near the horizon reach far: bound the footprint at 20 heights away.
+    let reach = 20.0 * e.z;
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for k in 0..=128 {
+        let phi = k as f64 / 128.0 * std::f64::consts::TAU;
+        for frac in [0.0, 0.5, 1.0] {
+            let t = c * frac;
+            let d = t.cos() * a + t.sin() * (phi.cos() * u + phi.sin() * v);
+            let hit = if d.z < -1e-9 {
+                e + (e.z / -d.z).min(reach) * d
+            } else {
+                e + reach * d
+            };
+            x0 = x0.min(hit.x);
+            x1 = x1.max(hit.x);
+            y0 = y0.min(hit.y);
+            y1 = y1.max(hit.y);
+        }
+    }
+    // A margin so that the cutoff boundary lies inside the box.
+    let m = 0.02 * (x1 - x0).max(y1 - y0) + 1e-6;
+    Some([x0 - m, x1 + m, y0 - m, y1 + m])
 }
 
 /// The Gauss-Legendre rules for the top-level panels and for refined ones.
@@ -304,7 +346,7 @@ pub fn flux_with(
     settings: &IntegratorSettings,
 ) -> f64 {
     let k = Kernel::new(config, pose);
-    let Some([x0, x1, y0, y1]) = k.footprint() else {
+    let Some([x0, x1, y0, y1]) = k.footprint else {
         return 0.0;
     };
     let rules = Rules {
@@ -336,6 +378,17 @@ pub fn flux_many(
     poses: &[SensorPose],
     surface: &(dyn Surface + Sync),
 ) -> Vec<f64> {
+    flux_many_with(config, poses, surface, &IntegratorSettings::default())
+}
+
+/// [`flux_many`] with explicit integrator settings.
+pub fn flux_many_with(
+    config: &SensorConfig,
+    poses: &[SensorPose],
+    surface: &(dyn Surface + Sync),
+    settings: &IntegratorSettings,
+) -> Vec<f64> {
+    let flux = |config, p, surface| flux_with(config, p, surface, settings);
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .min(poses.len().max(1));

@@ -21,6 +21,8 @@ pub use config::{
     Aperture, Calibration, Electronics, Emitter, Geometry, Optics, Receiver, SensorConfig, Specular,
 };
 pub use electronics::{Sensor, Trigger};
-pub use integrate::{brute_force_flux, flux, flux_many, flux_with, IntegratorSettings};
+pub use integrate::{
+    brute_force_flux, flux, flux_many, flux_many_with, flux_with, IntegratorSettings, PreparedPose,
+};
 pub use pose::{Package, SensorPose};
 pub use surface::{EdgeSurface, Surface, Uniform};

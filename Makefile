@@ -1,6 +1,7 @@
 # coincide: the two commands of the README's quick start, and the checks CI runs.
 #
-#   make run    the main job: a full simulated initialization on the default robot,
+#   make run    the main job: a full simulated initialization (half-steps, the physical
+#               sensor on the wgpu renderer, lavapipe without a GPU) on the default robot,
 #               sensor and target (installs missing Debian packages first)
 #   make test   every check: formatting, clippy with warnings denied, the tests, and a
 #               one-shot smoke run of every criterion bench
@@ -14,7 +15,7 @@ export XDG_RUNTIME_DIR ?= /tmp
 .PHONY: run test setup fmt clippy unit bench
 
 run: setup
-	$(CARGO) run --quiet --bin coincide -- init
+	$(CARGO) run --quiet --bin coincide -- init --rig sim
 
 test: setup fmt clippy unit
 

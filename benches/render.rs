@@ -52,7 +52,7 @@ fn gpu() -> Option<FluxBackend> {
 
 fn throughput(c: &mut Criterion) {
     let config = SensorConfig::default();
-    let art = artwork();
+    let art = std::sync::Arc::new(artwork());
     let sizes: &[usize] = if full_run() {
         &[1, 64, 4096, 65_536]
     } else {
@@ -63,7 +63,7 @@ fn throughput(c: &mut Criterion) {
             eprintln!("render benches: GPU adapter {a}");
         }
         let scene = b
-            .prepare(Scene::Artwork(&art))
+            .prepare(Scene::Artwork(art.clone()))
             .unwrap_or_else(|e| panic!("{e}"));
         let mut g = c.benchmark_group("render/gpu");
         g.sample_size(10);
@@ -89,7 +89,7 @@ fn throughput(c: &mut Criterion) {
         ("at the GPU's accuracy", IntegratorSettings::coarse()),
     ] {
         g.bench_with_input(BenchmarkId::new(name, n), &poses, |bch, p| {
-            bch.iter(|| flux_many_with(&config, black_box(p), &art, &settings))
+            bch.iter(|| flux_many_with(&config, black_box(p), &*art, &settings))
         });
     }
     g.finish();
@@ -100,7 +100,7 @@ fn throughput(c: &mut Criterion) {
 fn seek(c: &mut Criterion) {
     let config = SensorConfig::default();
     let sensor = Sensor::new(config.clone()).unwrap_or_else(|e| panic!("{e}"));
-    let art = artwork();
+    let art = std::sync::Arc::new(artwork());
     let poses = seek_path(if full_run() { 200 } else { 8 });
     let first_fired = |flux: &[f64]| {
         let mut t = sensor.trigger();
@@ -111,7 +111,7 @@ fn seek(c: &mut Criterion) {
     for (name, backend) in [("cpu", Some(FluxBackend::Cpu)), ("gpu", gpu())] {
         let Some(mut b) = backend else { continue };
         let scene = b
-            .prepare(Scene::Artwork(&art))
+            .prepare(Scene::Artwork(art.clone()))
             .unwrap_or_else(|e| panic!("{e}"));
         g.bench_function(name, |bch| {
             bch.iter(|| {

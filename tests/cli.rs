@@ -266,6 +266,8 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
         "init",
         "--rig",
         "sim",
+        "--sensor",
+        "ideal",
         "--backlash",
         "2",
         "--missed-steps",
@@ -278,8 +280,16 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
     let (code, a, err) = coincide(&args);
     assert_eq!(code, 0, "{err}");
     let (_, b, _) = coincide(&args);
-    assert_eq!(a, b, "same seed, same result, bit for bit");
-    let (code, ideal, err) = coincide(&["init", "--rig", "sim", "--format", "json"]);
+    let (mut a, mut b) = (json(&a), json(&b));
+    a["wall_time_s"] = 0.into();
+    b["wall_time_s"] = 0.into();
+    assert_eq!(
+        a, b,
+        "same seed, same result, bit for bit (but the wall time)"
+    );
+    let (code, ideal, err) = coincide(&[
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ]);
     assert_eq!(code, 0, "{err}");
     let j = json(&ideal);
     assert_eq!(j["rig"], "sim");

@@ -109,13 +109,15 @@ fn twenty_poses_over_the_t_target_artwork_agree_with_the_cpu_reference() {
     let config = SensorConfig::default();
     let t = TargetDescriptor::teachmover_t();
     let inks = Inks::default();
-    let art = ArtworkSurface::new(
-        render(&t, 300.0).unwrap(),
-        inks.get("carbon-black").unwrap(),
-        inks.get("paper").unwrap(),
-        0.5,
-    )
-    .unwrap();
+    let art = std::sync::Arc::new(
+        ArtworkSurface::new(
+            render(&t, 300.0).unwrap(),
+            inks.get("carbon-black").unwrap(),
+            inks.get("paper").unwrap(),
+            0.5,
+        )
+        .unwrap(),
+    );
     // Poses along line A's edge, across the head and over the bare surface beyond.
     let [x0, x1, y0, y1] = coincide_artwork::target_bounds(&t);
     let poses: Vec<SensorPose> = (0..20)
@@ -131,14 +133,14 @@ fn twenty_poses_over_the_t_target_artwork_agree_with_the_cpu_reference() {
             }
         })
         .collect();
-    let cpu = flux_many(&config, &poses, &art);
-    let scene = b.prepare(Scene::Artwork(&art)).unwrap();
+    let cpu = flux_many(&config, &poses, &*art);
+    let scene = b.prepare(Scene::Artwork(art.clone())).unwrap();
     let gpu = b.flux(&config, &scene, &poses).unwrap();
     let peak = flux_many(&config, &heights(4.0, 10.0, 0.5), &Uniform(0.85))
         .into_iter()
         .fold(0.0, f64::max);
     let w = worst(&gpu, &cpu, peak);
-    let coarse = flux_many_with(&config, &poses, &art, &IntegratorSettings::coarse());
+    let coarse = flux_many_with(&config, &poses, &*art, &IntegratorSettings::coarse());
     let wc = worst(&coarse, &cpu, peak);
     eprintln!("T artwork, 20 poses: worst {w:.2e} of peak (coarse CPU {wc:.2e})");
     assert!(

@@ -6,3 +6,4 @@ mod cli;
 mod gpu;
 mod report;
 mod sensor_cli;
+mod sim;

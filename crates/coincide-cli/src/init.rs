@@ -8,6 +8,7 @@ use coincide_engine::{
     run as run_engine, Actuators, AnalyticRig, Engine, Event, Geometry, IdealSensor, Phase, Rig,
     RunError, SteppedRig,
 };
+use coincide_sensor::{Sensor, SensorConfig};
 use serde_json::json;
 
 use crate::settings::Settings;
@@ -18,8 +19,18 @@ pub enum RigKind {
     /// The report's model: continuous joints, the ideal sensor, exact crossings.
     Analytic,
     /// A simulated TeachMover: joints in integer half-steps (with --backlash and
-    /// --missed-steps), the ideal sensor evaluated after every half-step.
+    /// --missed-steps), the physical sensor over the target artwork (or --sensor ideal).
     Sim,
+}
+
+/// `--sensor`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SensorKind {
+    /// The report's ideal sensor: fires at h over white, releases over black.
+    Ideal,
+    /// The physical IR sensor (coincide-sensor) over the target artwork rendered at
+    /// --dpi, calibrated to fire at h over the paper.
+    Physical,
 }
 
 impl RigKind {
@@ -85,9 +96,36 @@ pub struct InitArgs {
     /// still counts it), in [0, 1).
     #[arg(long, value_name = "P", default_value_t = 0.0)]
     pub missed_steps: f64,
-    /// With --rig sim: seed of the missed-step generator (same seed, same run).
+    /// With --rig sim: seed of the missed-step generator and the sensor noise (same
+    /// seed, same run, bit for bit).
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub seed: u64,
+    /// The sensor [default: physical with --rig sim; the analytic rig has only ideal].
+    #[arg(long, value_enum)]
+    pub sensor: Option<SensorKind>,
+    /// Flux backend of the physical sensor: cpu (reference integrator), gpu (wgpu
+    /// renderer), auto (the GPU where an adapter exists).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: crate::sensor::Backend,
+    /// Physical sensor settings (TOML, see `coincide sensor config`); its calibration
+    /// height is set to the trigger height h.
+    #[arg(long, value_name = "FILE")]
+    pub sensor_file: Option<std::path::PathBuf>,
+    /// Resolution the target artwork is rendered at for the physical sensor (dpi).
+    #[arg(long, value_name = "DPI", default_value_t = 300.0)]
+    pub dpi: f64,
+    /// Ink the target is printed with (see `coincide sensor scan --help`).
+    #[arg(long, value_name = "NAME", default_value = "carbon-black")]
+    pub ink: String,
+    /// Angle from the arm's plane (radially outward) to the sensor's baseline, emitter
+    /// side (deg).
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    pub baseline: f64,
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     pub format: Format,
@@ -208,6 +246,17 @@ pub fn run(
             "--backlash and --missed-steps need a stepped rig: add --rig sim",
         ));
     }
+    let kind = args.sensor.unwrap_or(match args.rig {
+        RigKind::Analytic => SensorKind::Ideal,
+        RigKind::Sim => SensorKind::Physical,
+    });
+    if args.rig == RigKind::Analytic && kind == SensorKind::Physical {
+        return Err(CliError::bad_input(
+            "--sensor physical needs the simulated rig: add --rig sim (the analytic rig has the ideal sensor only)",
+        ));
+    }
+    let mut sensor_json = json!({"kind": "ideal", "trigger_height_mm": s.engine.trigger_height_mm,
+                                 "d_mm": s.arm.l3_mm + s.engine.trigger_height_mm});
     let mut rig: Box<dyn Rig> = match args.rig {
         RigKind::Analytic => Box::new(AnalyticRig::new(s.arm.clone(), rig_target, sensor, start)),
         RigKind::Sim => {
@@ -217,13 +266,30 @@ pub fn run(
                 missed_step_probability: args.missed_steps,
                 seed: args.seed,
             };
-            Box::new(SteppedRig::new(
-                s.arm.clone(),
-                rig_target,
-                sensor,
-                actuators,
-                start,
-            ))
+            match kind {
+                SensorKind::Ideal => Box::new(SteppedRig::new(
+                    s.arm.clone(),
+                    rig_target,
+                    sensor,
+                    actuators,
+                    start,
+                )),
+                SensorKind::Physical => {
+                    let p = PhysicalArgs {
+                        sensor_file: args.sensor_file.clone(),
+                        dpi: args.dpi,
+                        ink: args.ink.clone(),
+                        baseline: args.baseline,
+                        backend: args.backend,
+                    };
+                    let (phys, j) = physical_sensor(&p, &s, &rig_target, verbose, err)?;
+                    sensor_json = j;
+                    Box::new(
+                        SteppedRig::with_sensor(s.arm.clone(), Box::new(phys), actuators, start)
+                            .map_err(CliError::failed)?,
+                    )
+                }
+            }
         }
     };
     let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
@@ -231,6 +297,7 @@ pub fn run(
 
     let mut events: Vec<Event> = Vec::new();
     let arm = s.arm.clone();
+    let clock = std::time::Instant::now();
     let result = run_engine(&mut engine, rig.as_mut(), |ev| {
         if verbose {
             let face = ev
@@ -275,6 +342,8 @@ pub fn run(
         }
     };
 
+    let wall_time_s = clock.elapsed().as_secs_f64();
+    let stats = rig.stats();
     let truth = rig.truth().unwrap_or(start);
     // Half-steps commanded, from the registers' changes between observations.
     let mut half_steps_moved: i64 = 0;
@@ -297,15 +366,18 @@ pub fn run(
         .collect();
     let offsets_steps =
         s.arm.to_half_steps(&outcome.pose) - s.arm.to_half_steps(&outcome.registers);
-    let d_mm = s.arm.l3_mm + s.engine.trigger_height_mm;
 
     match args.format {
         Format::Json => {
             let j = json!({
                 "status": "ok",
                 "rig": args.rig.name(),
-                "half_steps_moved": half_steps_moved,
-                "sensor": {"kind": "ideal", "trigger_height_mm": s.engine.trigger_height_mm, "d_mm": d_mm},
+                "half_steps_moved": stats.map_or(half_steps_moved, |x| x.half_steps_moved as i64),
+                "sensor": sensor_json,
+                "sensor_evaluations": stats.map(|x| x.sensor_evaluations),
+                "sensor_dispatches": stats.map(|x| x.sensor_dispatches),
+                "wall_time_s": wall_time_s,
+                "seed": args.seed,
                 "start": pose_json(&start),
                 "final_pose": pose_json(&truth),
                 "wrist_mm": {"x": wrist.radial_mm, "y": wrist.height_mm},
@@ -348,8 +420,17 @@ pub fn run(
                 err_um,
                 offsets_steps,
                 args.rig,
+                &sensor_json,
             )
             .map_err(CliError::io("standard output"))?;
+            if let Some(x) = stats {
+                writeln!(
+                    out,
+                    "rig          {} half-steps moved, {} sensor evaluations in {} batches, {:.3} s",
+                    x.half_steps_moved, x.sensor_evaluations, x.sensor_dispatches, wall_time_s
+                )
+                .map_err(CliError::io("standard output"))?;
+            }
         }
     }
     Ok(())
@@ -367,14 +448,24 @@ fn write_text(
     err_um: (f64, f64),
     offsets_steps: HalfSteps,
     rig: RigKind,
+    sensor: &serde_json::Value,
 ) -> std::io::Result<()> {
     let h = s.engine.trigger_height_mm;
     let d = arm.l3_mm + h;
     let fixed = Geometry::new(arm, o.line_b_radial_mm, d)
         .fixed_point(s.engine.back_rotation_elbow_deg.to_radians());
+    let sensor_text = if sensor["kind"] == "physical" {
+        format!(
+            "physical sensor over the artwork ({} dpi, {} on paper ρ {}), calibrated to fire at h = {h} mm, {} backend",
+            sensor["artwork_dpi"], sensor["ink"].as_str().unwrap_or(""), sensor["paper_reflectance"],
+            sensor["backend"]["name"].as_str().unwrap_or("")
+        )
+    } else {
+        format!("ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm)")
+    };
     writeln!(
         out,
-        "coincide init: {}, ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm), target {}",
+        "coincide init: {}, {sensor_text}, target {}",
         rig.describe(),
         s.target.name
     )?;
@@ -423,4 +514,69 @@ fn write_text(
         o.requests, o.seeks
     )?;
     Ok(())
+}
+
+/// What the physical sensor is made from.
+#[derive(Debug, Clone)]
+pub struct PhysicalArgs {
+    pub sensor_file: Option<std::path::PathBuf>,
+    pub dpi: f64,
+    pub ink: String,
+    pub baseline: f64,
+    pub backend: crate::sensor::Backend,
+}
+
+impl PhysicalArgs {
+    /// The defaults of `init`'s options, on `backend`.
+    pub fn defaults(backend: crate::sensor::Backend) -> Self {
+        Self {
+            sensor_file: None,
+            dpi: 300.0,
+            ink: "carbon-black".into(),
+            baseline: 0.0,
+            backend,
+        }
+    }
+}
+
+/// The physical sensor over the rig's target artwork, and its JSON description.
+pub fn physical_sensor(
+    args: &PhysicalArgs,
+    s: &Settings,
+    target: &coincide_target::TargetDescriptor,
+    verbose: bool,
+    err: &mut dyn Write,
+) -> Result<(coincide_sim::PhysicalSensor, serde_json::Value), CliError> {
+    use coincide_artwork::{render, ArtworkSurface, Inks};
+    let mut config = match &args.sensor_file {
+        Some(p) => SensorConfig::from_toml_file(p)?,
+        None => SensorConfig::default(),
+    };
+    let inks = Inks::default();
+    let ink = inks
+        .get(&args.ink)
+        .map_err(|e| CliError::bad_input(format!("--ink: {e}")))?;
+    let paper = inks.get("paper").map_err(CliError::bad_input)?;
+    config.calibration.trigger_height_mm = s.engine.trigger_height_mm;
+    config.calibration.background_reflectance = paper;
+    let sensor = Sensor::new(config).map_err(CliError::bad_input)?;
+    let raster = render(target, args.dpi).map_err(CliError::bad_input)?;
+    // The target is printed on a sheet larger than the arm's reach: paper beyond it too.
+    let art = ArtworkSurface::new(raster, ink, paper, paper).map_err(CliError::bad_input)?;
+    let backend = args.backend.open(verbose, err)?;
+    let backend_json = crate::sensor::backend_json(&backend);
+    let j = json!({"kind": "physical", "trigger_height_mm": s.engine.trigger_height_mm,
+                   "d_mm": s.arm.l3_mm + s.engine.trigger_height_mm,
+                   "v_on": sensor.v_on(), "v_off": sensor.v_off(),
+                   "artwork_dpi": args.dpi, "ink": args.ink, "ink_reflectance": ink,
+                   "paper_reflectance": paper, "baseline_deg": args.baseline,
+                   "backend": backend_json, "config": sensor.config()});
+    let phys = coincide_sim::PhysicalSensor::new(
+        sensor,
+        backend,
+        std::sync::Arc::new(art),
+        args.baseline.to_radians(),
+    )
+    .map_err(crate::sensor::render_error)?;
+    Ok((phys, j))
 }

@@ -13,6 +13,7 @@ mod output;
 mod paper;
 mod sensor;
 mod settings;
+mod study;
 mod target;
 
 pub use error::CliError;
@@ -57,6 +58,9 @@ pub enum Command {
     /// The physical sensor: its configuration, and studies of height, edges and reflectance.
     #[command(subcommand)]
     Sensor(sensor::SensorCommand),
+    /// Monte Carlo studies of the simulated initialization (repeatability).
+    #[command(subcommand)]
+    Study(study::StudyCommand),
     /// Target artwork: render a descriptor to PNG (and SVG) for printing and for the sensor.
     #[command(subcommand)]
     Target(target::TargetCommand),
@@ -126,6 +130,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         Command::Init(args) => init::run(args, cli.verbose, out, err),
         Command::Paper(cmd) => paper::run(cmd, out, err),
         Command::Sensor(cmd) => sensor::run(cmd, cli.verbose, out, err),
+        Command::Study(cmd) => study::run(cmd, cli.verbose, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
             let s = settings::Settings::load(&args.files)?;

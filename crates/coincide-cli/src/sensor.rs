@@ -379,7 +379,7 @@ fn fluxes(
     Ok(out)
 }
 
-fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
+pub fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
     if n >= 20 && (i + 1).is_multiple_of((n / 20).max(1)) || i + 1 == n {
         let _ = write!(err, "\r{what}: {:>3} % ({}/{n})", 100 * (i + 1) / n, i + 1);
         if i + 1 == n {
@@ -841,7 +841,10 @@ fn scan(
         })
         .collect();
     let mut b = a.study.backend.open(verbose, err)?;
-    let scene = b.prepare(Scene::Artwork(&art)).map_err(render_error)?;
+    let art = std::sync::Arc::new(art);
+    let scene = b
+        .prepare(Scene::Artwork(art.clone()))
+        .map_err(render_error)?;
     let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor scan")?;
     let mut trig = s.trigger();
     let rows: Vec<(f64, [f64; 2], f64, bool)> = points

@@ -21,5 +21,5 @@ pub use engine::{
     SeekOutcome, Until,
 };
 pub use model::{CycleState, Geometry, ModelError};
-pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RunError};
-pub use stepped::{Actuators, SteppedRig};
+pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RigStats, RunError};
+pub use stepped::{Actuators, FacePose, IdealPathSensor, PathSensor, SteppedRig};

@@ -17,6 +17,9 @@ pub enum RigError {
     Limit(coincide_arm::LimitError),
     #[error("invalid request: {0}")]
     InvalidRequest(String),
+    /// The sensor could not be evaluated (a GPU error, say); the arm did not move.
+    #[error("the sensor failed: {0}")]
+    Sensor(String),
 }
 
 /// Something that carries out the engine's requests: a model, a simulation, a
@@ -29,6 +32,22 @@ pub trait Rig {
     fn truth(&self) -> Option<Joints> {
         None
     }
+
+    /// What the rig counted, where it counts (a simulation).
+    fn stats(&self) -> Option<RigStats> {
+        None
+    }
+}
+
+/// A simulated rig's counts of one run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct RigStats {
+    pub half_steps_moved: u64,
+    pub seeks: u64,
+    /// Sensor evaluations (flux computations for a physical sensor).
+    pub sensor_evaluations: u64,
+    /// Batches handed to the sensor's flux backend.
+    pub sensor_dispatches: u64,
 }
 
 /// One request and its answer, as the run loop passes them on.

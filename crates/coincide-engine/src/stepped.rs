@@ -38,14 +38,95 @@ fn index(joint: Joint) -> usize {
     }
 }
 
+/// Where the sensor face is after a half-step: the face centre in world coordinates
+/// (mm) and the azimuth of the arm's plane (rad), which carries the sensor's baseline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FacePose {
+    pub world_mm: [f64; 3],
+    pub azimuth_rad: f64,
+}
+
+/// The sensor as a stepped rig sees it: the trigger output along a path of face poses,
+/// evaluated a whole path at a time (one batch for a physical sensor on the GPU).
+pub trait PathSensor: std::fmt::Debug + Send {
+    /// The index of the first pose in `path` at which a sensor that was `fired` just
+    /// before the path changes state; `None` if it holds its state to the end.
+    fn first_change(&mut self, fired: bool, path: &[FacePose]) -> Result<Option<usize>, RigError>;
+
+    /// The trigger output after the whole path.
+    fn final_state(&mut self, mut fired: bool, mut path: &[FacePose]) -> Result<bool, RigError> {
+        while let Some(i) = self.first_change(fired, path)? {
+            fired = !fired;
+            path = &path[i + 1..];
+        }
+        Ok(fired)
+    }
+
+    /// Sensor evaluations so far (flux computations for a physical sensor).
+    fn evaluations(&self) -> u64;
+
+    /// Sensor dispatches so far (batches handed to a flux backend).
+    fn dispatches(&self) -> u64 {
+        0
+    }
+
+    /// Restarts the sensor's noise from `seed`, for the next run of a study.
+    fn reseed(&mut self, _seed: u64) {}
+}
+
+/// The report's ideal sensor over a target, as a [`PathSensor`].
+#[derive(Debug, Clone)]
+pub struct IdealPathSensor {
+    pub sensor: IdealSensor,
+    pub target: TargetDescriptor,
+    evaluations: u64,
+}
+
+impl IdealPathSensor {
+    pub fn new(sensor: IdealSensor, target: TargetDescriptor) -> Self {
+        Self {
+            sensor,
+            target,
+            evaluations: 0,
+        }
+    }
+}
+
+impl PathSensor for IdealPathSensor {
+    fn first_change(&mut self, fired: bool, path: &[FacePose]) -> Result<Option<usize>, RigError> {
+        for (i, p) in path.iter().enumerate() {
+            self.evaluations += 1;
+            if self.sensor.next_state(fired, p.world_mm, &self.target) != fired {
+                return Ok(Some(i));
+            }
+        }
+        Ok(None)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+}
+
+/// The rig's state after one half-step of a planned path.
+#[derive(Debug, Clone)]
+struct Step {
+    registers: HalfSteps,
+    motor: HalfSteps,
+    joint: HalfSteps,
+    rng: ChaCha8Rng,
+    face: FacePose,
+}
+
 /// A simulated arm that moves in half-steps. Registers count commanded half-steps from
 /// the start pose; each joint follows its motor through a backlash gap (the play
-/// operator: the joint stays within `[motor − b, motor]`).
-#[derive(Debug, Clone)]
+/// operator: the joint stays within `[motor − b, motor]`). A move or a seek is planned
+/// half-step by half-step (limits and collisions checked at each), then the sensor is
+/// asked about the whole path at once.
+#[derive(Debug)]
 pub struct SteppedRig {
     arm: ArmConfig,
-    target: TargetDescriptor,
-    sensor: IdealSensor,
+    sensor: Box<dyn PathSensor>,
     actuators: Actuators,
     /// The true pose at register zero.
     start: Joints,
@@ -56,9 +137,12 @@ pub struct SteppedRig {
     rng: ChaCha8Rng,
     /// Half-steps commanded so far (all joints).
     pub half_steps_moved: u64,
+    /// Seeks answered so far.
+    pub seeks: u64,
 }
 
 impl SteppedRig {
+    /// The stepped rig with the report's ideal sensor over `target`.
     pub fn new(
         arm: ArmConfig,
         target: TargetDescriptor,
@@ -66,28 +150,53 @@ impl SteppedRig {
         actuators: Actuators,
         start: Joints,
     ) -> Self {
-        let mut rig = Self {
+        Self::with_sensor(
+            arm,
+            Box::new(IdealPathSensor::new(sensor, target)),
+            actuators,
+            start,
+        )
+        .unwrap_or_else(|_| unreachable!("the ideal sensor cannot fail"))
+    }
+
+    /// The stepped rig with any sensor (a physical one from `coincide-sim`).
+    pub fn with_sensor(
+        arm: ArmConfig,
+        mut sensor: Box<dyn PathSensor>,
+        actuators: Actuators,
+        start: Joints,
+    ) -> Result<Self, RigError> {
+        let face = face_pose(&arm, &start);
+        let fired = sensor.final_state(false, &[face])?;
+        Ok(Self {
             rng: ChaCha8Rng::seed_from_u64(actuators.seed),
             arm,
-            target,
             sensor,
             actuators,
             start,
             registers: HalfSteps::default(),
             motor: HalfSteps::default(),
             joint: HalfSteps::default(),
-            fired: false,
+            fired,
             half_steps_moved: 0,
-        };
-        rig.fired = rig
-            .sensor
-            .next_state(false, rig.arm.sensor_world(&start), &rig.target);
-        rig
+            seeks: 0,
+        })
     }
 
     /// The true pose: the start plus the joints' half-steps.
     pub fn truth_pose(&self) -> Joints {
         self.start + self.arm.from_half_steps(&self.joint)
+    }
+
+    /// Ends the rig and hands its sensor back (a study reuses it: its artwork and tables
+    /// are made once).
+    pub fn into_sensor(self) -> Box<dyn PathSensor> {
+        self.sensor
+    }
+
+    /// The sensor's evaluations and dispatches so far.
+    pub fn sensor_counts(&self) -> (u64, u64) {
+        (self.sensor.evaluations(), self.sensor.dispatches())
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
@@ -98,33 +207,62 @@ impl SteppedRig {
         }
     }
 
-    /// One commanded half-step of `joint` in direction `dir` (±1).
-    fn step(&mut self, joint: Joint, dir: i64, request: &Request) -> Result<(), RigError> {
+    /// Plans `n` half-steps of `joint` in direction `dir` (±1) from the present state:
+    /// the state after each, up to the first that a joint stop or the surface refuses
+    /// (that error comes second).
+    fn plan(
+        &self,
+        joint: Joint,
+        dir: i64,
+        n: i64,
+        request: &Request,
+    ) -> (Vec<Step>, Option<RigError>) {
         let i = index(joint);
-        self.registers.set(joint, self.registers.get(joint) + dir);
-        self.half_steps_moved += 1;
-        let p = self.actuators.missed_step_probability;
-        if p > 0.0 && self.rng.random::<f64>() < p {
-            return Ok(());
-        }
-        let motor = self.motor.get(joint) + dir;
-        self.motor.set(joint, motor);
         let b = self.actuators.backlash_half_steps[i].max(0);
-        let out = self.joint.get(joint).clamp(motor - b, motor);
-        let mut next = self.joint;
-        next.set(joint, out);
-        let pose = self.start + self.arm.from_half_steps(&next);
-        self.arm.check_limits(&pose).map_err(RigError::Limit)?;
-        let face = self.arm.sensor_world(&pose);
-        if face[2] < 0.0 {
-            return Err(RigError::Collision {
-                height_mm: face[2],
-                request: format!("{request:?}"),
+        let p = self.actuators.missed_step_probability;
+        let (mut registers, mut motor, mut joints, mut rng) =
+            (self.registers, self.motor, self.joint, self.rng.clone());
+        let mut steps = Vec::with_capacity(n.unsigned_abs() as usize);
+        for _ in 0..n {
+            registers.set(joint, registers.get(joint) + dir);
+            let missed = p > 0.0 && rng.random::<f64>() < p;
+            if !missed {
+                let m = motor.get(joint) + dir;
+                motor.set(joint, m);
+                joints.set(joint, joints.get(joint).clamp(m - b, m));
+            }
+            let pose = self.start + self.arm.from_half_steps(&joints);
+            if let Err(e) = self.arm.check_limits(&pose) {
+                return (steps, Some(RigError::Limit(e)));
+            }
+            let face = face_pose(&self.arm, &pose);
+            if face.world_mm[2] < 0.0 {
+                return (
+                    steps,
+                    Some(RigError::Collision {
+                        height_mm: face.world_mm[2],
+                        request: format!("{request:?}"),
+                    }),
+                );
+            }
+            steps.push(Step {
+                registers,
+                motor,
+                joint: joints,
+                rng: rng.clone(),
+                face,
             });
         }
-        self.joint = next;
-        self.fired = self.sensor.next_state(self.fired, face, &self.target);
-        Ok(())
+        (steps, None)
+    }
+
+    /// Takes the rig to the state after `step` (`taken` half-steps commanded).
+    fn commit(&mut self, step: &Step, taken: usize) {
+        self.registers = step.registers;
+        self.motor = step.motor;
+        self.joint = step.joint;
+        self.rng = step.rng.clone();
+        self.half_steps_moved += taken as u64;
     }
 
     fn half_steps(&self, joint: Joint, delta_rad: f64, request: &Request) -> Result<i64, RigError> {
@@ -135,37 +273,79 @@ impl SteppedRig {
     }
 }
 
+fn face_pose(arm: &ArmConfig, pose: &Joints) -> FacePose {
+    FacePose {
+        world_mm: arm.sensor_world(pose),
+        azimuth_rad: pose.waist_rad,
+    }
+}
+
 impl Rig for SteppedRig {
     fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
         match request {
             Request::Read => Ok(self.observe(None)),
             Request::Move { joint, delta_rad } => {
                 let n = self.half_steps(*joint, *delta_rad, request)?;
-                for _ in 0..n.abs() {
-                    self.step(*joint, n.signum(), request)?;
+                let (steps, error) = self.plan(*joint, n.signum(), n.abs(), request);
+                let faces: Vec<FacePose> = steps.iter().map(|s| s.face).collect();
+                self.fired = self.sensor.final_state(self.fired, &faces)?;
+                if let Some(last) = steps.last() {
+                    self.commit(last, steps.len());
                 }
-                Ok(self.observe(None))
+                match error {
+                    Some(e) => {
+                        // The refused half-step was commanded too.
+                        self.half_steps_moved += 1;
+                        Err(e)
+                    }
+                    None => Ok(self.observe(None)),
+                }
             }
             Request::Seek(s) => {
+                self.seeks += 1;
                 let wanted = s.until == Until::Fired;
-                let n = self.half_steps(s.joint, s.delta_rad, request)?;
                 let spr = self.arm.half_steps_per_rad.get(s.joint);
-                for k in 0..=n.abs() {
-                    if self.fired == wanted {
-                        return Ok(self.observe(Some(SeekOutcome::Found {
-                            travel_rad: k as f64 / spr,
-                        })));
+                if self.fired == wanted {
+                    return Ok(self.observe(Some(SeekOutcome::Found { travel_rad: 0.0 })));
+                }
+                let n = self.half_steps(s.joint, s.delta_rad, request)?;
+                let (steps, error) = self.plan(s.joint, n.signum(), n.abs(), request);
+                let faces: Vec<FacePose> = steps.iter().map(|s| s.face).collect();
+                match self.sensor.first_change(self.fired, &faces)? {
+                    Some(k) => {
+                        self.commit(&steps[k], k + 1);
+                        self.fired = wanted;
+                        Ok(self.observe(Some(SeekOutcome::Found {
+                            travel_rad: (k + 1) as f64 / spr,
+                        })))
                     }
-                    if k < n.abs() {
-                        self.step(s.joint, n.signum(), request)?;
+                    None => {
+                        if let Some(last) = steps.last() {
+                            self.commit(last, steps.len());
+                        }
+                        match error {
+                            Some(e) => {
+                                self.half_steps_moved += 1;
+                                Err(e)
+                            }
+                            None => Ok(self.observe(Some(SeekOutcome::Exhausted))),
+                        }
                     }
                 }
-                Ok(self.observe(Some(SeekOutcome::Exhausted)))
             }
         }
     }
 
     fn truth(&self) -> Option<Joints> {
         Some(self.truth_pose())
+    }
+
+    fn stats(&self) -> Option<crate::RigStats> {
+        Some(crate::RigStats {
+            half_steps_moved: self.half_steps_moved,
+            seeks: self.seeks,
+            sensor_evaluations: self.sensor.evaluations(),
+            sensor_dispatches: self.sensor.dispatches(),
+        })
     }
 }

@@ -1,5 +1,7 @@
 //! The flux backend a command runs on: the CPU reference or the GPU renderer.
 
+use std::sync::Arc;
+
 use coincide_artwork::ArtworkSurface;
 use coincide_sensor::{flux_many, EdgeSurface, SensorConfig, SensorPose, Surface, Uniform};
 
@@ -17,11 +19,11 @@ pub enum BackendChoice {
 }
 
 /// What a backend evaluates the sensor over.
-#[derive(Debug, Clone, Copy)]
-pub enum Scene<'a> {
+#[derive(Debug, Clone)]
+pub enum Scene {
     Uniform(f64),
     Edge(EdgeSurface),
-    Artwork(&'a ArtworkSurface),
+    Artwork(Arc<ArtworkSurface>),
 }
 
 /// Heights a GPU refinement round evaluates in one dispatch.
@@ -31,8 +33,8 @@ const EDGE_TEXEL_MM: f64 = 1000.0;
 
 /// A scene made ready for a backend: on the GPU, its artwork uploaded once.
 #[derive(Debug)]
-pub struct PreparedScene<'a> {
-    scene: Scene<'a>,
+pub struct PreparedScene {
+    scene: Scene,
     gpu: Option<GpuScene>,
 }
 
@@ -45,11 +47,15 @@ struct GpuScene {
     edge_frame: Option<([f64; 2], f64)>,
 }
 
-impl PreparedScene<'_> {
+impl PreparedScene {
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
     fn surface(&self) -> CpuSurface<'_> {
-        match self.scene {
-            Scene::Uniform(r) => CpuSurface::Uniform(Uniform(r)),
-            Scene::Edge(e) => CpuSurface::Edge(e),
+        match &self.scene {
+            Scene::Uniform(r) => CpuSurface::Uniform(Uniform(*r)),
+            Scene::Edge(e) => CpuSurface::Edge(*e),
             Scene::Artwork(a) => CpuSurface::Artwork(a),
         }
     }
@@ -127,14 +133,14 @@ impl FluxBackend {
     }
 
     /// Makes `scene` ready: on the GPU, uploads its artwork.
-    pub fn prepare<'a>(&self, scene: Scene<'a>) -> Result<PreparedScene<'a>, RenderError> {
+    pub fn prepare(&self, scene: Scene) -> Result<PreparedScene, RenderError> {
         let FluxBackend::Gpu(r) = self else {
             return Ok(PreparedScene { scene, gpu: None });
         };
-        let gpu = match scene {
+        let gpu = match &scene {
             Scene::Uniform(rho) => GpuScene {
                 artwork: r.blank()?,
-                print: Print::uniform(rho),
+                print: Print::uniform(*rho),
                 edge_frame: None,
             },
             Scene::Edge(e) => GpuScene {

@@ -85,6 +85,11 @@ impl Sensor {
         Ok(s)
     }
 
+    /// Restarts the noise generator from `seed`.
+    pub fn reseed(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+
     pub fn config(&self) -> &SensorConfig {
         &self.config
     }

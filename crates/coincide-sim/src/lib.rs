@@ -1,0 +1,284 @@
+//! The simulated TeachMover with the physical sensor: a [`PathSensor`] for the engine's
+//! stepped rig that evaluates the sensor of `coincide-sensor` over the target artwork,
+//! on the CPU reference or the GPU renderer (`coincide-render`).
+//!
+//! A seek's path is answered a chunk of poses at a time, one backend batch per chunk:
+//! the poses whose whole integration domain (the emitter's footprint box) lies on
+//! plain paper take the flux from a table of the uniform-paper flux vs height, made once
+//! by the same backend (the same integral, so the same number to the table's
+//! interpolation error, < 2e-5 of the peak flux); the rest go to the backend together. The
+//! Schmitt trigger then runs over the signals in the path's order, with the seeded
+//! noise drawn once per pose it sees.
+
+use std::sync::Arc;
+
+use coincide_artwork::ArtworkSurface;
+use coincide_engine::{FacePose, PathSensor, RigError};
+use coincide_render::{FluxBackend, PreparedScene, RenderError, Scene};
+use coincide_sensor::{PreparedPose, Sensor, SensorPose};
+
+/// Poses evaluated per batch while looking for the state change of a seek.
+const CHUNK: usize = 64;
+/// The uniform-paper table: heights (mm) from, to, step.
+const TABLE: (f64, f64, f64) = (0.25, 64.0, 0.25);
+
+/// Where the artwork is plain paper: a summed-area table of the texels that are not.
+#[derive(Debug, Clone)]
+struct PaperMap {
+    width: usize,
+    height: usize,
+    top_left_mm: [f64; 2],
+    mm_per_px: f64,
+    /// `(width + 1) × (height + 1)` prefix counts of non-paper texels.
+    counts: Vec<u32>,
+    /// Whether the surface beyond the artwork is paper too.
+    outside_is_paper: bool,
+}
+
+impl PaperMap {
+    fn new(art: &ArtworkSurface) -> Self {
+        let r = &art.raster;
+        let (w, h) = (r.width as usize, r.height as usize);
+        let mut counts = vec![0u32; (w + 1) * (h + 1)];
+        for row in 0..h {
+            let mut line = 0u32;
+            for col in 0..w {
+                line += u32::from(r.grey[row * w + col] != 255);
+                counts[(row + 1) * (w + 1) + col + 1] = counts[row * (w + 1) + col + 1] + line;
+            }
+        }
+        Self {
+            width: w,
+            height: h,
+            top_left_mm: r.top_left_mm,
+            mm_per_px: r.mm_per_px,
+            counts,
+            outside_is_paper: art.outside == art.paper,
+        }
+    }
+
+    /// Whether every point of `[x0, x1] × [y0, y1]` (world mm) reads as paper.
+    fn all_paper(&self, [x0, x1, y0, y1]: [f64; 4]) -> bool {
+        let col = |x: f64| ((x - self.top_left_mm[0]) / self.mm_per_px).floor();
+        let row = |y: f64| ((self.top_left_mm[1] - y) / self.mm_per_px).floor();
+        let (c0, c1, r0, r1) = (col(x0), col(x1), row(y1), row(y0));
+        let inside = c0 >= 0.0 && r0 >= 0.0 && c1 < self.width as f64 && r1 < self.height as f64;
+        if !inside && !self.outside_is_paper {
+            return false;
+        }
+        let clamp_c = |c: f64| c.clamp(0.0, self.width as f64 - 1.0) as usize;
+        let clamp_r = |r: f64| r.clamp(0.0, self.height as f64 - 1.0) as usize;
+        if c1 < 0.0 || r1 < 0.0 || c0 >= self.width as f64 || r0 >= self.height as f64 {
+            return true; // wholly beyond the artwork, on paper
+        }
+        let (c0, c1, r0, r1) = (clamp_c(c0), clamp_c(c1), clamp_r(r0), clamp_r(r1));
+        let w = self.width + 1;
+        let at = |r: usize, c: usize| i64::from(self.counts[r * w + c]);
+        at(r1 + 1, c1 + 1) - at(r0, c1 + 1) - at(r1 + 1, c0) + at(r0, c0) == 0
+    }
+}
+
+/// The uniform-paper flux vs face height, with cubic (Catmull-Rom) interpolation.
+#[derive(Debug, Clone)]
+struct UniformTable {
+    flux: Vec<f64>,
+}
+
+impl UniformTable {
+    fn at(&self, h: f64) -> Option<f64> {
+        let (lo, hi, step) = TABLE;
+        if !(h >= lo + step && h <= hi - 2.0 * step) {
+            return None;
+        }
+        let t = (h - lo) / step;
+        let i = t.floor() as usize;
+        let f = t - i as f64;
+        let (p0, p1, p2, p3) = (
+            self.flux[i - 1],
+            self.flux[i],
+            self.flux[i + 1],
+            self.flux[i + 2],
+        );
+        Some(
+            (p1 + 0.5
+                * f
+                * (p2 - p0
+                    + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0))))
+                .max(0.0),
+        )
+    }
+}
+
+/// What the sensor reports as a [`PathSensor`] error.
+fn sensor_error(e: RenderError) -> RigError {
+    RigError::Sensor(e.to_string())
+}
+
+/// The physical sensor over printed artwork, as the stepped rig's sensor.
+#[derive(Debug)]
+pub struct PhysicalSensor {
+    sensor: Sensor,
+    backend: FluxBackend,
+    scene: PreparedScene,
+    paper: PaperMap,
+    table: UniformTable,
+    /// Angle from the arm's plane (radially outward) to the package's baseline (rad).
+    baseline_offset_rad: f64,
+    evaluations: u64,
+    dispatches: u64,
+    table_hits: u64,
+}
+
+impl PhysicalSensor {
+    /// The sensor `sensor` over `artwork` on `backend`; builds the uniform-paper table
+    /// with one batch.
+    pub fn new(
+        sensor: Sensor,
+        backend: FluxBackend,
+        artwork: Arc<ArtworkSurface>,
+        baseline_offset_rad: f64,
+    ) -> Result<Self, RenderError> {
+        let paper = PaperMap::new(&artwork);
+        let rho = artwork.paper;
+        let mut backend = backend;
+        let uniform = backend.prepare(Scene::Uniform(rho))?;
+        let (lo, hi, step) = TABLE;
+        let n = ((hi - lo) / step).round() as usize;
+        let poses: Vec<SensorPose> = (0..=n)
+            .map(|i| SensorPose::at_height(lo + step * i as f64))
+            .collect();
+        let flux = backend.flux(sensor.config(), &uniform, &poses)?;
+        let scene = backend.prepare(Scene::Artwork(artwork))?;
+        Ok(Self {
+            sensor,
+            backend,
+            scene,
+            paper,
+            table: UniformTable { flux },
+            baseline_offset_rad,
+            evaluations: 0,
+            dispatches: 1,
+            table_hits: 0,
+        })
+    }
+
+    pub fn sensor(&self) -> &Sensor {
+        &self.sensor
+    }
+
+    pub fn backend(&self) -> &FluxBackend {
+        &self.backend
+    }
+
+    /// Poses answered from the uniform-paper table so far.
+    pub fn table_hits(&self) -> u64 {
+        self.table_hits
+    }
+
+    /// The flux at each of `path`'s poses: from the table where the footprint is all
+    /// paper, the rest in one backend batch.
+    pub fn flux(&mut self, path: &[FacePose]) -> Result<Vec<f64>, RenderError> {
+        let poses: Vec<SensorPose> = path
+            .iter()
+            .map(|p| SensorPose {
+                xy_mm: [p.world_mm[0], p.world_mm[1]],
+                height_mm: p.world_mm[2],
+                baseline_rad: p.azimuth_rad + self.baseline_offset_rad,
+            })
+            .collect();
+        let mut out = vec![0.0; poses.len()];
+        let mut rest = Vec::new();
+        let mut rest_index = Vec::new();
+        for (i, pose) in poses.iter().enumerate() {
+            let prepared = PreparedPose::new(self.sensor.config(), pose);
+            let from_table = match prepared.footprint_mm {
+                None => Some(0.0),
+                Some(b) if self.paper.all_paper(b) => self.table.at(pose.height_mm),
+                Some(_) => None,
+            };
+            match from_table {
+                Some(f) => {
+                    out[i] = f;
+                    self.table_hits += 1;
+                }
+                None => {
+                    rest.push(*pose);
+                    rest_index.push(i);
+                }
+            }
+        }
+        if !rest.is_empty() {
+            let f = self
+                .backend
+                .flux(self.sensor.config(), &self.scene, &rest)?;
+            self.dispatches += 1;
+            self.evaluations += rest.len() as u64;
+            for (i, f) in rest_index.into_iter().zip(f) {
+                out[i] = f;
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl PathSensor for PhysicalSensor {
+    fn first_change(&mut self, fired: bool, path: &[FacePose]) -> Result<Option<usize>, RigError> {
+        for (c, chunk) in path.chunks(CHUNK).enumerate() {
+            let flux = self.flux(chunk).map_err(sensor_error)?;
+            let mut trigger = self.sensor.trigger();
+            for (i, f) in flux.iter().enumerate() {
+                trigger.fired = fired;
+                let v = self.sensor.noisy_signal_v(*f);
+                if trigger.update(v) != fired {
+                    return Ok(Some(c * CHUNK + i));
+                }
+            }
+        }
+        Ok(None)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn dispatches(&self) -> u64 {
+        self.dispatches
+    }
+
+    fn reseed(&mut self, seed: u64) {
+        self.sensor.reseed(seed);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coincide_sensor::{flux, SensorConfig, Uniform};
+
+    #[test]
+    fn the_uniform_table_interpolates_the_reference_within_2e_5_of_the_peak() {
+        let config = SensorConfig::default();
+        let (lo, hi, step) = TABLE;
+        let n = ((hi - lo) / step).round() as usize;
+        let table = UniformTable {
+            flux: (0..=n)
+                .map(|i| {
+                    flux(
+                        &config,
+                        &SensorPose::at_height(lo + step * i as f64),
+                        &Uniform(0.85),
+                    )
+                })
+                .collect(),
+        };
+        let peak = table.flux.iter().copied().fold(0.0, f64::max);
+        for h in [0.61, 2.13, 4.4761, 7.99, 8.0, 8.37, 15.05, 33.3, 60.1] {
+            let direct = flux(&config, &SensorPose::at_height(h), &Uniform(0.85));
+            let t = table
+                .at(h)
+                .unwrap_or_else(|| panic!("{h} mm is in the table"));
+            assert!((t - direct).abs() < 2e-5 * peak, "{h} mm: {t} vs {direct}");
+        }
+        assert!(table.at(0.1).is_none() && table.at(70.0).is_none());
+    }
+}

@@ -1,0 +1,198 @@
+//! The simulated rig with the physical sensor: the calibrated trigger height over white,
+//! a whole initialization, and determinism.
+
+use std::sync::Arc;
+
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_artwork::{ArtworkSurface, Raster};
+use coincide_engine::{Actuators, Request, Rig, Seek, SeekOutcome, SteppedRig, Until};
+use coincide_render::FluxBackend;
+use coincide_sensor::{Sensor, SensorConfig};
+use coincide_sim::PhysicalSensor;
+use coincide_tests::{coincide, gpu_renderer};
+
+/// A sheet of plain paper (ρ 0.85) under the whole reach of the arm.
+fn white_sheet() -> Arc<ArtworkSurface> {
+    let raster = Raster {
+        width: 4,
+        height: 4,
+        top_left_mm: [-400.0, 400.0],
+        mm_per_px: 200.0,
+        grey: vec![255; 16],
+    };
+    Arc::new(ArtworkSurface::new(raster, 0.05, 0.85, 0.85).unwrap())
+}
+
+#[test]
+fn over_white_the_physical_sensor_fires_at_the_calibrated_height_within_a_half_step() {
+    let arm = ArmConfig::teachmover();
+    let sensor = Sensor::new(SensorConfig::default()).unwrap();
+    let phys = PhysicalSensor::new(sensor, FluxBackend::Cpu, white_sheet(), 0.0).unwrap();
+    let start = Joints::from_deg(-8.0, 38.0, 280.0);
+    let mut rig =
+        SteppedRig::with_sensor(arm.clone(), Box::new(phys), Actuators::default(), start).unwrap();
+    let before = arm.sensor_face(&rig.truth_pose()).height_mm;
+    let seek = Request::Seek(Seek {
+        joint: Joint::Shoulder,
+        delta_rad: -10f64.to_radians(),
+        until: Until::Fired,
+    });
+    let obs = rig.execute(&seek).unwrap();
+    assert!(obs.fired, "{obs:?}");
+    assert!(
+        matches!(obs.seek, Some(SeekOutcome::Found { .. })),
+        "{obs:?}"
+    );
+    let pose = rig.truth_pose();
+    let at = arm.sensor_face(&pose).height_mm;
+    // One half-step of the shoulder lowers the face by this much here.
+    let mut up = pose;
+    up.shoulder_rad += 1.0 / arm.half_steps_per_rad.shoulder;
+    let step = arm.sensor_face(&up).height_mm - at;
+    eprintln!("fired at {at:.4} mm (from {before:.2} mm; a half-step is {step:.4} mm)");
+    assert!(
+        step > 0.0 && at <= 8.0 && at > 8.0 - step,
+        "fired at {at} mm, half-step {step} mm"
+    );
+    // Every pose over the white sheet came from the uniform table: no batch besides it.
+    let stats = rig.stats().unwrap();
+    assert_eq!(stats.sensor_evaluations, 0, "{stats:?}");
+}
+
+fn sim_json(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "init",
+        "--rig",
+        "sim",
+        "--backend",
+        "gpu",
+        "--format",
+        "json",
+    ];
+    args.extend_from_slice(extra);
+    let (code, out, err) = coincide(&args);
+    assert_eq!(code, 0, "{err}\n{out}");
+    serde_json::from_str(&out).unwrap()
+}
+
+#[test]
+fn a_physical_initialization_is_repeatable_bit_for_bit_and_reports_its_costs() {
+    if gpu_renderer("physical initialization").is_none() {
+        return;
+    }
+    let extra = ["--seed", "7", "--backlash", "2", "--missed-steps", "0.002"];
+    let mut a = sim_json(&extra);
+    let mut b = sim_json(&extra);
+    for k in [
+        "seeks",
+        "sensor_evaluations",
+        "sensor_dispatches",
+        "half_steps_moved",
+    ] {
+        assert!(a[k].as_u64().is_some_and(|v| v > 0), "{k}: {}", a[k]);
+    }
+    assert!(a["wall_time_s"].as_f64().is_some_and(|t| t > 0.0));
+    assert_eq!(a["sensor"]["kind"], "physical");
+    assert_eq!(a["sensor"]["backend"]["name"], "gpu");
+    a["wall_time_s"] = 0.into();
+    b["wall_time_s"] = 0.into();
+    assert_eq!(a, b, "same seed, same run");
+    // The physical sensor finds line B before its centre reaches it (the edge offset of
+    // `sensor edge`): the hand ends outside the fixed point by about a millimetre or two,
+    // and the cycles still settle, to the half-step (0.27 mm at the elbow).
+    let x = a["error_um"]["x"].as_f64().unwrap();
+    assert!((300.0..3000.0).contains(&x), "x error {x} µm");
+    let ys: Vec<f64> = a["cycle_wrist_heights_mm"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let last = ys[ys.len() - 1];
+    assert!((ys[ys.len() - 2] - last).abs() < 0.6, "{ys:?}");
+    // Another seed misses other steps: the registers end elsewhere.
+    let c = sim_json(&["--seed", "8", "--backlash", "2", "--missed-steps", "0.02"]);
+    let d = sim_json(&["--seed", "9", "--backlash", "2", "--missed-steps", "0.02"]);
+    assert_ne!(c["registers"], d["registers"]);
+}
+
+#[test]
+fn the_analytic_rig_refuses_the_physical_sensor() {
+    let (code, _, err) = coincide(&["init", "--sensor", "physical"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--rig sim"), "{err}");
+}
+
+#[test]
+fn the_repeatability_study_reports_its_statistics_and_repeats_itself() {
+    let dir = coincide_tests::scratch_dir("repeatability");
+    let d = dir.display().to_string();
+    let args = [
+        "study",
+        "repeatability",
+        "--runs",
+        "40",
+        "--seed",
+        "3",
+        "--sensor",
+        "ideal",
+        "--backlash",
+        "3",
+        "--format",
+        "json",
+        "--out",
+        &d,
+    ];
+    let (code, out, err) = coincide(&args);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["runs"], 40);
+    for axis in ["x", "y"] {
+        let s = &j["error_um"][axis];
+        let (mean, std, min, max) = (
+            s["mean"].as_f64().unwrap(),
+            s["std"].as_f64().unwrap(),
+            s["min"].as_f64().unwrap(),
+            s["max"].as_f64().unwrap(),
+        );
+        assert!(
+            min <= mean && mean <= max && std >= 0.0 && std <= max - min,
+            "{s}"
+        );
+    }
+    // The ideal sensor on half-steps: within a few half-steps of the fixed point.
+    for joint in ["waist", "shoulder", "elbow"] {
+        let s = &j["joint_error_half_steps"][joint];
+        assert!(
+            s["max"].as_f64().unwrap().abs() <= 5.0 && s["min"].as_f64().unwrap().abs() <= 5.0,
+            "{joint}: {s}"
+        );
+    }
+    // The backlash shows: starts from either side give different ends.
+    assert!(j["error_um"]["x"]["std"].as_f64().unwrap() > 0.0);
+    assert_eq!(j["config"]["backlash_half_steps"], 3);
+    for f in [
+        "repeatability.csv",
+        "repeatability.json",
+        "repeatability-x.png",
+        "repeatability-y.png",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("repeatability.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 41);
+    // Same seed, same study.
+    let (_, again, _) = coincide(&args);
+    let mut a = j.clone();
+    let mut b: serde_json::Value = serde_json::from_str(&again).unwrap();
+    a["wall_time_s"] = 0.into();
+    b["wall_time_s"] = 0.into();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn a_study_with_no_runs_is_refused() {
+    let (code, _, err) = coincide(&["study", "repeatability", "--runs", "0"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--runs"), "{err}");
+}

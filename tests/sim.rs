@@ -196,3 +196,74 @@ fn a_study_with_no_runs_is_refused() {
     assert_eq!(code, 2);
     assert!(err.contains("--runs"), "{err}");
 }
+
+#[test]
+fn a_start_whose_step_2_would_take_the_sensor_below_its_window_is_refused() {
+    // 11.8° from vertical: inside the report's B_o (17.25°) and the 1 mm clearance's
+    // (16.1°), but step 2 would bring the face to 4.25 mm, below the physical sensor's
+    // detection window (4.48 mm): white would read dark there, a false line B.
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "sim",
+        "--backend",
+        "cpu",
+        "--start",
+        "elbow=281.8",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("sensing floor") && err.contains("B_o = 11.0"),
+        "{err}"
+    );
+    // The ideal sensor sees white at any height below h: the same start runs.
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--start",
+        "elbow=281.8",
+    ]);
+    assert_eq!(code, 0, "{err}");
+}
+
+#[test]
+fn a_sweep_reports_each_value_beside_the_ideal_model() {
+    let dir = coincide_tests::scratch_dir("sweep");
+    let d = dir.display().to_string();
+    let (code, out, err) = coincide(&[
+        "study",
+        "sweep",
+        "--param",
+        "trigger-height",
+        "--values",
+        "6:10:2",
+        "--runs",
+        "6",
+        "--sensor",
+        "ideal",
+        "--format",
+        "json",
+        "--out",
+        &d,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let points = j["points"].as_array().unwrap();
+    assert_eq!(points.len(), 3);
+    for p in points {
+        assert_eq!(p["runs"], 6, "{p}");
+        // The analytic model converges to micrometres; the half-step rig does not.
+        let model = p["model_error_um"]["x"].as_f64().unwrap();
+        assert!(model.abs() < 1.0, "{p}");
+        assert!(p["error_um"]["x"]["std"].as_f64().unwrap() > 0.0, "{p}");
+    }
+    for f in ["sweep.csv", "sweep.json", "sweep-x.png", "sweep-y.png"] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let (code, _, err) = coincide(&["study", "sweep", "--param", "k", "--values", "150:140:1"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--values"), "{err}");
+}

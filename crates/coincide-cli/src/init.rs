@@ -281,9 +281,13 @@ pub fn run(
                         ink: args.ink.clone(),
                         baseline: args.baseline,
                         backend: args.backend,
+                        paper_reflectance: None,
+                        ink_reflectance: None,
+                        tilt_deg: None,
                     };
-                    let (phys, j) = physical_sensor(&p, &s, &rig_target, verbose, err)?;
+                    let (phys, j, floor) = physical_sensor(&p, &s, &rig_target, verbose, err)?;
                     sensor_json = j;
+                    s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(floor);
                     Box::new(
                         SteppedRig::with_sensor(s.arm.clone(), Box::new(phys), actuators, start)
                             .map_err(CliError::failed)?,
@@ -524,6 +528,14 @@ pub struct PhysicalArgs {
     pub ink: String,
     pub baseline: f64,
     pub backend: crate::sensor::Backend,
+    /// The paper's reflectance, where it is not the standard white the sensor was
+    /// calibrated on (a study's background sweep).
+    pub paper_reflectance: Option<f64>,
+    /// The ink's reflectance, instead of the named ink's.
+    pub ink_reflectance: Option<f64>,
+    /// A tilt of the package (deg, about and across the baseline), with the thresholds
+    /// of the untilted calibration.
+    pub tilt_deg: Option<[f64; 2]>,
 }
 
 impl PhysicalArgs {
@@ -535,6 +547,9 @@ impl PhysicalArgs {
             ink: "carbon-black".into(),
             baseline: 0.0,
             backend,
+            paper_reflectance: None,
+            ink_reflectance: None,
+            tilt_deg: None,
         }
     }
 }
@@ -546,30 +561,58 @@ pub fn physical_sensor(
     target: &coincide_target::TargetDescriptor,
     verbose: bool,
     err: &mut dyn Write,
-) -> Result<(coincide_sim::PhysicalSensor, serde_json::Value), CliError> {
+) -> Result<(coincide_sim::PhysicalSensor, serde_json::Value, f64), CliError> {
     use coincide_artwork::{render, ArtworkSurface, Inks};
     let mut config = match &args.sensor_file {
         Some(p) => SensorConfig::from_toml_file(p)?,
         None => SensorConfig::default(),
     };
     let inks = Inks::default();
-    let ink = inks
-        .get(&args.ink)
-        .map_err(|e| CliError::bad_input(format!("--ink: {e}")))?;
-    let paper = inks.get("paper").map_err(CliError::bad_input)?;
+    let ink = match args.ink_reflectance {
+        Some(r) => r,
+        None => inks
+            .get(&args.ink)
+            .map_err(|e| CliError::bad_input(format!("--ink: {e}")))?,
+    };
+    let standard = inks.get("paper").map_err(CliError::bad_input)?;
+    let paper = args.paper_reflectance.unwrap_or(standard);
     config.calibration.trigger_height_mm = s.engine.trigger_height_mm;
-    config.calibration.background_reflectance = paper;
-    let sensor = Sensor::new(config).map_err(CliError::bad_input)?;
+    config.calibration.background_reflectance = standard;
+    let mut sensor = Sensor::new(config).map_err(CliError::bad_input)?;
+    if let Some(tilt) = args.tilt_deg {
+        let mut c = sensor.config().clone();
+        c.optics.tilt_deg = tilt;
+        c.electronics.v_on = Some(sensor.v_on());
+        c.electronics.v_off = Some(sensor.v_off());
+        sensor = Sensor::new(c).map_err(CliError::bad_input)?;
+    }
     let raster = render(target, args.dpi).map_err(CliError::bad_input)?;
     // The target is printed on a sheet larger than the arm's reach: paper beyond it too.
     let art = ArtworkSurface::new(raster, ink, paper, paper).map_err(CliError::bad_input)?;
-    let backend = args.backend.open(verbose, err)?;
+    let mut backend = args.backend.open(verbose, err)?;
     let backend_json = crate::sensor::backend_json(&backend);
+    // The near end of the detection window over the paper: below it white reads dark.
+    let uniform = backend
+        .prepare(coincide_render::Scene::Uniform(paper))
+        .map_err(crate::sensor::render_error)?;
+    let width = backend.batch_width();
+    let window = sensor
+        .window_over(&coincide_sensor::SensorPose::at_height(0.0), width, |p| {
+            backend.flux(sensor.config(), &uniform, p)
+        })
+        .map_err(crate::sensor::render_error)?
+        .ok_or_else(|| {
+            CliError::bad_input(format!(
+                "the sensor never fires over the paper (ρ = {paper}): check --sensor-file"
+            ))
+        })?;
+    let floor = window.0 + SENSING_MARGIN_MM;
     let j = json!({"kind": "physical", "trigger_height_mm": s.engine.trigger_height_mm,
                    "d_mm": s.arm.l3_mm + s.engine.trigger_height_mm,
                    "v_on": sensor.v_on(), "v_off": sensor.v_off(),
                    "artwork_dpi": args.dpi, "ink": args.ink, "ink_reflectance": ink,
                    "paper_reflectance": paper, "baseline_deg": args.baseline,
+                   "window_mm": [window.0, window.1], "sensing_floor_mm": floor,
                    "backend": backend_json, "config": sensor.config()});
     let phys = coincide_sim::PhysicalSensor::new(
         sensor,
@@ -578,5 +621,8 @@ pub fn physical_sensor(
         args.baseline.to_radians(),
     )
     .map_err(crate::sensor::render_error)?;
-    Ok((phys, j))
+    Ok((phys, j, floor))
 }
+
+/// Margin above the near end of the detection window that step 2 keeps (mm).
+pub const SENSING_MARGIN_MM: f64 = 0.25;

@@ -35,6 +35,12 @@ pub struct EngineConfig {
     pub precise_waist: bool,
     /// No motion may take the sensor face lower than this above the surface.
     pub min_clearance_mm: f64,
+    /// The lowest face height at which the sensor still sees white: the near end of its
+    /// detection window (a converging sensor reads white as dark closer than that; 0 for
+    /// the report's ideal sensor). Step 2 must keep the face above it, or the sensor
+    /// releases over white and reports a false line B: the start check and every step 2
+    /// refuse a path below it.
+    pub sensing_floor_mm: f64,
     /// Travel bound of the waist search for line A.
     pub waist_search_deg: f64,
     /// How far past the expected line B step 2 may travel before it gives up.
@@ -56,6 +62,7 @@ impl Default for EngineConfig {
             waist_offset_deg: 5.0,
             precise_waist: false,
             min_clearance_mm: 1.0,
+            sensing_floor_mm: 0.0,
             waist_search_deg: 30.0,
             line_b_overshoot_mm: 10.0,
             max_start_height_mm: 60.0,
@@ -67,7 +74,7 @@ impl Default for EngineConfig {
 impl EngineConfig {
     /// Checks every value; the error names the parameter, its value and the valid range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 10] = [
+        let ranges: [(&str, f64, f64, f64); 11] = [
             (
                 "engine.lift_clearance_mm",
                 self.lift_clearance_mm,
@@ -113,6 +120,13 @@ impl EngineConfig {
                 500.0,
             ),
             ("engine.cycles", f64::from(self.cycles), 0.0, 50.0),
+            // After the trigger height, which bounds it.
+            (
+                "engine.sensing_floor_mm",
+                self.sensing_floor_mm,
+                0.0,
+                self.trigger_height_mm,
+            ),
         ];
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
@@ -293,7 +307,7 @@ pub enum EngineError {
         min_mm: f64,
         max_mm: f64,
     },
-    #[error("start pose: the forearm is {from_vertical_deg:.2}° from vertical; step 2 would take the sensor face to {predicted_height_mm:.2} mm (minimum {clearance_mm} mm). Start within B_o = {tolerance_deg:.2}° of vertical (cos⁻¹((L2 − h + clearance)/L2) for h = {h_mm} mm; the report's B_o, with no clearance, is {report_tolerance_deg:.2}°)")]
+    #[error("start pose: the forearm is {from_vertical_deg:.2}° from vertical; step 2 would take the sensor face to {predicted_height_mm:.2} mm (minimum {clearance_mm:.2} mm: the clearance, or the sensor's sensing floor). Start within B_o = {tolerance_deg:.2}° of vertical (cos⁻¹((L2 − h + clearance)/L2) for h = {h_mm} mm; the report's B_o, with no clearance, is {report_tolerance_deg:.2}°)")]
     StartOutsideTolerance {
         from_vertical_deg: f64,
         predicted_height_mm: f64,
@@ -318,6 +332,14 @@ pub enum EngineError {
         "{phase}: no trigger within the travel of {travel_deg:.2}°; the arm is left where it is"
     )]
     NoTrigger { phase: Phase, travel_deg: f64 },
+    #[error("refusing {phase}: before line B it would take the sensor face to {predicted_height_mm:.2} mm, below its sensing floor {floor_mm:.2} mm (the near end of its detection window: there white reads dark, a false line B); the forearm is {from_vertical_deg:.2}° from vertical, tolerance B_o = {tolerance_deg:.2}°")]
+    WouldLoseSight {
+        phase: Phase,
+        predicted_height_mm: f64,
+        floor_mm: f64,
+        from_vertical_deg: f64,
+        tolerance_deg: f64,
+    },
     #[error("refusing {phase}: it would take the sensor face to {predicted_height_mm:.2} mm above the surface (minimum {clearance_mm} mm); the forearm is {from_vertical_deg:.2}° from vertical, tolerance B_o = {tolerance_deg:.2}°")]
     WouldCollide {
         phase: Phase,
@@ -383,6 +405,8 @@ pub struct Engine {
     finished: bool,
     requests: u32,
     seeks: u32,
+    /// The travel bound of the last seek (rad), for its error message.
+    last_seek_rad: f64,
 }
 
 impl Engine {
@@ -444,6 +468,7 @@ impl Engine {
             finished: false,
             requests: 0,
             seeks: 0,
+            last_seek_rad: 0.0,
         })
     }
 
@@ -460,8 +485,20 @@ impl Engine {
     pub fn tolerance_rad(&self) -> f64 {
         Geometry::elbow_tolerance_rad(
             self.arm.l2_mm,
-            self.config.trigger_height_mm - self.config.min_clearance_mm,
+            self.config.trigger_height_mm - self.step2_floor_mm(),
         )
+    }
+
+    /// The lowest face height step 2 may reach: the clearance, or the sensing floor
+    /// where the sensor has one (0 = none).
+    fn step2_floor_mm(&self) -> f64 {
+        if self.config.sensing_floor_mm > 0.0 {
+            self.config
+                .min_clearance_mm
+                .max(self.config.sensing_floor_mm)
+        } else {
+            self.config.min_clearance_mm
+        }
     }
 
     /// The current pose estimate in work-space angles.
@@ -531,12 +568,12 @@ impl Engine {
         Ok(())
     }
 
-    fn found(&self, phase: Phase, travel_rad: f64) -> Result<(), EngineError> {
+    fn found(&self, phase: Phase) -> Result<(), EngineError> {
         match self.last()?.seek {
             Some(SeekOutcome::Found { .. }) => Ok(()),
             Some(SeekOutcome::Exhausted) => Err(EngineError::NoTrigger {
                 phase,
-                travel_deg: travel_rad.abs().to_degrees(),
+                travel_deg: self.last_seek_rad.abs().to_degrees(),
             }),
             None => Err(EngineError::Protocol(
                 "a seek was answered without a seek outcome",
@@ -574,7 +611,7 @@ impl Engine {
                 self.seek(Phase::WaistFindLineA, Joint::Waist, travel, Until::Released)
             }
             Phase::WaistFindLineA => {
-                self.found(phase, self.config.waist_search_deg.to_radians())?;
+                self.found(phase)?;
                 // The sensor is on line A: at radius R, line A lies at azimuth
                 // α + side·asin(e/R) (the report's Figure 5).
                 let pose = self.pose()?;
@@ -648,11 +685,11 @@ impl Engine {
             .cycle(pose.elbow_rad)
             .map_err(EngineError::StartUnreachable)?;
         let lowest_face = cycle.step2_lowest_wrist_mm - self.arm.l3_mm;
-        if lowest_face < self.config.min_clearance_mm {
+        if lowest_face < self.step2_floor_mm() {
             return Err(EngineError::StartOutsideTolerance {
                 from_vertical_deg: from_vertical_rad(pose.elbow_rad).to_degrees(),
                 predicted_height_mm: lowest_face,
-                clearance_mm: self.config.min_clearance_mm,
+                clearance_mm: self.step2_floor_mm(),
                 tolerance_deg: self.tolerance_rad().to_degrees(),
                 h_mm: h,
                 report_tolerance_deg: Geometry::elbow_tolerance_rad(self.arm.l2_mm, h).to_degrees(),
@@ -687,6 +724,7 @@ impl Engine {
         until: Until,
     ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
+        self.last_seek_rad = delta_rad;
         Ok(self.request(
             Request::Seek(Seek {
                 joint,
@@ -782,7 +820,7 @@ impl Engine {
     }
 
     fn after_step1(&mut self, phase: Phase) -> Result<(), EngineError> {
-        self.found(phase, 0.0)?;
+        self.found(phase)?;
         let pose = self.pose()?;
         let a = self
             .geometry_at(&pose)
@@ -803,6 +841,25 @@ impl Engine {
         let b_end = overshoot
             .step2(pose.shoulder_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
+        // Up to the expected line B the sensor must keep seeing white.
+        if self.config.sensing_floor_mm > 0.0 {
+            let b_line = g
+                .step2(pose.shoulder_rad)
+                .map_err(|source| EngineError::Model { phase, source })?;
+            let lowest_face = self.arm.h_mm
+                + self.arm.l1_mm * pose.shoulder_rad.sin()
+                + self.arm.l2_mm * lowest_sin(pose.elbow_rad, b_line)
+                - self.arm.l3_mm;
+            if lowest_face < self.config.sensing_floor_mm {
+                return Err(EngineError::WouldLoseSight {
+                    phase,
+                    predicted_height_mm: lowest_face,
+                    floor_mm: self.config.sensing_floor_mm,
+                    from_vertical_deg: from_vertical_rad(pose.elbow_rad).to_degrees(),
+                    tolerance_deg: self.tolerance_rad().to_degrees(),
+                });
+            }
+        }
         self.seek(
             phase,
             Joint::Elbow,
@@ -812,7 +869,7 @@ impl Engine {
     }
 
     fn after_step2(&mut self, phase: Phase) -> Result<(), EngineError> {
-        self.found(phase, 0.0)?;
+        self.found(phase)?;
         let pose = self.pose()?;
         let g = self.geometry_at(&pose);
         let b = g

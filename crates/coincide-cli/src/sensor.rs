@@ -279,8 +279,8 @@ fn load(file: &SensorFile) -> Result<Sensor, CliError> {
     Sensor::new(config).map_err(CliError::bad_input)
 }
 
-/// Writes a study's plot and data into `dir`.
-fn write_outputs(
+/// Writes a study's plot and data into `dir`: `{stem}.csv`, `{stem}.json` and a PNG per figure.
+pub fn write_outputs(
     dir: &Path,
     stem: &str,
     figures: &[Figure],

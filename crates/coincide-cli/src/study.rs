@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use crate::init::SensorKind;
-use crate::output::{create_dir, write_atomically, write_png};
+use crate::sensor::write_outputs;
 use crate::settings::Settings;
 use crate::{CliError, ConfigFiles, Format};
 
@@ -453,18 +453,7 @@ fn repeatability(
     out.write_all(body.as_bytes())
         .map_err(CliError::io("standard output"))?;
     if let Some(dir) = &a.out {
-        create_dir(dir)?;
-        let csv = runs_csv(&results);
-        let mut written = vec![
-            write_atomically(&dir.join("repeatability.csv"), csv.as_bytes())?,
-            write_atomically(
-                &dir.join("repeatability.json"),
-                serde_json::to_string_pretty(&j)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            )?,
-        ];
-        for f in [
+        let figures = [
             histogram(
                 "repeatability-x",
                 format!("Final wrist error x, {} runs", results.len()),
@@ -477,9 +466,8 @@ fn repeatability(
                 "y error (µm)",
                 &ey,
             ),
-        ] {
-            written.push(write_png(&f, dir)?);
-        }
+        ];
+        let written = write_outputs(dir, "repeatability", &figures, &runs_csv(&results), &j)?;
         for p in written {
             writeln!(err, "wrote {}", p.display()).map_err(CliError::io("standard error"))?;
         }
@@ -668,7 +656,6 @@ fn sweep(
     out.write_all(body.as_bytes())
         .map_err(CliError::io("standard output"))?;
     if let Some(dir) = &a.out {
-        create_dir(dir)?;
         let [sim_x, model_x, sim_y, model_y] = series;
         let figure =
             |id, axis: &str, sim: Vec<(f64, Option<f64>)>, model: Vec<(f64, Option<f64>)>| Figure {
@@ -689,21 +676,11 @@ fn sweep(
                 reference_lines: vec![],
                 caption: String::new(),
             };
-        let mut written = vec![
-            write_atomically(&dir.join("sweep.csv"), rows.as_bytes())?,
-            write_atomically(
-                &dir.join("sweep.json"),
-                serde_json::to_string_pretty(&j)
-                    .unwrap_or_default()
-                    .as_bytes(),
-            )?,
-        ];
-        for f in [
+        let figures = [
             figure("sweep-x", "x", sim_x, model_x),
             figure("sweep-y", "y", sim_y, model_y),
-        ] {
-            written.push(write_png(&f, dir)?);
-        }
+        ];
+        let written = write_outputs(dir, "sweep", &figures, &rows, &j)?;
         for p in written {
             writeln!(err, "wrote {}", p.display()).map_err(CliError::io("standard error"))?;
         }

@@ -34,7 +34,9 @@ fn over_white_the_physical_sensor_fires_at_the_calibrated_height_within_a_half_s
     let before = arm.sensor_face(&rig.truth_pose()).height_mm;
     let seek = Request::Seek(Seek {
         joint: Joint::Shoulder,
-        delta_rad: -10f64.to_radians(),
+        // Down to about 5 mm (within the uniform table's heights; a sampled seek
+        // evaluates its whole first block, here the whole path).
+        delta_rad: -6f64.to_radians(),
         until: Until::Fired,
     });
     let obs = rig.execute(&seek).unwrap();
@@ -266,4 +268,45 @@ fn a_sweep_reports_each_value_beside_the_ideal_model() {
     let (code, _, err) = coincide(&["study", "sweep", "--param", "k", "--values", "150:140:1"]);
     assert_eq!(code, 2);
     assert!(err.contains("--values"), "{err}");
+}
+
+/// One initialization with the physical sensor on the GPU, seeks sampled every
+/// `stride` half-steps: the true end pose and the flux evaluations it took.
+fn physical_init(r: coincide_render::FluxRenderer, stride: usize) -> (Joints, u64) {
+    use coincide_engine::{run, Engine, EngineConfig};
+    let arm = ArmConfig::teachmover();
+    let target = coincide_target::TargetDescriptor::teachmover_t();
+    let raster = coincide_artwork::render(&target, 300.0).unwrap();
+    let art = Arc::new(ArtworkSurface::new(raster, 0.05, 0.85, 0.85).unwrap());
+    let sensor = Sensor::new(SensorConfig::default()).unwrap();
+    let mut phys = PhysicalSensor::new(sensor, FluxBackend::Gpu(Box::new(r)), art, 0.0).unwrap();
+    phys.set_stride(stride);
+    let start = Joints::from_deg(-8.0, 38.0, 278.0);
+    let actuators = Actuators {
+        backlash_half_steps: [2, 2, 2],
+        ..Default::default()
+    };
+    let mut rig = SteppedRig::with_sensor(arm.clone(), Box::new(phys), actuators, start).unwrap();
+    let config = EngineConfig {
+        sensing_floor_mm: 4.73,
+        ..Default::default()
+    };
+    let mut engine = Engine::new(arm, &target, config, start).unwrap();
+    run(&mut engine, &mut rig, |_| {}).unwrap();
+    (rig.truth_pose(), rig.stats().unwrap().sensor_evaluations)
+}
+
+#[test]
+fn sampled_seeks_end_exactly_where_dense_seeks_do() {
+    let (Some(a), Some(b)) = (gpu_renderer("sampled seeks"), gpu_renderer("sampled seeks")) else {
+        return;
+    };
+    let (dense, dense_evals) = physical_init(a, 1);
+    let (sampled, sampled_evals) = physical_init(b, coincide_sim::DEFAULT_STRIDE);
+    assert_eq!(dense, sampled, "the same half-step, every joint");
+    eprintln!("flux evaluations: dense {dense_evals}, sampled {sampled_evals}");
+    assert!(
+        sampled_evals * 2 < dense_evals,
+        "{sampled_evals} vs {dense_evals}"
+    );
 }

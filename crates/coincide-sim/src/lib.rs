@@ -2,7 +2,9 @@
 //! stepped rig that evaluates the sensor of `coincide-sensor` over the target artwork,
 //! on the CPU reference or the GPU renderer (`coincide-render`).
 //!
-//! A seek's path is answered a chunk of poses at a time, one backend batch per chunk:
+//! A seek's path is sampled every [`DEFAULT_STRIDE`] poses and refined between the last
+//! sample that held its state and the first that changed (the dense search's answer;
+//! with sensor noise every pose is evaluated), a chunk of poses per backend batch:
 //! the poses whose whole integration domain (the emitter's footprint box) lies on
 //! plain paper take the flux from a table of the uniform-paper flux vs height, made once
 //! by the same backend (the same integral, so the same number to the table's
@@ -19,6 +21,9 @@ use coincide_sensor::{PreparedPose, Sensor, SensorPose};
 
 /// Poses evaluated per batch while looking for the state change of a seek.
 const CHUNK: usize = 64;
+/// A seek is first evaluated every this many half-steps (0.1 to 0.5 mm of sensor
+/// travel at the TeachMover's resolution), then refined where the state changes.
+pub const DEFAULT_STRIDE: usize = 4;
 /// The uniform-paper table: heights (mm) from, to, step.
 const TABLE: (f64, f64, f64) = (0.25, 64.0, 0.25);
 
@@ -127,6 +132,8 @@ pub struct PhysicalSensor {
     evaluations: u64,
     dispatches: u64,
     table_hits: u64,
+    /// Seeks are sampled every `stride` poses, then refined (see `first_change`).
+    stride: usize,
 }
 
 impl PhysicalSensor {
@@ -159,6 +166,7 @@ impl PhysicalSensor {
             evaluations: 0,
             dispatches: 1,
             table_hits: 0,
+            stride: DEFAULT_STRIDE,
         })
     }
 
@@ -221,8 +229,28 @@ impl PhysicalSensor {
     }
 }
 
-impl PathSensor for PhysicalSensor {
-    fn first_change(&mut self, fired: bool, path: &[FacePose]) -> Result<Option<usize>, RigError> {
+impl PhysicalSensor {
+    /// Whether a sensor that was `fired` changes state at flux `f` (noiseless).
+    fn changes(&self, fired: bool, f: f64) -> bool {
+        let mut trigger = self.sensor.trigger();
+        trigger.fired = fired;
+        trigger.update(self.sensor.signal_v(f)) != fired
+    }
+
+    /// Evaluates seeks every `stride` half-steps first (1 = every half-step); with
+    /// sensor noise every pose is always evaluated.
+    pub fn set_stride(&mut self, stride: usize) {
+        self.stride = stride.max(1);
+    }
+
+    /// The first change along `path` evaluating every pose (noise drawn per pose), as
+    /// an index into the whole path (`offset` + index in `path`).
+    fn first_change_dense(
+        &mut self,
+        fired: bool,
+        path: &[FacePose],
+        offset: usize,
+    ) -> Result<Option<usize>, RigError> {
         for (c, chunk) in path.chunks(CHUNK).enumerate() {
             let flux = self.flux(chunk).map_err(sensor_error)?;
             let mut trigger = self.sensor.trigger();
@@ -230,8 +258,45 @@ impl PathSensor for PhysicalSensor {
                 trigger.fired = fired;
                 let v = self.sensor.noisy_signal_v(*f);
                 if trigger.update(v) != fired {
-                    return Ok(Some(c * CHUNK + i));
+                    return Ok(Some(offset + c * CHUNK + i));
                 }
+            }
+        }
+        Ok(None)
+    }
+}
+
+impl PathSensor for PhysicalSensor {
+    fn first_change(&mut self, fired: bool, path: &[FacePose]) -> Result<Option<usize>, RigError> {
+        let noisy = self.sensor.config().electronics.noise_v_rms > 0.0;
+        if noisy || self.stride <= 1 {
+            return self.first_change_dense(fired, path, 0);
+        }
+        // Every stride-th pose (and the last), then the poses between the last sample
+        // that held and the first that changed: the same index as the dense search
+        // unless the state changes and changes back between two samples, which the
+        // sensor's millimetre-wide response does not do in a few half-steps.
+        let stride = self.stride;
+        let mut held = 0; // every pose before `held` keeps the state
+        for block in (0..path.len()).collect::<Vec<_>>().chunks(CHUNK * stride) {
+            let mut picks: Vec<usize> = block
+                .iter()
+                .copied()
+                .filter(|i| (i + 1) % stride == 0)
+                .collect();
+            if let Some(last) = block.last() {
+                if picks.last() != Some(last) {
+                    picks.push(*last);
+                }
+            }
+            let poses: Vec<FacePose> = picks.iter().map(|i| path[*i]).collect();
+            let flux = self.flux(&poses).map_err(sensor_error)?;
+            for (i, f) in picks.iter().zip(flux) {
+                if self.changes(fired, f) {
+                    let between = self.first_change_dense(fired, &path[held..*i], held)?;
+                    return Ok(Some(between.unwrap_or(*i)));
+                }
+                held = i + 1;
             }
         }
         Ok(None)

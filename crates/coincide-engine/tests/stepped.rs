@@ -86,3 +86,56 @@ fn backlash_costs_accuracy_but_the_procedure_still_completes() {
         "{a:?} vs {b:?}"
     );
 }
+
+#[test]
+fn every_edge_is_approached_from_the_same_side() {
+    // Against backlash: each kind of seek always moves its joint the same way, so the
+    // play is always taken up in the same direction when the sensor changes state.
+    use coincide_engine::{Phase, Request, Until};
+    for actuators in [
+        Actuators::default(),
+        Actuators {
+            backlash_half_steps: [3, 3, 3],
+            ..Default::default()
+        },
+    ] {
+        let (out, events, _) = run_stepped(actuators);
+        out.unwrap();
+        let mut seen = [0; 3];
+        for ev in &events {
+            let Request::Seek(s) = &ev.request else {
+                continue;
+            };
+            match ev.phase {
+                // Shoulder down onto the surface until fired.
+                Phase::WaistShoulderDown | Phase::Step1(_) => {
+                    assert!(
+                        s.joint == Joint::Shoulder && s.delta_rad < 0.0 && s.until == Until::Fired,
+                        "{ev:?}"
+                    );
+                    seen[0] += 1;
+                }
+                // The waist toward the body until released at line A (the body lies
+                // counter-clockwise of line A in the built-in target: waist angle up).
+                Phase::WaistFindLineA => {
+                    assert!(
+                        s.joint == Joint::Waist && s.delta_rad > 0.0 && s.until == Until::Released,
+                        "{ev:?}"
+                    );
+                    seen[1] += 1;
+                }
+                // The elbow inward, from outside line B, until released.
+                Phase::Step2(_) => {
+                    assert!(
+                        s.joint == Joint::Elbow && s.delta_rad < 0.0 && s.until == Until::Released,
+                        "{ev:?}"
+                    );
+                    seen[2] += 1;
+                }
+                other => panic!("an unexpected seek in {other:?}"),
+            }
+        }
+        // One waist search, a shoulder-down and a step 2 per cycle (cycles 0 to 3).
+        assert_eq!(seen, [5, 1, 4], "{seen:?}");
+    }
+}

@@ -265,6 +265,26 @@ impl SteppedRig {
         self.half_steps_moved += taken as u64;
     }
 
+    /// Takes the rig to the end of a planned path that the sensor did not stop: the
+    /// refusal that cut it short (its half-step was commanded too), or `seek` observed.
+    fn finish_path(
+        &mut self,
+        steps: &[Step],
+        error: Option<RigError>,
+        seek: Option<SeekOutcome>,
+    ) -> Result<Observation, RigError> {
+        if let Some(last) = steps.last() {
+            self.commit(last, steps.len());
+        }
+        match error {
+            Some(e) => {
+                self.half_steps_moved += 1;
+                Err(e)
+            }
+            None => Ok(self.observe(seek)),
+        }
+    }
+
     fn half_steps(&self, joint: Joint, delta_rad: f64, request: &Request) -> Result<i64, RigError> {
         if !delta_rad.is_finite() {
             return Err(RigError::InvalidRequest(format!("{request:?}")));
@@ -289,17 +309,7 @@ impl Rig for SteppedRig {
                 let (steps, error) = self.plan(*joint, n.signum(), n.abs(), request);
                 let faces: Vec<FacePose> = steps.iter().map(|s| s.face).collect();
                 self.fired = self.sensor.final_state(self.fired, &faces)?;
-                if let Some(last) = steps.last() {
-                    self.commit(last, steps.len());
-                }
-                match error {
-                    Some(e) => {
-                        // The refused half-step was commanded too.
-                        self.half_steps_moved += 1;
-                        Err(e)
-                    }
-                    None => Ok(self.observe(None)),
-                }
+                self.finish_path(&steps, error, None)
             }
             Request::Seek(s) => {
                 self.seeks += 1;
@@ -319,18 +329,7 @@ impl Rig for SteppedRig {
                             travel_rad: (k + 1) as f64 / spr,
                         })))
                     }
-                    None => {
-                        if let Some(last) = steps.last() {
-                            self.commit(last, steps.len());
-                        }
-                        match error {
-                            Some(e) => {
-                                self.half_steps_moved += 1;
-                                Err(e)
-                            }
-                            None => Ok(self.observe(Some(SeekOutcome::Exhausted))),
-                        }
-                    }
+                    None => self.finish_path(&steps, error, Some(SeekOutcome::Exhausted)),
                 }
             }
         }

@@ -130,6 +130,12 @@ impl PreparedPose {
     }
 }
 
+/// The box `[x0, x1, y0, y1]` (world, mm) holding the emitter's footprint for `pose`,
+/// as [`PreparedPose`] has it, without the aperture points.
+pub fn footprint_mm(config: &SensorConfig, pose: &SensorPose) -> Option<[f64; 4]> {
+    footprint(config, &Package::new(config, pose))
+}
+
 /// The integrand without ρ, evaluated once per pose.
 struct Kernel<'a> {
     config: &'a SensorConfig,

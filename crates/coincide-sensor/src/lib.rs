@@ -22,7 +22,8 @@ pub use config::{
 };
 pub use electronics::{Sensor, Trigger};
 pub use integrate::{
-    brute_force_flux, flux, flux_many, flux_many_with, flux_with, IntegratorSettings, PreparedPose,
+    brute_force_flux, flux, flux_many, flux_many_with, flux_with, footprint_mm, IntegratorSettings,
+    PreparedPose,
 };
 pub use pose::{Package, SensorPose};
 pub use surface::{EdgeSurface, Surface, Uniform};

@@ -17,7 +17,7 @@ use std::sync::Arc;
 use coincide_artwork::ArtworkSurface;
 use coincide_engine::{FacePose, PathSensor, RigError};
 use coincide_render::{FluxBackend, PreparedScene, RenderError, Scene};
-use coincide_sensor::{PreparedPose, Sensor, SensorPose};
+use coincide_sensor::{footprint_mm, Sensor, SensorPose};
 
 /// Poses evaluated per batch while looking for the state change of a seek.
 const CHUNK: usize = 64;
@@ -198,8 +198,7 @@ impl PhysicalSensor {
         let mut rest = Vec::new();
         let mut rest_index = Vec::new();
         for (i, pose) in poses.iter().enumerate() {
-            let prepared = PreparedPose::new(self.sensor.config(), pose);
-            let from_table = match prepared.footprint_mm {
+            let from_table = match footprint_mm(self.sensor.config(), pose) {
                 None => Some(0.0),
                 Some(b) if self.paper.all_paper(b) => self.table.at(pose.height_mm),
                 Some(_) => None,
@@ -278,16 +277,11 @@ impl PathSensor for PhysicalSensor {
         // sensor's millimetre-wide response does not do in a few half-steps.
         let stride = self.stride;
         let mut held = 0; // every pose before `held` keeps the state
-        for block in (0..path.len()).collect::<Vec<_>>().chunks(CHUNK * stride) {
-            let mut picks: Vec<usize> = block
-                .iter()
-                .copied()
-                .filter(|i| (i + 1) % stride == 0)
-                .collect();
-            if let Some(last) = block.last() {
-                if picks.last() != Some(last) {
-                    picks.push(*last);
-                }
+        for begin in (0..path.len()).step_by(CHUNK * stride) {
+            let end = (begin + CHUNK * stride).min(path.len());
+            let mut picks: Vec<usize> = (begin + stride - 1..end).step_by(stride).collect();
+            if picks.last() != Some(&(end - 1)) {
+                picks.push(end - 1);
             }
             let poses: Vec<FacePose> = picks.iter().map(|i| path[*i]).collect();
             let flux = self.flux(&poses).map_err(sensor_error)?;

@@ -306,3 +306,45 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
     assert_eq!(code, 2);
     assert!(err.contains("--missed-steps = 1.5"), "{err}");
 }
+
+#[test]
+fn repeated_edge_readings_on_the_command_line() {
+    // Agreeing readings: every edge read three times, the result the single reading's.
+    let base = ["init", "--rig", "sim", "--sensor", "ideal", "--format", "json"];
+    let (code, once, err) = coincide(&base);
+    assert_eq!(code, 0, "{err}");
+    let (code, thrice, err) = coincide(&[&base[..], &["--edge-samples", "3"]].concat());
+    assert_eq!(code, 0, "{err}");
+    let (once, thrice) = (json(&once), json(&thrice));
+    assert_eq!(once["final_pose"], thrice["final_pose"]);
+    let edges = thrice["edges"].as_array().unwrap();
+    assert_eq!(edges.len(), 10);
+    assert!(edges.iter().all(|e| e["readings"] == 3 && e["spread_deg"] == 0.0));
+    assert_eq!(thrice["engine"]["edge_samples"], 3);
+
+    // Missed steps against a zero tolerance: a run failure (exit 1) naming the edge,
+    // and where the arm was left.
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--missed-steps",
+        "0.2",
+        "--edge-samples",
+        "2",
+        "--edge-tolerance",
+        "0",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("readings of the edge spread over") && err.contains("the arm is at"),
+        "{err}"
+    );
+
+    // Out of range: exit 2, naming the option's setting and the range.
+    let (code, _, err) = coincide(&["init", "--edge-samples", "0"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("edge_samples") && err.contains("[1, 20]"), "{err}");
+}

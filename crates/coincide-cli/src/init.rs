@@ -79,6 +79,8 @@ pub struct InitArgs {
     /// Run the report's precise waist procedure (section 4) before the waist search.
     #[arg(long)]
     pub precise_waist: bool,
+    #[command(flatten)]
+    pub edges: crate::EdgeArgs,
     /// Simulate a target misplaced by this offset of line A from the waist axis (mm):
     /// the rig's target has it, the engine still assumes the descriptor's e.
     #[arg(
@@ -218,9 +220,7 @@ pub fn run(
         e.waist_offset_deg = v;
     }
     e.precise_waist |= args.precise_waist;
-    // Name the option rather than the file key where the value came from an option.
-    e.validate()
-        .map_err(|x| CliError::bad_input(x.to_string().replace("engine.", "engine setting ")))?;
+    args.edges.apply(e)?;
     let start = parse_start(args.start.as_deref())?;
 
     let mut rig_target = s.target.clone();
@@ -396,6 +396,7 @@ pub fn run(
                 "line_b_radial_mm": outcome.line_b_radial_mm,
                 "requests": outcome.requests,
                 "seeks": outcome.seeks,
+                "edges": outcome.edges,
                 "engine": s.engine,
                 "target": s.target.name,
                 "misplace_e_mm": args.misplace_e,

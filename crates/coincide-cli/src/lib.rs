@@ -82,6 +82,48 @@ pub struct ConfigFiles {
     pub engine: Option<PathBuf>,
 }
 
+/// Repeated readings of every edge (the engine's `edge_*` settings).
+#[derive(Debug, Args)]
+pub struct EdgeArgs {
+    /// Readings of every edge the seeks find: with more than 1 the joint backs off and
+    /// seeks the edge again from the same side, and the mean of the last N readings is
+    /// used once they agree within --edge-tolerance [default: 1, or the engine file's].
+    #[arg(long, value_name = "N")]
+    pub edge_samples: Option<u32>,
+    /// Largest spread (max − min) of the last N readings accepted (deg) [default: 0.2].
+    #[arg(long, value_name = "DEG")]
+    pub edge_tolerance: Option<f64>,
+    /// Extra readings allowed while the spread exceeds the tolerance; a reading that
+    /// makes the spread grow stops the run at once [default: 3].
+    #[arg(long, value_name = "N")]
+    pub edge_retries: Option<u32>,
+    /// How far the joint backs off before reading an edge again (deg) [default: 1].
+    #[arg(long, value_name = "DEG")]
+    pub edge_retreat: Option<f64>,
+}
+
+impl EdgeArgs {
+    /// Sets the engine settings given on the command line, then checks them all.
+    pub fn apply(&self, e: &mut coincide_engine::EngineConfig) -> Result<(), error::CliError> {
+        if let Some(v) = self.edge_samples {
+            e.edge_samples = v;
+        }
+        if let Some(v) = self.edge_tolerance {
+            e.edge_tolerance_deg = v;
+        }
+        if let Some(v) = self.edge_retries {
+            e.edge_retries = v;
+        }
+        if let Some(v) = self.edge_retreat {
+            e.edge_retreat_deg = v;
+        }
+        // Name the option rather than the file key where the value came from an option.
+        e.validate().map_err(|x| {
+            error::CliError::bad_input(x.to_string().replace("engine.", "engine setting "))
+        })
+    }
+}
+
 #[derive(Debug, Args)]
 pub struct ConfigArgs {
     #[command(flatten)]

@@ -118,6 +118,8 @@ pub struct SimRunArgs {
     #[arg(long, value_name = "P", default_value_t = 0.0)]
     pub missed_steps: f64,
     #[command(flatten)]
+    pub edges: crate::EdgeArgs,
+    #[command(flatten)]
     pub files: ConfigFiles,
 }
 
@@ -358,6 +360,7 @@ fn repeatability(
         )));
     }
     let mut s = Settings::load(&a.sim.files)?;
+    a.sim.edges.apply(&mut s.engine)?;
     let (sensor, sensor_json): (Box<dyn PathSensor>, serde_json::Value) = match a.sim.sensor {
         SensorKind::Ideal => (
             Box::new(IdealPathSensor::new(
@@ -513,7 +516,8 @@ fn sweep(
             a.runs
         )));
     }
-    let base = Settings::load(&a.sim.files)?;
+    let mut base = Settings::load(&a.sim.files)?;
+    a.sim.edges.apply(&mut base.engine)?;
     let nominal = crate::init::parse_start(Some(&a.sim.start))?;
     let clock = std::time::Instant::now();
     let mut points = Vec::new();

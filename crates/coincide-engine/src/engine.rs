@@ -50,6 +50,19 @@ pub struct EngineConfig {
     /// Before each step 1 the sensor face must be this far above the trigger height,
     /// or the shoulder lifts it there first (by at least A_r).
     pub lift_clearance_mm: f64,
+    /// Readings of every edge the seeks find (1: the report's single seek). With more,
+    /// the engine backs the joint off by `edge_retreat_deg`, seeks the edge again from
+    /// the same side, and uses the mean once the last `edge_samples` readings agree
+    /// within `edge_tolerance_deg`.
+    pub edge_samples: u32,
+    /// The largest spread (max − min) of the last `edge_samples` readings accepted.
+    pub edge_tolerance_deg: f64,
+    /// Extra readings allowed while the spread exceeds the tolerance. A reading that
+    /// makes the spread grow stops the run at once: the edge (or the arm) is not holding.
+    pub edge_retries: u32,
+    /// How far the joint backs off from an edge before it reads it again; more than the
+    /// sensor's hysteresis, so that it reads the near side again.
+    pub edge_retreat_deg: f64,
 }
 
 impl Default for EngineConfig {
@@ -67,6 +80,10 @@ impl Default for EngineConfig {
             line_b_overshoot_mm: 10.0,
             max_start_height_mm: 60.0,
             lift_clearance_mm: 2.0,
+            edge_samples: 1,
+            edge_tolerance_deg: 0.2,
+            edge_retries: 3,
+            edge_retreat_deg: 1.0,
         }
     }
 }
@@ -74,7 +91,26 @@ impl Default for EngineConfig {
 impl EngineConfig {
     /// Checks every value; the error names the parameter, its value and the valid range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 11] = [
+        let ranges: [(&str, f64, f64, f64); 15] = [
+            (
+                "engine.edge_samples",
+                f64::from(self.edge_samples),
+                1.0,
+                20.0,
+            ),
+            (
+                "engine.edge_tolerance_deg",
+                self.edge_tolerance_deg,
+                0.0,
+                10.0,
+            ),
+            (
+                "engine.edge_retries",
+                f64::from(self.edge_retries),
+                0.0,
+                20.0,
+            ),
+            ("engine.edge_retreat_deg", self.edge_retreat_deg, 0.01, 10.0),
             (
                 "engine.lift_clearance_mm",
                 self.lift_clearance_mm,
@@ -241,6 +277,11 @@ pub enum Phase {
     Step2(u32),
     BackShoulder(u32),
     BackElbow(u32),
+    /// Backing off from an edge before reading it again (the number: the reading to
+    /// come, from 2), when `edge_samples` > 1.
+    Retreat(u32),
+    /// Seeking the same edge again, from the same side (the number: the reading).
+    Reread(u32),
 }
 
 impl std::fmt::Display for Phase {
@@ -260,6 +301,8 @@ impl std::fmt::Display for Phase {
             Phase::Step2(c) => write!(f, "cycle {c}, step 2: elbow until line B"),
             Phase::BackShoulder(c) => write!(f, "cycle {c}, step 3: shoulder back rotation A_r"),
             Phase::BackElbow(c) => write!(f, "cycle {c}, step 3: elbow back rotation B_r"),
+            Phase::Retreat(n) => write!(f, "backing off the edge before reading {n}"),
+            Phase::Reread(n) => write!(f, "reading {n} of the edge"),
         }
     }
 }
@@ -290,6 +333,20 @@ pub struct Outcome {
     /// Requests sent, and of those the seeks.
     pub requests: u32,
     pub seeks: u32,
+    /// Every edge the procedure read, in order, with its readings' spread.
+    pub edges: Vec<EdgeReport>,
+}
+
+/// How one edge was read.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EdgeReport {
+    /// The seek that found the edge.
+    pub phase: Phase,
+    pub joint: Joint,
+    /// Readings taken, retries included.
+    pub readings: u32,
+    /// The spread (max − min) of the readings used (0 for one reading).
+    pub spread_deg: f64,
 }
 
 /// Why the engine stopped. The `Start*` kinds are problems with the start pose or the
@@ -353,6 +410,17 @@ pub enum EngineError {
         phase: Phase,
         limit: coincide_arm::LimitError,
     },
+    #[error("{phase}: after backing off {retreat_deg}° the sensor still reads the far side of the edge; raise engine.edge_retreat_deg above the sensor's hysteresis")]
+    EdgeNotCleared { phase: Phase, retreat_deg: f64 },
+    #[error("{phase}: the last {samples} readings of the edge spread over {spread_deg:.4}° (tolerance {tolerance_deg}°) after {readings} readings: {why}; the arm is left at the last reading")]
+    EdgeUnrepeatable {
+        phase: Phase,
+        samples: u32,
+        readings: u32,
+        spread_deg: f64,
+        tolerance_deg: f64,
+        why: &'static str,
+    },
     #[error("{phase}: the model has no answer: {source}")]
     Model { phase: Phase, source: ModelError },
     #[error("protocol error: {0}")]
@@ -405,8 +473,34 @@ pub struct Engine {
     finished: bool,
     requests: u32,
     seeks: u32,
-    /// The travel bound of the last seek (rad), for its error message.
-    last_seek_rad: f64,
+    /// The last seek sent: its travel bound for the error message, its joint, direction
+    /// and state for the rereads.
+    last_seek: Option<Seek>,
+    /// The edge being read again, when `edge_samples` > 1.
+    edge: Option<EdgeReadings>,
+    /// The accepted reading (mean register, rad) of the edge just read, for its fix.
+    edge_register: Option<(Joint, f64)>,
+    edges: Vec<EdgeReport>,
+}
+
+/// What an answer to an edge seek leads to.
+#[derive(Debug)]
+enum EdgeStep {
+    /// The next request of the readings.
+    Request(Action),
+    /// The edge is read: go on as after this phase's seek.
+    Done(Phase),
+}
+
+/// The readings of one edge so far.
+#[derive(Debug, Clone)]
+struct EdgeReadings {
+    phase: Phase,
+    seek: Seek,
+    /// The joint's register at the edge, per reading (rad).
+    readings: Vec<f64>,
+    /// The spread of the previous window of readings, once there was one.
+    last_spread: Option<f64>,
 }
 
 impl Engine {
@@ -468,7 +562,10 @@ impl Engine {
             finished: false,
             requests: 0,
             seeks: 0,
-            last_seek_rad: 0.0,
+            last_seek: None,
+            edge: None,
+            edge_register: None,
+            edges: Vec::new(),
         })
     }
 
@@ -561,9 +658,13 @@ impl Engine {
         Ok(self.last()?.registers + self.offset)
     }
 
-    /// Sets the estimate of one joint to a known work-space angle.
+    /// Sets the estimate of one joint to a known work-space angle: the angle at the
+    /// accepted reading of the edge just read, or else at the current registers.
     fn fix(&mut self, joint: Joint, ws_rad: f64) -> Result<(), EngineError> {
-        let reg = self.last()?.registers.get(joint);
+        let reg = match self.edge_register.take() {
+            Some((j, reading)) if j == joint => reading,
+            _ => self.last()?.registers.get(joint),
+        };
         self.offset.set(joint, ws_rad - reg);
         Ok(())
     }
@@ -573,7 +674,9 @@ impl Engine {
             Some(SeekOutcome::Found { .. }) => Ok(()),
             Some(SeekOutcome::Exhausted) => Err(EngineError::NoTrigger {
                 phase,
-                travel_deg: self.last_seek_rad.abs().to_degrees(),
+                travel_deg: self
+                    .last_seek
+                    .map_or(0.0, |s| s.delta_rad.abs().to_degrees()),
             }),
             None => Err(EngineError::Protocol(
                 "a seek was answered without a seek outcome",
@@ -582,6 +685,11 @@ impl Engine {
     }
 
     fn after(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        // An edge seek's answer goes through the edge readings first.
+        let phase = match self.read_edge(phase)? {
+            EdgeStep::Request(action) => return Ok(action),
+            EdgeStep::Done(phase) => phase,
+        };
         match phase {
             Phase::ReadStart => {
                 self.offset = self.start_estimate - self.last()?.registers;
@@ -640,7 +748,141 @@ impl Engine {
             }
             Phase::BackShoulder(c) => self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r()),
             Phase::BackElbow(c) => self.lift_then(Phase::Lift(c), Phase::Step1(c)),
+            Phase::Retreat(n) => self.reread(n),
+            Phase::Reread(_) => Err(EngineError::Protocol("a reread outside an edge reading")),
         }
+    }
+
+    /// The seeks that find an edge the procedure fixes a joint on.
+    fn is_edge_seek(phase: Phase) -> bool {
+        matches!(
+            phase,
+            Phase::PreciseShoulderDown
+                | Phase::PreciseElbowToHead
+                | Phase::WaistShoulderDown
+                | Phase::WaistFindLineA
+                | Phase::Step1(_)
+                | Phase::Step2(_)
+        )
+    }
+
+    /// Takes the answer to an edge seek or a reread: either the next request of the
+    /// readings, or, once the edge is read, the seek's phase to go on from (the accepted
+    /// reading waits in `edge_register` for the fix). Other phases pass through.
+    fn read_edge(&mut self, phase: Phase) -> Result<EdgeStep, EngineError> {
+        let samples = self.config.edge_samples.max(1);
+        if Self::is_edge_seek(phase) {
+            self.found(phase)?;
+            let seek = self
+                .last_seek
+                .ok_or(EngineError::Protocol("an edge seek was never sent"))?;
+            let reading = self.last()?.registers.get(seek.joint);
+            if samples == 1 {
+                self.edges.push(EdgeReport {
+                    phase,
+                    joint: seek.joint,
+                    readings: 1,
+                    spread_deg: 0.0,
+                });
+                return Ok(EdgeStep::Done(phase));
+            }
+            self.edge = Some(EdgeReadings {
+                phase,
+                seek,
+                readings: vec![reading],
+                last_spread: None,
+            });
+            return self.retreat(2).map(EdgeStep::Request);
+        }
+        let Phase::Reread(n) = phase else {
+            return Ok(EdgeStep::Done(phase));
+        };
+        self.found(phase)?;
+        let registers = self.last()?.registers;
+        let tolerance = self.config.edge_tolerance_deg.to_radians();
+        let retries = self.config.edge_retries;
+        let edge = self
+            .edge
+            .as_mut()
+            .ok_or(EngineError::Protocol("a reread outside an edge reading"))?;
+        edge.readings.push(registers.get(edge.seek.joint));
+        let count = edge.readings.len();
+        if count < samples as usize {
+            return self.retreat(n + 1).map(EdgeStep::Request);
+        }
+        let window = &edge.readings[count - samples as usize..];
+        let (lo, hi) = window
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &r| {
+                (lo.min(r), hi.max(r))
+            });
+        let spread = hi - lo;
+        if spread <= tolerance + 1e-12 {
+            let mean = window.iter().sum::<f64>() / f64::from(samples);
+            let report = EdgeReport {
+                phase: edge.phase,
+                joint: edge.seek.joint,
+                readings: n,
+                spread_deg: spread.to_degrees(),
+            };
+            self.edge_register = Some((edge.seek.joint, mean));
+            self.edge = None;
+            self.edges.push(report);
+            return Ok(EdgeStep::Done(report.phase));
+        }
+        let why = match edge.last_spread {
+            Some(previous) if spread > previous + 1e-12 => {
+                Some("the spread grew with the last retry")
+            }
+            _ if count >= (samples + retries) as usize => {
+                Some("no retries left (engine.edge_retries)")
+            }
+            _ => None,
+        };
+        if let Some(why) = why {
+            return Err(EngineError::EdgeUnrepeatable {
+                phase: edge.phase,
+                samples,
+                readings: n,
+                spread_deg: spread.to_degrees(),
+                tolerance_deg: self.config.edge_tolerance_deg,
+                why,
+            });
+        }
+        edge.last_spread = Some(spread);
+        self.retreat(n + 1).map(EdgeStep::Request)
+    }
+
+    /// Backs the joint of the edge being read off, against the seek's direction.
+    fn retreat(&mut self, reading: u32) -> Result<Action, EngineError> {
+        let seek = self
+            .edge
+            .as_ref()
+            .ok_or(EngineError::Protocol("a retreat outside an edge reading"))?
+            .seek;
+        let back = -seek.delta_rad.signum() * self.config.edge_retreat_deg.to_radians();
+        self.motion(Phase::Retreat(reading), seek.joint, back)
+    }
+
+    /// Seeks the edge being read again, from the side the first seek came from, at most
+    /// twice the retreat.
+    fn reread(&mut self, reading: u32) -> Result<Action, EngineError> {
+        let (phase, seek) = {
+            let edge = self
+                .edge
+                .as_ref()
+                .ok_or(EngineError::Protocol("a reread outside an edge reading"))?;
+            (edge.phase, edge.seek)
+        };
+        let fired = self.last()?.fired;
+        if fired == (seek.until == Until::Fired) {
+            return Err(EngineError::EdgeNotCleared {
+                phase,
+                retreat_deg: self.config.edge_retreat_deg,
+            });
+        }
+        let travel = 2.0 * seek.delta_rad.signum() * self.config.edge_retreat_deg.to_radians();
+        self.seek(Phase::Reread(reading), seek.joint, travel, seek.until)
     }
 
     fn a_r(&self) -> f64 {
@@ -724,15 +966,13 @@ impl Engine {
         until: Until,
     ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
-        self.last_seek_rad = delta_rad;
-        Ok(self.request(
-            Request::Seek(Seek {
-                joint,
-                delta_rad,
-                until,
-            }),
-            phase,
-        ))
+        let seek = Seek {
+            joint,
+            delta_rad,
+            until,
+        };
+        self.last_seek = Some(seek);
+        Ok(self.request(Request::Seek(seek), phase))
     }
 
     /// Refuses a motion whose end lies outside the joint limits (a single-joint path is
@@ -900,6 +1140,7 @@ impl Engine {
             line_b_radial_mm: g.k_mm,
             requests: self.requests,
             seeks: self.seeks,
+            edges: self.edges.clone(),
         }))
     }
 }

@@ -17,8 +17,8 @@ pub mod rig;
 pub mod stepped;
 
 pub use engine::{
-    Action, Engine, EngineConfig, EngineError, Observation, Outcome, Phase, Request, Seek,
-    SeekOutcome, Until,
+    Action, EdgeReport, Engine, EngineConfig, EngineError, Observation, Outcome, Phase, Request,
+    Seek, SeekOutcome, Until,
 };
 pub use model::{CycleState, Geometry, ModelError};
 pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RigStats, RunError};

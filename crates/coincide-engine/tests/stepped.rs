@@ -4,11 +4,19 @@
 
 use coincide_arm::{ArmConfig, Joint, Joints};
 use coincide_engine::{
-    run, Actuators, Engine, EngineConfig, Event, IdealSensor, Outcome, RunError, SteppedRig,
+    run, Actuators, Engine, EngineConfig, EngineError, Event, IdealSensor, Observation, Outcome,
+    Phase, Request, Rig, RigError, RunError, SteppedRig, Until,
 };
 use coincide_target::TargetDescriptor;
 
 fn run_stepped(actuators: Actuators) -> (Result<Outcome, RunError>, Vec<Event>, SteppedRig) {
+    run_stepped_with(actuators, EngineConfig::default())
+}
+
+fn run_stepped_with(
+    actuators: Actuators,
+    config: EngineConfig,
+) -> (Result<Outcome, RunError>, Vec<Event>, SteppedRig) {
     let arm = ArmConfig::teachmover();
     let target = TargetDescriptor::teachmover_t();
     let start = Joints::from_deg(-8.0, 38.0, 280.0);
@@ -19,7 +27,7 @@ fn run_stepped(actuators: Actuators) -> (Result<Outcome, RunError>, Vec<Event>, 
         actuators,
         start,
     );
-    let mut engine = Engine::new(arm, &target, EngineConfig::default(), start).unwrap();
+    let mut engine = Engine::new(arm, &target, config, start).unwrap();
     let mut events = Vec::new();
     let out = run(&mut engine, &mut rig, |e| events.push(e.clone()));
     (out, events, rig)
@@ -91,7 +99,6 @@ fn backlash_costs_accuracy_but_the_procedure_still_completes() {
 fn every_edge_is_approached_from_the_same_side() {
     // Against backlash: each kind of seek always moves its joint the same way, so the
     // play is always taken up in the same direction when the sensor changes state.
-    use coincide_engine::{Phase, Request, Until};
     for actuators in [
         Actuators::default(),
         Actuators {
@@ -138,4 +145,199 @@ fn every_edge_is_approached_from_the_same_side() {
         // One waist search, a shoulder-down and a step 2 per cycle (cycles 0 to 3).
         assert_eq!(seen, [5, 1, 4], "{seen:?}");
     }
+}
+
+fn sampled(samples: u32, tolerance_deg: f64, retries: u32) -> EngineConfig {
+    EngineConfig {
+        edge_samples: samples,
+        edge_tolerance_deg: tolerance_deg,
+        edge_retries: retries,
+        ..EngineConfig::default()
+    }
+}
+
+#[test]
+fn repeated_edge_readings_agree_and_change_nothing_without_missed_steps() {
+    // Same-side approaches take up the play the same way every time, so with backlash
+    // too every reading of an edge is the same half-step, and the result is the
+    // single-reading result exactly.
+    for actuators in [
+        Actuators::default(),
+        Actuators {
+            backlash_half_steps: [3, 3, 3],
+            ..Default::default()
+        },
+    ] {
+        let (once, _, once_rig) = run_stepped(actuators);
+        let (thrice, events, thrice_rig) = run_stepped_with(actuators, sampled(3, 0.0, 0));
+        let (once, thrice) = (once.unwrap(), thrice.unwrap());
+        assert_eq!(once.pose, thrice.pose);
+        assert_eq!(once_rig.truth(), thrice_rig.truth());
+        assert_eq!(once.edges.len(), 10, "{:?}", once.edges);
+        assert_eq!(thrice.edges.len(), once.edges.len());
+        for (a, b) in once.edges.iter().zip(&thrice.edges) {
+            assert_eq!((a.phase, a.readings, b.readings), (b.phase, 1, 3));
+            assert_eq!(b.spread_deg, 0.0);
+        }
+        // Two rereads per edge, each a seek in the direction of the seek it repeats,
+        // after a retreat the other way.
+        let mut last_edge_seek = None;
+        let mut rereads = 0;
+        for pair in events.windows(2) {
+            if let Request::Seek(s) = pair[0].request {
+                if !matches!(pair[0].phase, Phase::Reread(_)) {
+                    last_edge_seek = Some(s);
+                }
+            }
+            if let (Request::Move { joint, delta_rad }, Request::Seek(s)) =
+                (pair[0].request, pair[1].request)
+            {
+                if let Phase::Reread(_) = pair[1].phase {
+                    let edge = last_edge_seek.unwrap();
+                    assert!(matches!(pair[0].phase, Phase::Retreat(_)));
+                    assert_eq!(
+                        (joint, s.joint, s.until),
+                        (edge.joint, edge.joint, edge.until)
+                    );
+                    assert!(delta_rad * edge.delta_rad < 0.0 && s.delta_rad * edge.delta_rad > 0.0);
+                    rereads += 1;
+                }
+            }
+        }
+        assert_eq!(rereads, 20);
+    }
+}
+
+#[test]
+fn missed_steps_break_a_zero_tolerance_and_the_run_stops_at_the_edge() {
+    let actuators = Actuators {
+        missed_step_probability: 0.2,
+        seed: 7,
+        ..Default::default()
+    };
+    let (out, events, rig) = run_stepped_with(actuators, sampled(2, 0.0, 2));
+    let Err(RunError::Engine(EngineError::EdgeUnrepeatable {
+        samples,
+        readings,
+        spread_deg,
+        ..
+    })) = out
+    else {
+        panic!("{out:?}");
+    };
+    assert_eq!(samples, 2);
+    assert!((2..=4).contains(&readings), "{readings}");
+    assert!(spread_deg > 0.0);
+    // No motion after the refusal: the rig is where the last event left it.
+    assert_eq!(rig.truth(), events.last().unwrap().truth);
+    assert!(matches!(events.last().unwrap().phase, Phase::Reread(_)));
+}
+
+/// The stepped rig with a joint that slips by a scripted amount (rad) at every seek of
+/// it: its register then counts steps the joint did not make.
+struct SlippingRig {
+    inner: SteppedRig,
+    joint: Joint,
+    slips: Vec<f64>,
+    bias: f64,
+}
+
+impl Rig for SlippingRig {
+    fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
+        let mut obs = self.inner.execute(request)?;
+        if matches!(request, Request::Seek(s) if s.joint == self.joint) && !self.slips.is_empty() {
+            self.bias += self.slips.remove(0);
+        }
+        obs.registers
+            .set(self.joint, obs.registers.get(self.joint) + self.bias);
+        Ok(obs)
+    }
+    fn truth(&self) -> Option<Joints> {
+        self.inner.truth()
+    }
+}
+
+fn run_slipping(
+    slips_deg: &[f64],
+    config: EngineConfig,
+) -> (Result<Outcome, RunError>, Vec<Event>) {
+    let arm = ArmConfig::teachmover();
+    let target = TargetDescriptor::teachmover_t();
+    let start = Joints::from_deg(-8.0, 38.0, 280.0);
+    let inner = SteppedRig::new(
+        arm.clone(),
+        target.clone(),
+        IdealSensor::new(8.0),
+        Actuators::default(),
+        start,
+    );
+    let mut rig = SlippingRig {
+        inner,
+        joint: Joint::Waist,
+        slips: slips_deg.iter().map(|d| d.to_radians()).collect(),
+        bias: 0.0,
+    };
+    let mut engine = Engine::new(arm, &target, config, start).unwrap();
+    let mut events = Vec::new();
+    let out = run(&mut engine, &mut rig, |e| events.push(e.clone()));
+    (out, events)
+}
+
+#[test]
+fn a_growing_spread_stops_the_retries_at_once() {
+    // The waist search reads line A at e, e + 0.3°, e + 0.9°: the windows of two
+    // readings spread 0.3° then 0.6°, so the second retry is refused with retries left.
+    let (out, events) = run_slipping(&[0.0, 0.3, 0.6], sampled(2, 0.2, 5));
+    let Err(RunError::Engine(EngineError::EdgeUnrepeatable {
+        phase,
+        readings,
+        spread_deg,
+        why,
+        ..
+    })) = out
+    else {
+        panic!("{out:?}");
+    };
+    assert_eq!((phase, readings), (Phase::WaistFindLineA, 3));
+    assert!((spread_deg - 0.6).abs() < 1e-9, "{spread_deg}");
+    assert!(why.contains("grew"), "{why}");
+    // One reread of the waist's shoulder-down, then two of line A, and no motion after.
+    let rereads = events
+        .iter()
+        .filter(|e| matches!(e.phase, Phase::Reread(_)))
+        .count();
+    assert_eq!(rereads, 3);
+    assert!(matches!(events.last().unwrap().phase, Phase::Reread(3)));
+}
+
+#[test]
+fn a_retry_that_agrees_is_accepted_and_its_window_fixes_the_joint() {
+    // Readings e, e + 0.3°, e + 0.3°: the first window (0.3°) fails, the second (0°)
+    // passes, and the waist is fixed at the mean of the second window.
+    let config = sampled(2, 0.2, 5);
+    let (out, _) = run_slipping(&[0.0, 0.3, 0.0], config.clone());
+    let out = out.unwrap();
+    assert_eq!(out.edges[1].phase, Phase::WaistFindLineA);
+    assert_eq!((out.edges[1].readings, out.edges[1].spread_deg), (3, 0.0));
+    // The register bias of 0.3° is in the accepted readings, and so in the offset: the
+    // work-space result is the unbiased run's.
+    let (clean, _) = run_slipping(&[], config);
+    let clean = clean.unwrap();
+    assert!((out.pose.waist_rad - clean.pose.waist_rad).abs() < 1e-12);
+    assert!((out.offsets.waist_rad - clean.offsets.waist_rad + 0.3f64.to_radians()).abs() < 1e-12);
+}
+
+#[test]
+fn too_small_a_retreat_is_named() {
+    // Backing the shoulder off 0.01° leaves the ideal sensor fired (its hysteresis is
+    // 0.5 mm, about 0.16° of shoulder here).
+    let config = EngineConfig {
+        edge_retreat_deg: 0.01,
+        ..sampled(2, 0.2, 1)
+    };
+    let (out, _, _) = run_stepped_with(Actuators::default(), config);
+    let Err(RunError::Engine(e @ EngineError::EdgeNotCleared { .. })) = out else {
+        panic!("{out:?}");
+    };
+    assert!(e.to_string().contains("edge_retreat_deg"), "{e}");
 }

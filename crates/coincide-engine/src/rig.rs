@@ -37,6 +37,12 @@ pub trait Rig {
     fn stats(&self) -> Option<RigStats> {
         None
     }
+
+    /// The sensor's analog signal (V) at the last pose it was evaluated at, where the
+    /// rig has one (a physical sensor).
+    fn signal_v(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// A simulated rig's counts of one run.
@@ -59,6 +65,8 @@ pub struct Event {
     pub observation: Observation,
     /// The rig's true pose after the request, where it knows it.
     pub truth: Option<Joints>,
+    /// The sensor's analog signal after the request (V), where the rig has one.
+    pub signal_v: Option<f64>,
 }
 
 /// Why a run stopped.
@@ -92,6 +100,7 @@ pub fn run<R: Rig + ?Sized>(
                     request,
                     observation: obs,
                     truth: rig.truth(),
+                    signal_v: rig.signal_v(),
                 });
                 index += 1;
                 observation = Some(obs);

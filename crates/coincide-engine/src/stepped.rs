@@ -72,6 +72,11 @@ pub trait PathSensor: std::fmt::Debug + Send {
 
     /// Restarts the sensor's noise from `seed`, for the next run of a study.
     fn reseed(&mut self, _seed: u64) {}
+
+    /// The analog signal (V) at the last pose evaluated, where the sensor has one.
+    fn signal_v(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// The report's ideal sensor over a target, as a [`PathSensor`].
@@ -333,6 +338,10 @@ impl Rig for SteppedRig {
                 }
             }
         }
+    }
+
+    fn signal_v(&self) -> Option<f64> {
+        self.sensor.signal_v()
     }
 
     fn truth(&self) -> Option<Joints> {

@@ -134,6 +134,9 @@ pub struct PhysicalSensor {
     table_hits: u64,
     /// Seeks are sampled every `stride` poses, then refined (see `first_change`).
     stride: usize,
+    /// The signal (V) at the last pose the trigger was run on: where a seek stopped,
+    /// or the end of a path that held its state.
+    last_signal_v: Option<f64>,
 }
 
 impl PhysicalSensor {
@@ -167,6 +170,7 @@ impl PhysicalSensor {
             dispatches: 1,
             table_hits: 0,
             stride: DEFAULT_STRIDE,
+            last_signal_v: None,
         })
     }
 
@@ -230,10 +234,12 @@ impl PhysicalSensor {
 
 impl PhysicalSensor {
     /// Whether a sensor that was `fired` changes state at flux `f` (noiseless).
-    fn changes(&self, fired: bool, f: f64) -> bool {
+    fn changes(&mut self, fired: bool, f: f64) -> bool {
         let mut trigger = self.sensor.trigger();
         trigger.fired = fired;
-        trigger.update(self.sensor.signal_v(f)) != fired
+        let v = self.sensor.signal_v(f);
+        self.last_signal_v = Some(v);
+        trigger.update(v) != fired
     }
 
     /// Evaluates seeks every `stride` half-steps first (1 = every half-step); with
@@ -256,6 +262,7 @@ impl PhysicalSensor {
             for (i, f) in flux.iter().enumerate() {
                 trigger.fired = fired;
                 let v = self.sensor.noisy_signal_v(*f);
+                self.last_signal_v = Some(v);
                 if trigger.update(v) != fired {
                     return Ok(Some(offset + c * CHUNK + i));
                 }
@@ -287,7 +294,11 @@ impl PathSensor for PhysicalSensor {
             let flux = self.flux(&poses).map_err(sensor_error)?;
             for (i, f) in picks.iter().zip(flux) {
                 if self.changes(fired, f) {
+                    let at_sample = self.last_signal_v;
                     let between = self.first_change_dense(fired, &path[held..*i], held)?;
+                    if between.is_none() {
+                        self.last_signal_v = at_sample;
+                    }
                     return Ok(Some(between.unwrap_or(*i)));
                 }
                 held = i + 1;
@@ -306,6 +317,10 @@ impl PathSensor for PhysicalSensor {
 
     fn reseed(&mut self, seed: u64) {
         self.sensor.reseed(seed);
+    }
+
+    fn signal_v(&self) -> Option<f64> {
+        self.last_signal_v
     }
 }
 

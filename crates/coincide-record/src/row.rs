@@ -1,0 +1,276 @@
+//! One row of `/events`: a request and the observation that answered it, in plain
+//! numeric fields (no nested or array fields, so that `pandas.DataFrame(f["events"][:])`
+//! works as it is).
+
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_engine::{Event, Observation, Phase, Request, Seek, SeekOutcome, Until};
+
+/// One event. Angles in radians, half-steps as the arm's resolution gives them, time in
+/// seconds since the recording started; `NaN` where a rig does not know a value.
+#[derive(hdf5::H5Type, Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub struct EventRow {
+    /// The request's number in the run, from 0.
+    pub index: u32,
+    pub time_s: f64,
+    /// The phase, coded as in [`PHASE_CODES`].
+    pub phase: u8,
+    /// The phase's cycle (`lift`, `step1`, `step2`, `back_*`) or reading (`retreat`,
+    /// `reread`); 0 for the others.
+    pub cycle: u32,
+    /// 0 read, 1 move, 2 seek.
+    pub request: u8,
+    /// 0 waist, 1 shoulder, 2 elbow; 255 for a read.
+    pub joint: u8,
+    /// The move's rotation or the seek's signed travel bound (rad); 0 for a read.
+    pub delta_rad: f64,
+    /// The seek's wanted state: 1 fired, 2 released; 0 otherwise.
+    pub until: u8,
+    /// The joint registers after the request (rad, from the rig's register zero).
+    pub reg_waist_rad: f64,
+    pub reg_shoulder_rad: f64,
+    pub reg_elbow_rad: f64,
+    /// The same registers in half-steps (rounded).
+    pub reg_waist_half_steps: i64,
+    pub reg_shoulder_half_steps: i64,
+    pub reg_elbow_half_steps: i64,
+    /// The trigger output after the request: 1 fired.
+    pub fired: u8,
+    /// 0 not a seek, 1 found, 2 exhausted (the whole travel passed).
+    pub seek_outcome: u8,
+    /// A found seek's travel (rad, unsigned); NaN otherwise.
+    pub seek_travel_rad: f64,
+    /// The sensor's analog signal (V) after the request; NaN where the rig has none.
+    pub signal_v: f64,
+    /// The rig's true pose after the request (work-space angles, rad); NaN where the rig
+    /// does not know it (the live robot).
+    pub true_waist_rad: f64,
+    pub true_shoulder_rad: f64,
+    pub true_elbow_rad: f64,
+}
+
+/// The phase codes of the `phase` field, in order; `lift` to `back_elbow`, `retreat`
+/// and `reread` carry a number in `cycle`.
+pub const PHASE_CODES: [&str; 16] = [
+    "read_start",
+    "precise_shoulder_down",
+    "precise_elbow_to_head",
+    "precise_shoulder_back",
+    "precise_elbow_back",
+    "precise_lift",
+    "waist_shoulder_down",
+    "waist_find_line_a",
+    "waist_offset",
+    "lift",
+    "step1",
+    "step2",
+    "back_shoulder",
+    "back_elbow",
+    "retreat",
+    "reread",
+];
+
+pub(crate) fn phase_codes_text() -> String {
+    PHASE_CODES
+        .iter()
+        .enumerate()
+        .map(|(i, n)| format!("{i} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A phase's code and number.
+pub fn phase_code(phase: Phase) -> (u8, u32) {
+    match phase {
+        Phase::ReadStart => (0, 0),
+        Phase::PreciseShoulderDown => (1, 0),
+        Phase::PreciseElbowToHead => (2, 0),
+        Phase::PreciseShoulderBack => (3, 0),
+        Phase::PreciseElbowBack => (4, 0),
+        Phase::PreciseLift => (5, 0),
+        Phase::WaistShoulderDown => (6, 0),
+        Phase::WaistFindLineA => (7, 0),
+        Phase::WaistOffset => (8, 0),
+        Phase::Lift(c) => (9, c),
+        Phase::Step1(c) => (10, c),
+        Phase::Step2(c) => (11, c),
+        Phase::BackShoulder(c) => (12, c),
+        Phase::BackElbow(c) => (13, c),
+        Phase::Retreat(n) => (14, n),
+        Phase::Reread(n) => (15, n),
+    }
+}
+
+fn phase_from(code: u8, n: u32) -> Option<Phase> {
+    Some(match code {
+        0 => Phase::ReadStart,
+        1 => Phase::PreciseShoulderDown,
+        2 => Phase::PreciseElbowToHead,
+        3 => Phase::PreciseShoulderBack,
+        4 => Phase::PreciseElbowBack,
+        5 => Phase::PreciseLift,
+        6 => Phase::WaistShoulderDown,
+        7 => Phase::WaistFindLineA,
+        8 => Phase::WaistOffset,
+        9 => Phase::Lift(n),
+        10 => Phase::Step1(n),
+        11 => Phase::Step2(n),
+        12 => Phase::BackShoulder(n),
+        13 => Phase::BackElbow(n),
+        14 => Phase::Retreat(n),
+        15 => Phase::Reread(n),
+        _ => return None,
+    })
+}
+
+fn joint_code(j: Joint) -> u8 {
+    match j {
+        Joint::Waist => 0,
+        Joint::Shoulder => 1,
+        Joint::Elbow => 2,
+    }
+}
+
+fn joint_from(code: u8) -> Option<Joint> {
+    Joint::ALL.get(usize::from(code)).copied()
+}
+
+impl EventRow {
+    /// The row of one event, `time_s` after the recording started.
+    pub fn from_event(ev: &Event, time_s: f64, arm: &ArmConfig) -> Self {
+        let (phase, cycle) = phase_code(ev.phase);
+        let (request, joint, delta_rad, until) = match ev.request {
+            Request::Read => (0, 255, 0.0, 0),
+            Request::Move { joint, delta_rad } => (1, joint_code(joint), delta_rad, 0),
+            Request::Seek(s) => (
+                2,
+                joint_code(s.joint),
+                s.delta_rad,
+                match s.until {
+                    Until::Fired => 1,
+                    Until::Released => 2,
+                },
+            ),
+        };
+        let o = &ev.observation;
+        let steps = arm.to_half_steps(&o.registers);
+        let (seek_outcome, seek_travel_rad) = match o.seek {
+            None => (0, f64::NAN),
+            Some(SeekOutcome::Found { travel_rad }) => (1, travel_rad),
+            Some(SeekOutcome::Exhausted) => (2, f64::NAN),
+        };
+        let truth = ev
+            .truth
+            .unwrap_or(Joints::new(f64::NAN, f64::NAN, f64::NAN));
+        Self {
+            index: ev.index,
+            time_s,
+            phase,
+            cycle,
+            request,
+            joint,
+            delta_rad,
+            until,
+            reg_waist_rad: o.registers.waist_rad,
+            reg_shoulder_rad: o.registers.shoulder_rad,
+            reg_elbow_rad: o.registers.elbow_rad,
+            reg_waist_half_steps: steps.waist,
+            reg_shoulder_half_steps: steps.shoulder,
+            reg_elbow_half_steps: steps.elbow,
+            fired: u8::from(o.fired),
+            seek_outcome,
+            seek_travel_rad,
+            signal_v: ev.signal_v.unwrap_or(f64::NAN),
+            true_waist_rad: truth.waist_rad,
+            true_shoulder_rad: truth.shoulder_rad,
+            true_elbow_rad: truth.elbow_rad,
+        }
+    }
+
+    /// Whether every code is one the schema defines, and the values are consistent.
+    pub fn check(&self) -> Result<(), String> {
+        self.phase()?;
+        self.request()?;
+        self.observation()?;
+        Ok(())
+    }
+
+    pub fn phase(&self) -> Result<Phase, String> {
+        phase_from(self.phase, self.cycle).ok_or_else(|| {
+            format!(
+                "phase = {}: not a phase code (0 to {})",
+                self.phase,
+                PHASE_CODES.len() - 1
+            )
+        })
+    }
+
+    pub fn request(&self) -> Result<Request, String> {
+        let joint = || {
+            joint_from(self.joint).ok_or_else(|| {
+                format!(
+                    "joint = {}: not a joint code (0 waist, 1 shoulder, 2 elbow)",
+                    self.joint
+                )
+            })
+        };
+        if !self.delta_rad.is_finite() {
+            return Err(format!("delta_rad = {}: not a finite angle", self.delta_rad));
+        }
+        match self.request {
+            0 => Ok(Request::Read),
+            1 => Ok(Request::Move {
+                joint: joint()?,
+                delta_rad: self.delta_rad,
+            }),
+            2 => Ok(Request::Seek(Seek {
+                joint: joint()?,
+                delta_rad: self.delta_rad,
+                until: match self.until {
+                    1 => Until::Fired,
+                    2 => Until::Released,
+                    u => return Err(format!("until = {u}: a seek needs 1 (fired) or 2 (released)")),
+                },
+            })),
+            r => Err(format!("request = {r}: not a request code (0 read, 1 move, 2 seek)")),
+        }
+    }
+
+    pub fn observation(&self) -> Result<Observation, String> {
+        let registers = Joints::new(self.reg_waist_rad, self.reg_shoulder_rad, self.reg_elbow_rad);
+        if !registers.is_finite() {
+            return Err("the registers are not finite".into());
+        }
+        let seek = match self.seek_outcome {
+            0 => None,
+            1 => Some(SeekOutcome::Found {
+                travel_rad: self.seek_travel_rad,
+            }),
+            2 => Some(SeekOutcome::Exhausted),
+            s => {
+                return Err(format!(
+                    "seek_outcome = {s}: not an outcome code (0 none, 1 found, 2 exhausted)"
+                ))
+            }
+        };
+        if (self.request == 2) != seek.is_some() {
+            return Err("a seek needs a seek outcome (1 or 2), and only a seek has one".into());
+        }
+        let fired = match self.fired {
+            0 => false,
+            1 => true,
+            f => return Err(format!("fired = {f}: 0 or 1")),
+        };
+        Ok(Observation {
+            registers,
+            fired,
+            seek,
+        })
+    }
+
+    /// The true pose, where the row has one.
+    pub fn truth(&self) -> Option<Joints> {
+        let t = Joints::new(self.true_waist_rad, self.true_shoulder_rad, self.true_elbow_rad);
+        t.is_finite().then_some(t)
+    }
+}

@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Installs the Debian packages coincide needs, where they are missing:
 #   pkg-config, libhdf5-dev (recordings), libudev-dev (serial ports),
-#   mesa-vulkan-drivers + libvulkan1 (lavapipe: the wgpu renderer on a CPU).
+#   mesa-vulkan-drivers + libvulkan1 (lavapipe: the wgpu renderer on a CPU),
+#   python3-h5py (the recordings' interop tests read and write them with Debian's
+#   /usr/bin/python3 and h5py).
 # Safe to run again: it installs nothing when everything is there.
 set -euo pipefail
 
-packages=(pkg-config libhdf5-dev libudev-dev mesa-vulkan-drivers libvulkan1)
+packages=(pkg-config libhdf5-dev libudev-dev mesa-vulkan-drivers libvulkan1 python3-h5py)
 
 missing=()
 for p in "${packages[@]}"; do

@@ -310,7 +310,9 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
 #[test]
 fn repeated_edge_readings_on_the_command_line() {
     // Agreeing readings: every edge read three times, the result the single reading's.
-    let base = ["init", "--rig", "sim", "--sensor", "ideal", "--format", "json"];
+    let base = [
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ];
     let (code, once, err) = coincide(&base);
     assert_eq!(code, 0, "{err}");
     let (code, thrice, err) = coincide(&[&base[..], &["--edge-samples", "3"]].concat());
@@ -319,7 +321,9 @@ fn repeated_edge_readings_on_the_command_line() {
     assert_eq!(once["final_pose"], thrice["final_pose"]);
     let edges = thrice["edges"].as_array().unwrap();
     assert_eq!(edges.len(), 10);
-    assert!(edges.iter().all(|e| e["readings"] == 3 && e["spread_deg"] == 0.0));
+    assert!(edges
+        .iter()
+        .all(|e| e["readings"] == 3 && e["spread_deg"] == 0.0));
     assert_eq!(thrice["engine"]["edge_samples"], 3);
 
     // Missed steps against a zero tolerance: a run failure (exit 1) naming the edge,
@@ -346,5 +350,8 @@ fn repeated_edge_readings_on_the_command_line() {
     // Out of range: exit 2, naming the option's setting and the range.
     let (code, _, err) = coincide(&["init", "--edge-samples", "0"]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("edge_samples") && err.contains("[1, 20]"), "{err}");
+    assert!(
+        err.contains("edge_samples") && err.contains("[1, 20]"),
+        "{err}"
+    );
 }

@@ -9,12 +9,14 @@ use coincide_engine::{
     RunError, SteppedRig,
 };
 use coincide_sensor::{Sensor, SensorConfig};
+use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::settings::Settings;
 use crate::{CliError, ConfigFiles, Format};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum RigKind {
     /// The report's model: continuous joints, the ideal sensor, exact crossings.
     Analytic,
@@ -24,7 +26,8 @@ pub enum RigKind {
 }
 
 /// `--sensor`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum SensorKind {
     /// The report's ideal sensor: fires at h over white, releases over black.
     Ideal,
@@ -128,6 +131,10 @@ pub struct InitArgs {
         allow_negative_numbers = true
     )]
     pub baseline: f64,
+    /// Record the run to this HDF5 file (schema: docs/recording-schema.md): the
+    /// configuration, every request and observation, the result. Never overwrites a file.
+    #[arg(long, value_name = "FILE.h5")]
+    pub record: Option<std::path::PathBuf>,
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     pub format: Format,
@@ -202,69 +209,158 @@ pub fn run(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
-    let mut s = Settings::load(&args.files)?;
-    let e = &mut s.engine;
-    if let Some(v) = args.cycles {
-        e.cycles = v;
-    }
-    if let Some(v) = args.trigger_height {
-        e.trigger_height_mm = v;
-    }
-    if let Some(v) = args.back_rotation_shoulder {
-        e.back_rotation_shoulder_deg = v;
-    }
-    if let Some(v) = args.back_rotation_elbow {
-        e.back_rotation_elbow_deg = v;
-    }
-    if let Some(v) = args.waist_offset {
-        e.waist_offset_deg = v;
-    }
-    e.precise_waist |= args.precise_waist;
-    args.edges.apply(e)?;
-    let start = parse_start(args.start.as_deref())?;
+    let spec = RunSpec::from_args(args)?;
+    execute(
+        &spec,
+        args.format,
+        args.record.as_deref(),
+        verbose,
+        out,
+        err,
+    )
+    .map(|_| ())
+}
 
+/// Everything a run of `init` is made from, resolved from the options and files: what
+/// `--record` keeps (the recording's `run_json`) and `replay --rig sim` runs again.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub rig: RigKind,
+    pub sensor: SensorKind,
+    pub backend: crate::sensor::Backend,
+    /// The operator's start estimate, and the rig's true start (deg).
+    pub start_deg: [f64; 3],
+    pub misplace_e_mm: f64,
+    pub backlash_half_steps: u32,
+    pub missed_steps: f64,
+    pub seed: u64,
+    pub dpi: f64,
+    pub ink: String,
+    pub baseline_deg: f64,
+    /// The physical sensor's settings (`--sensor-file`'s contents; `None`: defaults).
+    pub sensor_config: Option<SensorConfig>,
+    pub settings: Settings,
+}
+
+impl RunSpec {
+    /// The run `init`'s options describe, checked.
+    pub fn from_args(args: &InitArgs) -> Result<Self, CliError> {
+        let mut s = Settings::load(&args.files)?;
+        let e = &mut s.engine;
+        if let Some(v) = args.cycles {
+            e.cycles = v;
+        }
+        if let Some(v) = args.trigger_height {
+            e.trigger_height_mm = v;
+        }
+        if let Some(v) = args.back_rotation_shoulder {
+            e.back_rotation_shoulder_deg = v;
+        }
+        if let Some(v) = args.back_rotation_elbow {
+            e.back_rotation_elbow_deg = v;
+        }
+        if let Some(v) = args.waist_offset {
+            e.waist_offset_deg = v;
+        }
+        e.precise_waist |= args.precise_waist;
+        args.edges.apply(e)?;
+        let start = parse_start(args.start.as_deref())?;
+        let sensor_config = match &args.sensor_file {
+            Some(p) => Some(SensorConfig::from_toml_file(p)?),
+            None => None,
+        };
+        let sensor = args.sensor.unwrap_or(match args.rig {
+            RigKind::Analytic => SensorKind::Ideal,
+            RigKind::Sim => SensorKind::Physical,
+        });
+        Ok(Self {
+            rig: args.rig,
+            sensor,
+            backend: args.backend,
+            start_deg: [
+                start.waist_rad.to_degrees(),
+                start.shoulder_rad.to_degrees(),
+                start.elbow_rad.to_degrees(),
+            ],
+            misplace_e_mm: args.misplace_e,
+            backlash_half_steps: args.backlash,
+            missed_steps: args.missed_steps,
+            seed: args.seed,
+            dpi: args.dpi,
+            ink: args.ink.clone(),
+            baseline_deg: args.baseline,
+            sensor_config,
+            settings: s,
+        })
+    }
+}
+
+/// Runs `spec` (recording it to `record` if given), writes its report in `format`, and
+/// returns the report as JSON (what `--format json` prints).
+pub fn execute(
+    spec: &RunSpec,
+    format: Format,
+    record: Option<&std::path::Path>,
+    verbose: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<serde_json::Value, CliError> {
+    if format == Format::Csv {
+        return Err(CliError::bad_input(
+            "--format csv is not available for init; use text or json",
+        ));
+    }
+    let mut s = spec.settings.clone();
+    s.engine
+        .validate()
+        .map_err(|x| CliError::bad_input(x.to_string().replace("engine.", "engine setting ")))?;
+    let start = Joints::from_deg(spec.start_deg[0], spec.start_deg[1], spec.start_deg[2]);
+    if !start.is_finite() {
+        return Err(CliError::bad_input(format!(
+            "start pose = {:?} deg: every angle must be a finite number",
+            spec.start_deg
+        )));
+    }
     let mut rig_target = s.target.clone();
-    rig_target.line_a.e_mm += args.misplace_e;
+    rig_target.line_a.e_mm += spec.misplace_e_mm;
     rig_target
         .validate()
         .map_err(|x| CliError::bad_input(format!("--misplace-e: {x}")))?;
     let sensor = IdealSensor::new(s.engine.trigger_height_mm);
-    if !(0.0..1.0).contains(&args.missed_steps) {
+    if !(0.0..1.0).contains(&spec.missed_steps) {
         return Err(CliError::bad_input(format!(
             "--missed-steps = {}: a probability in [0, 1)",
-            args.missed_steps
+            spec.missed_steps
         )));
     }
-    if args.backlash > 10_000 {
+    if spec.backlash_half_steps > 10_000 {
         return Err(CliError::bad_input(format!(
             "--backlash = {}: must lie in [0, 10000] half-steps",
-            args.backlash
+            spec.backlash_half_steps
         )));
     }
-    if args.rig == RigKind::Analytic && (args.backlash > 0 || args.missed_steps > 0.0) {
+    if spec.rig == RigKind::Analytic && (spec.backlash_half_steps > 0 || spec.missed_steps > 0.0) {
         return Err(CliError::bad_input(
             "--backlash and --missed-steps need a stepped rig: add --rig sim",
         ));
     }
-    let kind = args.sensor.unwrap_or(match args.rig {
-        RigKind::Analytic => SensorKind::Ideal,
-        RigKind::Sim => SensorKind::Physical,
-    });
-    if args.rig == RigKind::Analytic && kind == SensorKind::Physical {
+    let kind = spec.sensor;
+    if spec.rig == RigKind::Analytic && kind == SensorKind::Physical {
         return Err(CliError::bad_input(
             "--sensor physical needs the simulated rig: add --rig sim (the analytic rig has the ideal sensor only)",
         ));
     }
     let mut sensor_json = json!({"kind": "ideal", "trigger_height_mm": s.engine.trigger_height_mm,
                                  "d_mm": s.arm.l3_mm + s.engine.trigger_height_mm});
-    let mut rig: Box<dyn Rig> = match args.rig {
+    let mut rig: Box<dyn Rig> = match spec.rig {
         RigKind::Analytic => Box::new(AnalyticRig::new(s.arm.clone(), rig_target, sensor, start)),
         RigKind::Sim => {
-            let b = i64::from(args.backlash);
+            let b = i64::from(spec.backlash_half_steps);
             let actuators = Actuators {
                 backlash_half_steps: [b, b, b],
-                missed_step_probability: args.missed_steps,
-                seed: args.seed,
+                missed_step_probability: spec.missed_steps,
+                seed: spec.seed,
             };
             match kind {
                 SensorKind::Ideal => Box::new(SteppedRig::new(
@@ -276,11 +372,12 @@ pub fn run(
                 )),
                 SensorKind::Physical => {
                     let p = PhysicalArgs {
-                        sensor_file: args.sensor_file.clone(),
-                        dpi: args.dpi,
-                        ink: args.ink.clone(),
-                        baseline: args.baseline,
-                        backend: args.backend,
+                        sensor_file: None,
+                        sensor_config: spec.sensor_config.clone(),
+                        dpi: spec.dpi,
+                        ink: spec.ink.clone(),
+                        baseline: spec.baseline_deg,
+                        backend: spec.backend,
                         paper_reflectance: None,
                         ink_reflectance: None,
                         tilt_deg: None,
@@ -299,10 +396,22 @@ pub fn run(
     let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
         .map_err(CliError::bad_input)?;
 
+    let mut recorder = match record {
+        Some(path) => Some(
+            coincide_record::Recorder::create(path, &record_header(spec, &s, &sensor_json), &s.arm)
+                .map_err(|e| CliError::bad_input(format!("--record: {e}")))?,
+        ),
+        None => None,
+    };
+    let mut record_error: Option<coincide_record::RecordError> = None;
+
     let mut events: Vec<Event> = Vec::new();
     let arm = s.arm.clone();
     let clock = std::time::Instant::now();
     let result = run_engine(&mut engine, rig.as_mut(), |ev| {
+        if let (Some(r), None) = (recorder.as_mut(), &record_error) {
+            record_error = r.record(ev).err();
+        }
         if verbose {
             let face = ev
                 .truth
@@ -320,14 +429,28 @@ pub fn run(
         }
         events.push(ev.clone());
     });
+    if let Some(e) = record_error {
+        return Err(CliError::failed(format!(
+            "{e}\n  the run was stopped from being recorded further; the file holds the events before"
+        )));
+    }
     let outcome = match result {
         Ok(o) => o,
         Err(e) => {
             let bad = matches!(&e, RunError::Engine(x) if x.is_bad_input());
             let where_ = events.last().and_then(|ev| ev.truth).map(|t| pose_text(&t));
-            if args.format == Format::Json {
-                let j = json!({"status": "error", "error": e.to_string(), "bad_input": bad,
-                               "pose": events.last().and_then(|ev| ev.truth).map(|t| pose_json(&t))});
+            let j = json!({"status": "error", "error": e.to_string(), "bad_input": bad,
+                           "pose": events.last().and_then(|ev| ev.truth).map(|t| pose_json(&t))});
+            if let Some(r) = recorder {
+                r.finish(&coincide_record::RunResult {
+                    status: "error".into(),
+                    error: e.to_string(),
+                    outcome_json: "{}".into(),
+                    summary_json: j.to_string(),
+                })
+                .map_err(CliError::failed)?;
+            }
+            if format == Format::Json {
                 let _ = writeln!(
                     out,
                     "{}",
@@ -371,36 +494,45 @@ pub fn run(
     let offsets_steps =
         s.arm.to_half_steps(&outcome.pose) - s.arm.to_half_steps(&outcome.registers);
 
-    match args.format {
+    let j = json!({
+        "status": "ok",
+        "rig": spec.rig.name(),
+        "half_steps_moved": stats.map_or(half_steps_moved, |x| x.half_steps_moved as i64),
+        "sensor": sensor_json,
+        "sensor_evaluations": stats.map(|x| x.sensor_evaluations),
+        "sensor_dispatches": stats.map(|x| x.sensor_dispatches),
+        "wall_time_s": wall_time_s,
+        "seed": spec.seed,
+        "start": pose_json(&start),
+        "final_pose": pose_json(&truth),
+        "wrist_mm": {"x": wrist.radial_mm, "y": wrist.height_mm},
+        "fixed_point": {"pose": pose_json(&outcome.pose),
+                        "wrist_mm": {"x": outcome.wrist.radial_mm, "y": outcome.wrist.height_mm}},
+        "error_um": {"x": err_um.0, "y": err_um.1},
+        "offsets": {"pose": pose_json(&outcome.offsets), "half_steps": steps_json(&offsets_steps)},
+        "registers": {"pose": pose_json(&outcome.registers),
+                      "half_steps": steps_json(&s.arm.to_half_steps(&outcome.registers))},
+        "cycles": outcome.cycles,
+        "cycle_wrist_heights_mm": cycle_heights,
+        "line_b_radial_mm": outcome.line_b_radial_mm,
+        "requests": outcome.requests,
+        "seeks": outcome.seeks,
+        "edges": outcome.edges,
+        "engine": s.engine,
+        "target": s.target.name,
+        "misplace_e_mm": spec.misplace_e_mm,
+    });
+    if let Some(r) = recorder {
+        r.finish(&coincide_record::RunResult {
+            status: "ok".into(),
+            error: String::new(),
+            outcome_json: serde_json::to_string(&outcome).unwrap_or_default(),
+            summary_json: j.to_string(),
+        })
+        .map_err(CliError::failed)?;
+    }
+    match format {
         Format::Json => {
-            let j = json!({
-                "status": "ok",
-                "rig": args.rig.name(),
-                "half_steps_moved": stats.map_or(half_steps_moved, |x| x.half_steps_moved as i64),
-                "sensor": sensor_json,
-                "sensor_evaluations": stats.map(|x| x.sensor_evaluations),
-                "sensor_dispatches": stats.map(|x| x.sensor_dispatches),
-                "wall_time_s": wall_time_s,
-                "seed": args.seed,
-                "start": pose_json(&start),
-                "final_pose": pose_json(&truth),
-                "wrist_mm": {"x": wrist.radial_mm, "y": wrist.height_mm},
-                "fixed_point": {"pose": pose_json(&outcome.pose),
-                                "wrist_mm": {"x": outcome.wrist.radial_mm, "y": outcome.wrist.height_mm}},
-                "error_um": {"x": err_um.0, "y": err_um.1},
-                "offsets": {"pose": pose_json(&outcome.offsets), "half_steps": steps_json(&offsets_steps)},
-                "registers": {"pose": pose_json(&outcome.registers),
-                              "half_steps": steps_json(&s.arm.to_half_steps(&outcome.registers))},
-                "cycles": outcome.cycles,
-                "cycle_wrist_heights_mm": cycle_heights,
-                "line_b_radial_mm": outcome.line_b_radial_mm,
-                "requests": outcome.requests,
-                "seeks": outcome.seeks,
-                "edges": outcome.edges,
-                "engine": s.engine,
-                "target": s.target.name,
-                "misplace_e_mm": args.misplace_e,
-            });
             writeln!(
                 out,
                 "{}",
@@ -409,11 +541,6 @@ pub fn run(
             .map_err(CliError::io("standard output"))?;
         }
         Format::Text | Format::Csv => {
-            if args.format == Format::Csv {
-                return Err(CliError::bad_input(
-                    "--format csv is not available for init; use text or json",
-                ));
-            }
             write_text(
                 out,
                 &s.arm,
@@ -424,7 +551,7 @@ pub fn run(
                 &cycle_heights,
                 err_um,
                 offsets_steps,
-                args.rig,
+                spec.rig,
                 &sensor_json,
             )
             .map_err(CliError::io("standard output"))?;
@@ -436,9 +563,56 @@ pub fn run(
                 )
                 .map_err(CliError::io("standard output"))?;
             }
+            if let Some(p) = record {
+                writeln!(
+                    out,
+                    "recorded     {} events to {}",
+                    events.len(),
+                    p.display()
+                )
+                .map_err(CliError::io("standard output"))?;
+            }
         }
     }
-    Ok(())
+    Ok(j)
+}
+
+/// The recording's header of a run.
+fn record_header(
+    spec: &RunSpec,
+    s: &Settings,
+    sensor_json: &serde_json::Value,
+) -> coincide_record::Header {
+    let target_json = serde_json::to_string(&s.target).unwrap_or_default();
+    coincide_record::Header {
+        software: format!("coincide {}", env!("CARGO_PKG_VERSION")),
+        rig: spec.rig.name().into(),
+        sensor: match spec.sensor {
+            SensorKind::Ideal => "ideal".into(),
+            SensorKind::Physical => "physical".into(),
+        },
+        seed: spec.seed,
+        start_deg: spec.start_deg,
+        arm_json: serde_json::to_string(&s.arm).unwrap_or_default(),
+        target_sha256: sha256_hex(target_json.as_bytes()),
+        target_json,
+        engine_json: serde_json::to_string(&s.engine).unwrap_or_default(),
+        sensor_json: sensor_json.to_string(),
+        run_json: serde_json::to_string(spec).unwrap_or_default(),
+        artwork_sha256: sensor_json["artwork_sha256"]
+            .as_str()
+            .unwrap_or_default()
+            .to_owned(),
+    }
+}
+
+/// SHA-256 of `bytes`, in hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -525,6 +699,8 @@ fn write_text(
 #[derive(Debug, Clone)]
 pub struct PhysicalArgs {
     pub sensor_file: Option<std::path::PathBuf>,
+    /// The sensor's settings, instead of reading `sensor_file`.
+    pub sensor_config: Option<SensorConfig>,
     pub dpi: f64,
     pub ink: String,
     pub baseline: f64,
@@ -544,6 +720,7 @@ impl PhysicalArgs {
     pub fn defaults(backend: crate::sensor::Backend) -> Self {
         Self {
             sensor_file: None,
+            sensor_config: None,
             dpi: 300.0,
             ink: "carbon-black".into(),
             baseline: 0.0,
@@ -564,9 +741,10 @@ pub fn physical_sensor(
     err: &mut dyn Write,
 ) -> Result<(coincide_sim::PhysicalSensor, serde_json::Value, f64), CliError> {
     use coincide_artwork::{render, ArtworkSurface, Inks};
-    let mut config = match &args.sensor_file {
-        Some(p) => SensorConfig::from_toml_file(p)?,
-        None => SensorConfig::default(),
+    let mut config = match (&args.sensor_config, &args.sensor_file) {
+        (Some(c), _) => c.clone(),
+        (None, Some(p)) => SensorConfig::from_toml_file(p)?,
+        (None, None) => SensorConfig::default(),
     };
     let inks = Inks::default();
     let ink = match args.ink_reflectance {
@@ -588,6 +766,12 @@ pub fn physical_sensor(
         sensor = Sensor::new(c).map_err(CliError::bad_input)?;
     }
     let raster = render(target, args.dpi).map_err(CliError::bad_input)?;
+    let mut hashed = Vec::with_capacity(raster.grey.len() + 32);
+    hashed.extend_from_slice(&raster.width.to_le_bytes());
+    hashed.extend_from_slice(&raster.height.to_le_bytes());
+    hashed.extend_from_slice(&raster.mm_per_px.to_le_bytes());
+    hashed.extend_from_slice(&raster.grey);
+    let artwork_sha256 = sha256_hex(&hashed);
     // The target is printed on a sheet larger than the arm's reach: paper beyond it too.
     let art = ArtworkSurface::new(raster, ink, paper, paper).map_err(CliError::bad_input)?;
     let mut backend = args.backend.open(verbose, err)?;
@@ -614,7 +798,8 @@ pub fn physical_sensor(
                    "artwork_dpi": args.dpi, "ink": args.ink, "ink_reflectance": ink,
                    "paper_reflectance": paper, "baseline_deg": args.baseline,
                    "window_mm": [window.0, window.1], "sensing_floor_mm": floor,
-                   "backend": backend_json, "config": sensor.config()});
+                   "backend": backend_json, "config": sensor.config(),
+                   "artwork_sha256": artwork_sha256});
     let phys = coincide_sim::PhysicalSensor::new(
         sensor,
         backend,

@@ -11,6 +11,7 @@ mod error;
 mod init;
 mod output;
 mod paper;
+mod replay;
 mod sensor;
 mod settings;
 mod study;
@@ -58,6 +59,11 @@ pub enum Command {
     /// The physical sensor: its configuration, and studies of height, edges and reflectance.
     #[command(subcommand)]
     Sensor(sensor::SensorCommand),
+    /// Replay a recorded run (from `init --record`): its observations fed to the current
+    /// engine, its requests compared; or its configuration simulated again (--rig sim).
+    /// Exit 0 when it matches, 1 at the first divergence, 2 for a file that is not a
+    /// readable recording.
+    Replay(replay::ReplayArgs),
     /// Monte Carlo studies of the simulated initialization (repeatability).
     #[command(subcommand)]
     Study(study::StudyCommand),
@@ -173,6 +179,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         Command::Paper(cmd) => paper::run(cmd, out, err),
         Command::Sensor(cmd) => sensor::run(cmd, cli.verbose, out, err),
         Command::Study(cmd) => study::run(cmd, cli.verbose, out, err),
+        Command::Replay(args) => replay::run(args, cli.verbose, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
             let s = settings::Settings::load(&args.files)?;

@@ -3,11 +3,11 @@
 use coincide_arm::{load_validated, ArmConfig};
 use coincide_engine::EngineConfig;
 use coincide_target::TargetDescriptor;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{CliError, ConfigFiles};
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Settings {
     pub arm: ArmConfig,
     pub target: TargetDescriptor,

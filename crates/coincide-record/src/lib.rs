@@ -38,7 +38,9 @@ const CHUNK_ROWS: usize = 256;
 pub enum RecordError {
     #[error("{path}: {message}")]
     Io { path: PathBuf, message: String },
-    #[error("{path} is not a readable HDF5 file (corrupt, truncated or of another format): {message}")]
+    #[error(
+        "{path} is not a readable HDF5 file (corrupt, truncated or of another format): {message}"
+    )]
     NotHdf5 { path: PathBuf, message: String },
     #[error("{path} is an HDF5 file but not a coincide recording: {why}")]
     Foreign { path: PathBuf, why: String },
@@ -99,6 +101,9 @@ pub struct RunResult {
     pub error: String,
     /// The engine's outcome as JSON (`{}` after an error).
     pub outcome_json: String,
+    /// The writer's report of the run as JSON (for `coincide`, what `init --format json`
+    /// prints: the true final pose, the residual...); `{}` where there is none.
+    pub summary_json: String,
 }
 
 /// A recording being written.
@@ -250,6 +255,7 @@ impl Recorder {
         put_text(&group, "status", &result.status).map_err(&w)?;
         put_text(&group, "error", &result.error).map_err(&w)?;
         put_text(&group, "outcome_json", &result.outcome_json).map_err(&w)?;
+        put_text(&group, "summary_json", &result.summary_json).map_err(&w)?;
         put(&group, "events", self.rows as u64).map_err(&w)?;
         put(&group, "wall_time_s", self.started.elapsed().as_secs_f64()).map_err(&w)?;
         self.flush()?;
@@ -359,11 +365,19 @@ impl Recording {
         let start: Vec<f64> = config
             .attr("start_deg")
             .and_then(|a| a.read_raw::<f64>())
-            .map_err(|_| RecordError::malformed(path, "missing or unreadable '/config' attribute 'start_deg' (3 floats)"))?;
+            .map_err(|_| {
+                RecordError::malformed(
+                    path,
+                    "missing or unreadable '/config' attribute 'start_deg' (3 floats)",
+                )
+            })?;
         let start_deg: [f64; 3] = start.try_into().map_err(|v: Vec<f64>| {
             RecordError::malformed(
                 path,
-                format!("'/config' attribute 'start_deg' has {} values, not 3", v.len()),
+                format!(
+                    "'/config' attribute 'start_deg' has {} values, not 3",
+                    v.len()
+                ),
             )
         })?;
         let header = Header {
@@ -398,10 +412,18 @@ impl Recording {
             let group = file.group("result").map_err(|_| {
                 RecordError::malformed(path, "marked complete but has no group '/result'")
             })?;
+            let optional = |name: &str| {
+                if group.attr(name).is_ok() {
+                    read_text(&group, name, path)
+                } else {
+                    Ok(String::new())
+                }
+            };
             Some(RunResult {
                 status: read_text(&group, "status", path)?,
-                error: read_text(&group, "error", path)?,
-                outcome_json: read_text(&group, "outcome_json", path)?,
+                error: optional("error")?,
+                outcome_json: optional("outcome_json")?,
+                summary_json: optional("summary_json")?,
             })
         } else {
             None

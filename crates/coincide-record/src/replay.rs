@@ -58,7 +58,9 @@ fn same(a: &Request, b: &Request, tolerance_rad: f64) -> bool {
             },
         ) => ja == jb && (da - db).abs() <= tolerance_rad,
         (Request::Seek(a), Request::Seek(b)) => {
-            a.joint == b.joint && a.until == b.until && (a.delta_rad - b.delta_rad).abs() <= tolerance_rad
+            a.joint == b.joint
+                && a.until == b.until
+                && (a.delta_rad - b.delta_rad).abs() <= tolerance_rad
         }
         _ => false,
     }
@@ -157,7 +159,13 @@ pub fn replay(engine: &mut Engine, events: &[EventRow], tolerance_rad: f64) -> R
                 match row.observation() {
                     Ok(o) => observation = Some(o),
                     Err(why) => {
-                        return diverged(i, Some((rp, rr)), Some((phase, request)), engine.estimate(), why)
+                        return diverged(
+                            i,
+                            Some((rp, rr)),
+                            Some((phase, request)),
+                            engine.estimate(),
+                            why,
+                        )
                     }
                 }
                 i += 1;

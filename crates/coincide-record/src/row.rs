@@ -215,7 +215,10 @@ impl EventRow {
             })
         };
         if !self.delta_rad.is_finite() {
-            return Err(format!("delta_rad = {}: not a finite angle", self.delta_rad));
+            return Err(format!(
+                "delta_rad = {}: not a finite angle",
+                self.delta_rad
+            ));
         }
         match self.request {
             0 => Ok(Request::Read),
@@ -229,15 +232,25 @@ impl EventRow {
                 until: match self.until {
                     1 => Until::Fired,
                     2 => Until::Released,
-                    u => return Err(format!("until = {u}: a seek needs 1 (fired) or 2 (released)")),
+                    u => {
+                        return Err(format!(
+                            "until = {u}: a seek needs 1 (fired) or 2 (released)"
+                        ))
+                    }
                 },
             })),
-            r => Err(format!("request = {r}: not a request code (0 read, 1 move, 2 seek)")),
+            r => Err(format!(
+                "request = {r}: not a request code (0 read, 1 move, 2 seek)"
+            )),
         }
     }
 
     pub fn observation(&self) -> Result<Observation, String> {
-        let registers = Joints::new(self.reg_waist_rad, self.reg_shoulder_rad, self.reg_elbow_rad);
+        let registers = Joints::new(
+            self.reg_waist_rad,
+            self.reg_shoulder_rad,
+            self.reg_elbow_rad,
+        );
         if !registers.is_finite() {
             return Err("the registers are not finite".into());
         }
@@ -270,7 +283,11 @@ impl EventRow {
 
     /// The true pose, where the row has one.
     pub fn truth(&self) -> Option<Joints> {
-        let t = Joints::new(self.true_waist_rad, self.true_shoulder_rad, self.true_elbow_rad);
+        let t = Joints::new(
+            self.true_waist_rad,
+            self.true_shoulder_rad,
+            self.true_elbow_rad,
+        );
         t.is_finite().then_some(t)
     }
 }

@@ -75,6 +75,7 @@ fn record(path: &Path) -> Vec<Event> {
             status: "ok".into(),
             error: String::new(),
             outcome_json: serde_json::to_string(&outcome).unwrap(),
+            summary_json: "{}".into(),
         })
         .unwrap();
     events
@@ -93,7 +94,10 @@ fn a_recorded_run_reads_back_row_for_row_and_replays() {
         assert_eq!(row.request().unwrap(), ev.request);
         assert_eq!(row.observation().unwrap(), ev.observation);
         assert_eq!(row.truth(), ev.truth);
-        assert!(row.signal_v.is_nan(), "the ideal sensor has no analog signal");
+        assert!(
+            row.signal_v.is_nan(),
+            "the ideal sensor has no analog signal"
+        );
     }
     assert_eq!(r.result.as_ref().unwrap().status, "ok");
     let report = replay(&mut engine(), &r.events, 0.0);
@@ -150,7 +154,10 @@ fn bad_files_are_named() {
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     let e = Recording::open(&cut).unwrap_err();
     assert!(
-        matches!(e, RecordError::NotHdf5 { .. } | RecordError::Malformed { .. }),
+        matches!(
+            e,
+            RecordError::NotHdf5 { .. } | RecordError::Malformed { .. }
+        ),
         "{e}"
     );
 
@@ -176,7 +183,10 @@ fn bad_files_are_named() {
         .write_scalar(&99u32)
         .unwrap();
     let e = Recording::open(&newer).unwrap_err();
-    assert!(matches!(e, RecordError::NewerSchema { version: 99, .. }), "{e}");
+    assert!(
+        matches!(e, RecordError::NewerSchema { version: 99, .. }),
+        "{e}"
+    );
     assert!(e.to_string().contains("newer coincide"), "{e}");
 
     // A bad code in one row.
@@ -190,7 +200,10 @@ fn bad_files_are_named() {
         ds.write_raw(&rows).unwrap();
     }
     let e = Recording::open(&bad).unwrap_err();
-    assert!(e.to_string().contains("row 3") && e.to_string().contains("request = 9"), "{e}");
+    assert!(
+        e.to_string().contains("row 3") && e.to_string().contains("request = 9"),
+        "{e}"
+    );
 
     // An existing file is never overwritten.
     let e = Recorder::create(&good, &header(), &ArmConfig::teachmover()).unwrap_err();

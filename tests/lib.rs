@@ -37,3 +37,30 @@ pub fn gpu_renderer(test: &str) -> Option<coincide_render::FluxRenderer> {
         }
     }
 }
+
+/// The project's `fixtures/` folder.
+pub fn fixtures_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join("fixtures")
+}
+
+/// Debian's Python with h5py (the recordings' interop tests), or `None` with a loud
+/// note. Under CI a missing h5py fails the test: `scripts/setup-system.sh` installs it.
+pub fn python_with_h5py(test: &str) -> Option<std::path::PathBuf> {
+    for python in ["/usr/bin/python3", "python3"] {
+        let ok = std::process::Command::new(python)
+            .args(["-c", "import h5py"])
+            .output()
+            .map(|o| o.status.success())
+            .unwrap_or(false);
+        if ok {
+            return Some(python.into());
+        }
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("{test}: CI must run the h5py interop tests, but no python3 imports h5py (scripts/setup-system.sh installs python3-h5py)");
+    }
+    eprintln!("\n*** SKIPPED {test}: no python3 with h5py (apt-get install python3-h5py) ***\n");
+    None
+}

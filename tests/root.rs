@@ -4,6 +4,7 @@
 
 mod cli;
 mod gpu;
+mod record;
 mod report;
 mod sensor_cli;
 mod sim;

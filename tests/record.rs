@@ -1,0 +1,282 @@
+//! Recording and replay end to end: every fixture replays, tampering is caught, bad files
+//! are named, and h5py reads and writes the schema.
+
+use std::path::{Path, PathBuf};
+
+use coincide_record::EventRow;
+use coincide_tests::{coincide, fixtures_dir, gpu_renderer, python_with_h5py, scratch_dir};
+use serde_json::Value;
+
+fn json(s: &str) -> Value {
+    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
+}
+
+fn fixtures() -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(fixtures_dir())
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "h5"))
+        .collect();
+    v.sort();
+    v
+}
+
+fn replay(args: &[&str]) -> (u8, String, String) {
+    coincide(&[&["replay"], args].concat())
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn every_fixture_replays_against_the_current_engine() {
+    let all = fixtures();
+    let names: Vec<String> = all
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for want in [
+        "ideal-analytic.h5",
+        "ideal-sim-backlash-rereads.h5",
+        "physical-cpu.h5",
+        "physical-rendered.h5",
+        "refused-start.h5",
+        "h5py-written.h5",
+    ] {
+        assert!(names.iter().any(|n| n == want), "fixtures/{want} is missing: {names:?}");
+    }
+    for f in &all {
+        let (code, out, err) = replay(&[s(f), "--format", "json"]);
+        assert_eq!(code, 0, "{}: {out}{err}", f.display());
+        let j = json(&out);
+        assert_eq!(j["status"], "matches", "{}: {out}", f.display());
+        assert_eq!(j["matched"], j["recorded_requests"], "{}", f.display());
+        assert!(j["matched"].as_u64().unwrap() >= 1);
+        assert_eq!(j["complete"], true);
+    }
+}
+
+#[test]
+fn recorded_configurations_simulate_again_to_the_recorded_result() {
+    for name in [
+        "ideal-analytic.h5",
+        "ideal-sim-backlash-rereads.h5",
+        "refused-start.h5",
+    ] {
+        let f = fixtures_dir().join(name);
+        let (code, out, err) = replay(&[s(&f), "--rig", "sim"]);
+        assert_eq!(code, 0, "{name}: {out}{err}");
+        assert!(out.starts_with("matches:"), "{name}: {out}");
+    }
+    // The rendered sensor's fixture, on the renderer again.
+    if gpu_renderer("recorded_configurations_simulate_again (rendered)").is_some() {
+        let f = fixtures_dir().join("physical-rendered.h5");
+        let (code, out, err) = replay(&[s(&f), "--rig", "sim", "--format", "json"]);
+        assert_eq!(code, 0, "{out}{err}");
+        let j = json(&out);
+        assert_eq!(j["new"]["sensor"]["kind"], "physical");
+        assert_eq!(j["recorded"]["registers"], j["new"]["registers"]);
+    }
+}
+
+/// Rewrites one row of `/events` of `path` in place.
+fn tamper(path: &Path, index: usize, change: impl FnOnce(&mut EventRow)) {
+    let f = hdf5::File::open_rw(path).unwrap();
+    let ds = f.dataset("events").unwrap();
+    let mut rows = ds.read_raw::<EventRow>().unwrap();
+    change(&mut rows[index]);
+    ds.write_raw(&rows).unwrap();
+}
+
+#[test]
+fn a_tampered_recording_is_caught_with_the_divergence_named() {
+    let dir = scratch_dir("tampered");
+    // A changed request: caught at its own index, both requests and the estimate shown.
+    let f = dir.join("request.h5");
+    std::fs::copy(fixtures_dir().join("ideal-sim-backlash-rereads.h5"), &f).unwrap();
+    tamper(&f, 5, |r| r.delta_rad *= 1.01);
+    let (code, out, err) = replay(&[s(&f)]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(out.contains("diverges at request 5: another request"), "{out}");
+    assert!(
+        out.contains("recorded:") && out.contains("engine:") && out.contains("engine estimate"),
+        "{out}"
+    );
+    let (code, out, _) = replay(&[s(&f), "--format", "json"]);
+    assert_eq!(code, 1);
+    let j = json(&out);
+    assert_eq!((j["status"].as_str(), j["index"].as_u64()), (Some("diverged"), Some(5)));
+    assert_ne!(j["recorded"]["request"], j["new"]["request"]);
+
+    // A changed observation: the engine's later requests follow it and part from the
+    // recording after it.
+    let f = dir.join("observation.h5");
+    std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
+    tamper(&f, 4, |r| r.reg_shoulder_rad += 0.01);
+    let (code, out, _) = replay(&[s(&f), "--format", "json"]);
+    assert_eq!(code, 1, "{out}");
+    let j = json(&out);
+    assert!(j["index"].as_u64().unwrap() > 4, "{out}");
+
+    // A changed result.
+    let f = dir.join("result.h5");
+    std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
+    {
+        let h = hdf5::File::open_rw(&f).unwrap();
+        let attr = h.group("result").unwrap().attr("outcome_json").unwrap();
+        let text: hdf5::types::VarLenUnicode = attr.read_scalar().unwrap();
+        let mut o = json(text.as_str());
+        o["pose"]["elbow_rad"] = (o["pose"]["elbow_rad"].as_f64().unwrap() + 1e-6).into();
+        attr.write_scalar(&o.to_string().parse::<hdf5::types::VarLenUnicode>().unwrap())
+            .unwrap();
+    }
+    let (code, out, _) = replay(&[s(&f)]);
+    assert_eq!(code, 1, "{out}");
+    assert!(out.contains("the result differs") && out.contains("pose.elbow_rad"), "{out}");
+}
+
+#[test]
+fn an_interrupted_recording_replays_what_it_holds_and_says_so() {
+    let dir = scratch_dir("incomplete");
+    let f = dir.join("incomplete.h5");
+    std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
+    {
+        let h = hdf5::File::open_rw(&f).unwrap();
+        h.attr("complete").unwrap().write_scalar(&0u8).unwrap();
+        let ds = h.dataset("events").unwrap();
+        ds.resize(9).unwrap();
+    }
+    let (code, out, err) = replay(&[s(&f)]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("matches: 9 requests") && out.contains("incomplete"),
+        "{out}"
+    );
+    // Re-simulating needs the recorded result, which an interrupted run never wrote.
+    let (code, _, err) = replay(&[s(&f), "--rig", "sim"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("no result to compare with"), "{err}");
+}
+
+#[test]
+fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
+    let dir = scratch_dir("bad-recordings");
+    let (code, _, err) = replay(&[s(&dir.join("none.h5"))]);
+    assert_eq!(code, 2);
+    assert!(err.contains("no such file"), "{err}");
+
+    let junk = dir.join("junk.h5");
+    std::fs::write(&junk, "time,x\n0,1\n").unwrap();
+    let (code, _, err) = replay(&[s(&junk)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("is not a readable HDF5 file"), "{err}");
+
+    let bytes = std::fs::read(fixtures_dir().join("physical-rendered.h5")).unwrap();
+    let cut = dir.join("truncated.h5");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let (code, _, err) = replay(&[s(&cut)]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("truncated") || err.contains("not a readable HDF5"), "{err}");
+
+    let foreign = dir.join("foreign.h5");
+    hdf5::File::create(&foreign)
+        .unwrap()
+        .new_dataset::<f64>()
+        .shape(3)
+        .create("temperature")
+        .unwrap();
+    let (code, _, err) = replay(&[s(&foreign)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("not a coincide recording"), "{err}");
+
+    let newer = dir.join("newer.h5");
+    std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &newer).unwrap();
+    hdf5::File::open_rw(&newer)
+        .unwrap()
+        .attr("schema_version")
+        .unwrap()
+        .write_scalar(&2u32)
+        .unwrap();
+    let (code, _, err) = replay(&[s(&newer)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("schema version 2") && err.contains("newer coincide"), "{err}");
+
+    let bad_row = dir.join("bad-row.h5");
+    std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &bad_row).unwrap();
+    tamper(&bad_row, 2, |r| r.phase = 77);
+    let (code, _, err) = replay(&[s(&bad_row)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("row 2") && err.contains("phase = 77"), "{err}");
+
+    // Recording over an existing file is refused and leaves it as it was.
+    let (code, _, err) = coincide(&["init", "--record", s(&newer)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("exists already"), "{err}");
+    assert_eq!(
+        std::fs::read(&newer).unwrap().len(),
+        std::fs::read(fixtures_dir().join("ideal-analytic.h5")).unwrap().len()
+    );
+}
+
+#[test]
+fn h5py_reads_what_coincide_writes_and_coincide_replays_what_h5py_writes() {
+    let Some(python) = python_with_h5py("h5py interop") else {
+        return;
+    };
+    let dir = scratch_dir("h5py");
+    let f = dir.join("run.h5");
+    let (code, out, err) = coincide(&[
+        "init", "--rig", "sim", "--sensor", "ideal", "--backlash", "2", "--record", s(&f),
+        "--format", "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let j = json(&out);
+    // h5py reads it without coincide: the schema's attributes, the rows, the result.
+    let script = r#"
+import json, sys
+import h5py
+f = h5py.File(sys.argv[1], "r")
+ev = f["events"][:]
+print(json.dumps({
+    "schema": f.attrs["schema"], "version": int(f.attrs["schema_version"]),
+    "complete": int(f.attrs["complete"]), "rows": len(ev),
+    "fields": list(ev.dtype.names), "chunks": list(f["events"].chunks),
+    "compression": f["events"].compression,
+    "last_half_steps": [int(ev[-1][k]) for k in
+        ("reg_waist_half_steps", "reg_shoulder_half_steps", "reg_elbow_half_steps")],
+    "seeks": int((ev["request"] == 2).sum()),
+    "engine": json.loads(f["config"].attrs["engine_json"]),
+    "summary": json.loads(f["result"].attrs["summary_json"]),
+}))
+"#;
+    let o = std::process::Command::new(&python)
+        .args(["-c", script, s(&f)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = json(&String::from_utf8_lossy(&o.stdout));
+    assert_eq!((p["schema"].as_str(), p["version"].as_u64()), (Some("coincide-recording"), Some(1)));
+    assert_eq!(p["complete"], 1);
+    assert_eq!(p["rows"], j["requests"]);
+    assert_eq!(p["seeks"], j["seeks"]);
+    let h = &j["registers"]["half_steps"];
+    assert_eq!(p["last_half_steps"], serde_json::json!([h["waist"], h["shoulder"], h["elbow"]]));
+    assert_eq!(p["engine"], j["engine"]);
+    assert_eq!(p["summary"]["error_um"], j["error_um"]);
+    assert_eq!(p["fields"].as_array().unwrap().len(), 21);
+    assert_eq!(p["compression"], "gzip");
+
+    // h5py writes a recording from the schema (the committed fixture's script), and
+    // coincide replays it.
+    let written = dir.join("h5py-written.h5");
+    let o = std::process::Command::new(&python)
+        .arg(fixtures_dir().join("write_h5py_fixture.py"))
+        .args([s(&f), s(&written)])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (code, out, err) = replay(&[s(&written)]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.starts_with("matches: "), "{out}");
+}

@@ -44,7 +44,10 @@ fn every_fixture_replays_against_the_current_engine() {
         "refused-start.h5",
         "h5py-written.h5",
     ] {
-        assert!(names.iter().any(|n| n == want), "fixtures/{want} is missing: {names:?}");
+        assert!(
+            names.iter().any(|n| n == want),
+            "fixtures/{want} is missing: {names:?}"
+        );
     }
     for f in &all {
         let (code, out, err) = replay(&[s(f), "--format", "json"]);
@@ -98,7 +101,10 @@ fn a_tampered_recording_is_caught_with_the_divergence_named() {
     tamper(&f, 5, |r| r.delta_rad *= 1.01);
     let (code, out, err) = replay(&[s(&f)]);
     assert_eq!(code, 1, "{out}{err}");
-    assert!(out.contains("diverges at request 5: another request"), "{out}");
+    assert!(
+        out.contains("diverges at request 5: another request"),
+        "{out}"
+    );
     assert!(
         out.contains("recorded:") && out.contains("engine:") && out.contains("engine estimate"),
         "{out}"
@@ -106,7 +112,10 @@ fn a_tampered_recording_is_caught_with_the_divergence_named() {
     let (code, out, _) = replay(&[s(&f), "--format", "json"]);
     assert_eq!(code, 1);
     let j = json(&out);
-    assert_eq!((j["status"].as_str(), j["index"].as_u64()), (Some("diverged"), Some(5)));
+    assert_eq!(
+        (j["status"].as_str(), j["index"].as_u64()),
+        (Some("diverged"), Some(5))
+    );
     assert_ne!(j["recorded"]["request"], j["new"]["request"]);
 
     // A changed observation: the engine's later requests follow it and part from the
@@ -133,7 +142,10 @@ fn a_tampered_recording_is_caught_with_the_divergence_named() {
     }
     let (code, out, _) = replay(&[s(&f)]);
     assert_eq!(code, 1, "{out}");
-    assert!(out.contains("the result differs") && out.contains("pose.elbow_rad"), "{out}");
+    assert!(
+        out.contains("the result differs") && out.contains("pose.elbow_rad"),
+        "{out}"
+    );
 }
 
 #[test]
@@ -177,7 +189,10 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
     let (code, _, err) = replay(&[s(&cut)]);
     assert_eq!(code, 2, "{err}");
-    assert!(err.contains("truncated") || err.contains("not a readable HDF5"), "{err}");
+    assert!(
+        err.contains("truncated") || err.contains("not a readable HDF5"),
+        "{err}"
+    );
 
     let foreign = dir.join("foreign.h5");
     hdf5::File::create(&foreign)
@@ -200,7 +215,10 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
         .unwrap();
     let (code, _, err) = replay(&[s(&newer)]);
     assert_eq!(code, 2);
-    assert!(err.contains("schema version 2") && err.contains("newer coincide"), "{err}");
+    assert!(
+        err.contains("schema version 2") && err.contains("newer coincide"),
+        "{err}"
+    );
 
     let bad_row = dir.join("bad-row.h5");
     std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &bad_row).unwrap();
@@ -215,7 +233,9 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
     assert!(err.contains("exists already"), "{err}");
     assert_eq!(
         std::fs::read(&newer).unwrap().len(),
-        std::fs::read(fixtures_dir().join("ideal-analytic.h5")).unwrap().len()
+        std::fs::read(fixtures_dir().join("ideal-analytic.h5"))
+            .unwrap()
+            .len()
     );
 }
 
@@ -227,8 +247,17 @@ fn h5py_reads_what_coincide_writes_and_coincide_replays_what_h5py_writes() {
     let dir = scratch_dir("h5py");
     let f = dir.join("run.h5");
     let (code, out, err) = coincide(&[
-        "init", "--rig", "sim", "--sensor", "ideal", "--backlash", "2", "--record", s(&f),
-        "--format", "json",
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--backlash",
+        "2",
+        "--record",
+        s(&f),
+        "--format",
+        "json",
     ]);
     assert_eq!(code, 0, "{err}");
     let j = json(&out);
@@ -256,12 +285,18 @@ print(json.dumps({
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let p = json(&String::from_utf8_lossy(&o.stdout));
-    assert_eq!((p["schema"].as_str(), p["version"].as_u64()), (Some("coincide-recording"), Some(1)));
+    assert_eq!(
+        (p["schema"].as_str(), p["version"].as_u64()),
+        (Some("coincide-recording"), Some(1))
+    );
     assert_eq!(p["complete"], 1);
     assert_eq!(p["rows"], j["requests"]);
     assert_eq!(p["seeks"], j["seeks"]);
     let h = &j["registers"]["half_steps"];
-    assert_eq!(p["last_half_steps"], serde_json::json!([h["waist"], h["shoulder"], h["elbow"]]));
+    assert_eq!(
+        p["last_half_steps"],
+        serde_json::json!([h["waist"], h["shoulder"], h["elbow"]])
+    );
     assert_eq!(p["engine"], j["engine"]);
     assert_eq!(p["summary"]["error_um"], j["error_um"]);
     assert_eq!(p["fields"].as_array().unwrap().len(), 21);

@@ -35,8 +35,15 @@ fn a_killed_recording_opens_and_keeps_every_flushed_event() {
     }
     child.kill().unwrap(); // SIGKILL
     let status = child.wait().unwrap();
-    assert!(!status.success(), "the run ended before the kill: {printed:?}");
-    assert_eq!(printed.len(), 5, "the run printed too few events: {printed:?}");
+    assert!(
+        !status.success(),
+        "the run ended before the kill: {printed:?}"
+    );
+    assert_eq!(
+        printed.len(),
+        5,
+        "the run printed too few events: {printed:?}"
+    );
 
     // Every seek printed was flushed with it, and everything before it.
     let last_seek = printed
@@ -63,7 +70,11 @@ fn a_killed_recording_opens_and_keeps_every_flushed_event() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(
         text.contains(&format!("matches: {} requests", rec.events.len()))
             && text.contains("incomplete"),

@@ -20,6 +20,10 @@ pub enum RigError {
     /// The sensor could not be evaluated (a GPU error, say); the arm did not move.
     #[error("the sensor failed: {0}")]
     Sensor(String),
+    /// The link to a robot failed, or the rig stopped it; the message says where the
+    /// arm was left.
+    #[error("{0}")]
+    Robot(String),
 }
 
 /// Something that carries out the engine's requests: a model, a simulation, a

@@ -1,0 +1,128 @@
+//! The live link's settings: every constant of the TeachMover that the sources do not
+//! agree on (`shared/notes/teachmover.md`) is one of these, with the common value as
+//! its default.
+
+use coincide_arm::ConfigError;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the TeachMover link, the sensor readout and the seeks (TOML keys).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveConfig {
+    /// Serial speed (baud), 8N1, no flow control: the TeachMover's DIP switches, 110 to
+    /// 9600. The sensor board's port runs at the same speed.
+    pub baud: u32,
+    /// How long a reply may take beyond the motion's own time (ms).
+    pub reply_timeout_ms: u64,
+    /// Retries of a command whose reply timed out or came garbled, each after a
+    /// resynchronisation (input flushed, `@READ`, a well-formed answer expected).
+    pub retries: u32,
+    /// `@STEP`'s speed field, 0 to 240.
+    pub speed: u32,
+    /// Half-steps per second at that speed, for the time a motion may take before its
+    /// reply (unconfirmed: the mapping of the speed field is not known).
+    pub half_steps_per_s: f64,
+    /// The sign of each motor's count against its joint angle (waist, shoulder, elbow):
+    /// the decode of the surviving driver is waist +, shoulder − (a positive count lowers
+    /// the upper arm), elbow − (a positive count turns the forearm clockwise).
+    pub motor_sign: [i8; 3],
+    /// The `@READ` input bit the sensor's trigger is wired to (0 = the lowest).
+    pub sensor_bit: u8,
+    /// Whether the bit reads 1 when the sensor is fired.
+    pub sensor_active_high: bool,
+    /// Half-steps per `@STEP` in a seek; each is followed by a read. 1 gives the
+    /// simulator's answer to the half-step.
+    pub seek_step_half_steps: u32,
+    /// Send the elbow's count to the gripper motor too (the gripper cable runs through
+    /// the elbow: without it the grip opens as the elbow turns).
+    pub gripper_follows_elbow: bool,
+    /// The rig's own floor (mm): it never sends a motion that, by its estimate from the
+    /// operator's start pose and the registers, takes the sensor face below this, whatever
+    /// the engine asks (the engine keeps `min_clearance_mm`, which is higher).
+    pub hard_floor_mm: f64,
+}
+
+impl Default for LiveConfig {
+    fn default() -> Self {
+        Self {
+            baud: 9600,
+            reply_timeout_ms: 1000,
+            retries: 3,
+            speed: 200,
+            half_steps_per_s: 150.0,
+            motor_sign: [1, -1, -1],
+            sensor_bit: 0,
+            sensor_active_high: true,
+            seek_step_half_steps: 1,
+            gripper_follows_elbow: true,
+            hard_floor_mm: 0.0,
+        }
+    }
+}
+
+impl LiveConfig {
+    /// Loads a TOML file; keys left out keep their defaults.
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, ConfigError> {
+        coincide_arm::load_validated(path, "live settings", Self::validate)
+    }
+
+    /// Checks every value, naming the one out of range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let ranges: [(&str, f64, f64, f64); 7] = [
+            ("live.baud", f64::from(self.baud), 110.0, 115_200.0),
+            (
+                "live.reply_timeout_ms",
+                self.reply_timeout_ms as f64,
+                10.0,
+                60_000.0,
+            ),
+            ("live.retries", f64::from(self.retries), 0.0, 20.0),
+            ("live.speed", f64::from(self.speed), 0.0, 245.0),
+            (
+                "live.half_steps_per_s",
+                self.half_steps_per_s,
+                1.0,
+                100_000.0,
+            ),
+            ("live.sensor_bit", f64::from(self.sensor_bit), 0.0, 7.0),
+            (
+                "live.seek_step_half_steps",
+                f64::from(self.seek_step_half_steps),
+                1.0,
+                100.0,
+            ),
+        ];
+        for (name, value, lo, hi) in ranges {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                return Err(ConfigError::out_of_range(
+                    name,
+                    value,
+                    format!("must lie in [{lo}, {hi}]"),
+                ));
+            }
+        }
+        for (i, s) in self.motor_sign.iter().enumerate() {
+            if s.abs() != 1 {
+                return Err(ConfigError::out_of_range(
+                    format!("live.motor_sign[{i}]"),
+                    f64::from(*s),
+                    "must be 1 or -1",
+                ));
+            }
+        }
+        if !self.hard_floor_mm.is_finite() || self.hard_floor_mm < -50.0 {
+            return Err(ConfigError::out_of_range(
+                "live.hard_floor_mm",
+                self.hard_floor_mm,
+                "must be a finite height of at least -50 mm",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The time a reply may take after a motion of `half_steps` (the largest count).
+    pub fn reply_timeout(&self, half_steps: u64) -> std::time::Duration {
+        std::time::Duration::from_millis(self.reply_timeout_ms)
+            + std::time::Duration::from_secs_f64(half_steps as f64 / self.half_steps_per_s)
+    }
+}

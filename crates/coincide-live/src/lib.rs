@@ -1,0 +1,21 @@
+//! The live mode: the MICROBOT TeachMover on a serial port, and an emulator of it.
+//!
+//! - [`protocol`]: `@STEP`, `@READ`, `@RESET` framed as in `shared/notes/teachmover.md`
+//!   (upper-case ASCII, CR-ended, a status line per command), with timeouts, retries,
+//!   resynchronisation and the lost-`@STEP` rule (read back before repeating); the
+//!   external sensor board's line protocol.
+//! - [`LiveRig`]: the engine's [`Rig`](coincide_engine::Rig) on the robot: seeks as small
+//!   steps each followed by a read, its own limit and floor checks, no motion after an
+//!   error or Ctrl-C.
+//! - [`Emulator`]: the controller over a pseudo-terminal, the arm a stepped rig with the
+//!   physical or ideal sensor, with injected faults.
+
+mod config;
+pub mod emulator;
+pub mod protocol;
+mod rig;
+
+pub use config::LiveConfig;
+pub use emulator::{pty, Emulator, EmulatorReport, Faults, Pty};
+pub use protocol::{LinkError, Reading, SensorBoard, TeachMover};
+pub use rig::{LiveRig, Readout};

@@ -1,0 +1,259 @@
+//! The live rig: the engine's requests carried out on a TeachMover.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_engine::{Observation, Request, Rig, RigError, RigStats, SeekOutcome, Until};
+
+use crate::protocol::{LinkError, Reading, SensorBoard, TeachMover};
+use crate::LiveConfig;
+
+/// Where the trigger state comes from.
+#[derive(Debug)]
+pub enum Readout {
+    /// A bit of the `@READ` input word (`LiveConfig::sensor_bit`, `sensor_active_high`).
+    InputBit,
+    /// The external sensor board (signal and trigger state).
+    Board(SensorBoard),
+}
+
+/// The engine's rig on a TeachMover. Moves and seeks are sent as `@STEP`s of the joint's
+/// motor (with the gripper compensation on the elbow); a seek steps
+/// `seek_step_half_steps` at a time, reading the sensor after each, always in the
+/// direction the engine asked. Before each motion the rig checks it itself, against the
+/// joint limits and `hard_floor_mm`, from the operator's start estimate and the
+/// registers. After any error, or Ctrl-C (`stop`), it sends no further motion.
+#[derive(Debug)]
+pub struct LiveRig {
+    arm: ArmConfig,
+    config: LiveConfig,
+    robot: TeachMover,
+    readout: Readout,
+    /// The operator's start estimate (work-space angles) at the counts `base`.
+    start: Joints,
+    base: [i64; 6],
+    counts: [i64; 6],
+    fired: bool,
+    signal_v: Option<f64>,
+    halted: Option<String>,
+    stop: Arc<AtomicBool>,
+    stats: RigStats,
+}
+
+fn motor(joint: Joint) -> usize {
+    match joint {
+        Joint::Waist => 0,
+        Joint::Shoulder => 1,
+        Joint::Elbow => 2,
+    }
+}
+
+impl LiveRig {
+    /// Connects: reads the registers and the sensor before anything moves.
+    pub fn connect(
+        arm: ArmConfig,
+        config: LiveConfig,
+        mut robot: TeachMover,
+        readout: Readout,
+        start: Joints,
+        stop: Arc<AtomicBool>,
+    ) -> Result<Self, LinkError> {
+        let reading = robot.read()?;
+        let mut rig = Self {
+            arm,
+            config,
+            robot,
+            readout,
+            start,
+            base: reading.counts,
+            counts: reading.counts,
+            fired: false,
+            signal_v: None,
+            halted: None,
+            stop,
+            stats: RigStats::default(),
+        };
+        rig.fired = rig.sense(&reading)?;
+        Ok(rig)
+    }
+
+    /// The registers as joint angles from the counts at connection (rad).
+    pub fn registers(&self) -> Joints {
+        let mut j = Joints::default();
+        for joint in Joint::ALL {
+            let m = motor(joint);
+            let steps = i64::from(self.config.motor_sign[m]) * (self.counts[m] - self.base[m]);
+            j.set(joint, self.arm.half_steps_to_angle(joint, steps));
+        }
+        j
+    }
+
+    /// Where the arm was left, for messages.
+    pub fn whereabouts(&self) -> String {
+        let e = self.start + self.registers();
+        format!(
+            "the registers read waist {}, shoulder {}, elbow {} (motor counts); by the start estimate the arm is at waist {:.3}°, shoulder {:.3}°, elbow {:.3}°",
+            self.counts[0],
+            self.counts[1],
+            self.counts[2],
+            e.waist_rad.to_degrees(),
+            e.shoulder_rad.to_degrees(),
+            e.elbow_rad.to_degrees()
+        )
+    }
+
+    fn sense(&mut self, reading: &Reading) -> Result<bool, LinkError> {
+        self.stats.sensor_evaluations += 1;
+        match &mut self.readout {
+            Readout::InputBit => {
+                let bit = (reading.input >> self.config.sensor_bit) & 1 == 1;
+                Ok(bit == self.config.sensor_active_high)
+            }
+            Readout::Board(board) => {
+                let (v, fired) = board.query()?;
+                self.signal_v = Some(v);
+                Ok(fired)
+            }
+        }
+    }
+
+    /// Stops the rig for good, with `why` and where the arm is.
+    fn halt(&mut self, why: String) -> RigError {
+        let message = format!("{why}; no further motion is sent; {}", self.whereabouts());
+        self.halted = Some(message.clone());
+        RigError::Robot(message)
+    }
+
+    fn link(&mut self, e: LinkError) -> RigError {
+        self.halt(format!("the TeachMover link failed: {e}"))
+    }
+
+    /// Refuses a motion of `half_steps` of `joint` that would leave the joint limits or
+    /// take the sensor face below the hard floor, by the rig's own estimate.
+    fn check(&self, joint: Joint, half_steps: i64) -> Result<(), RigError> {
+        let now = self.start + self.registers();
+        let end = now.moved(joint, self.arm.half_steps_to_angle(joint, half_steps));
+        self.arm.check_limits(&end).map_err(RigError::Limit)?;
+        let n = half_steps.unsigned_abs().max(1);
+        for k in 0..=n {
+            let frac = k as f64 / n as f64;
+            let pose = now.moved(
+                joint,
+                self.arm.half_steps_to_angle(joint, half_steps) * frac,
+            );
+            let h = self.arm.sensor_face(&pose).height_mm;
+            if h < self.config.hard_floor_mm {
+                return Err(RigError::InvalidRequest(format!(
+                    "refusing to move the {joint} by {half_steps} half-steps: by the rig's own estimate the sensor face would go to {h:.2} mm, below live.hard_floor_mm = {} mm",
+                    self.config.hard_floor_mm
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// One `@STEP` of `half_steps` of `joint`, then a read of the registers and sensor.
+    fn step(&mut self, joint: Joint, half_steps: i64) -> Result<(), RigError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(self.halt("stopped by the operator (Ctrl-C)".into()));
+        }
+        let m = motor(joint);
+        let mut counts = [0i64; 6];
+        counts[m] = i64::from(self.config.motor_sign[m]) * half_steps;
+        if joint == Joint::Elbow && self.config.gripper_follows_elbow {
+            counts[5] = counts[2];
+        }
+        if let Err(e) = self.robot.step(counts) {
+            return Err(self.link(e));
+        }
+        self.stats.half_steps_moved += half_steps.unsigned_abs();
+        let reading = match self.robot.read() {
+            Ok(r) => r,
+            Err(e) => return Err(self.link(e)),
+        };
+        self.counts = reading.counts;
+        self.fired = match self.sense(&reading) {
+            Ok(f) => f,
+            Err(e) => return Err(self.link(e)),
+        };
+        Ok(())
+    }
+
+    fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
+        Observation {
+            registers: self.registers(),
+            fired: self.fired,
+            seek,
+        }
+    }
+}
+
+impl Rig for LiveRig {
+    fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
+        if let Some(why) = &self.halted {
+            return Err(RigError::Robot(format!("halted earlier: {why}")));
+        }
+        match *request {
+            Request::Read => {
+                let reading = match self.robot.read() {
+                    Ok(r) => r,
+                    Err(e) => return Err(self.link(e)),
+                };
+                self.counts = reading.counts;
+                self.fired = match self.sense(&reading) {
+                    Ok(f) => f,
+                    Err(e) => return Err(self.link(e)),
+                };
+                Ok(self.observe(None))
+            }
+            Request::Move { joint, delta_rad } => {
+                if !delta_rad.is_finite() {
+                    return Err(RigError::InvalidRequest(format!("{request}")));
+                }
+                let n = self.arm.angle_to_half_steps(joint, delta_rad);
+                self.check(joint, n)?;
+                if n != 0 {
+                    self.step(joint, n)?;
+                }
+                Ok(self.observe(None))
+            }
+            Request::Seek(seek) => {
+                if !seek.delta_rad.is_finite() {
+                    return Err(RigError::InvalidRequest(format!("{request}")));
+                }
+                self.stats.seeks += 1;
+                let total = self.arm.angle_to_half_steps(seek.joint, seek.delta_rad);
+                self.check(seek.joint, total)?;
+                let want = seek.until == Until::Fired;
+                let dir = total.signum();
+                let stride = i64::from(self.config.seek_step_half_steps);
+                let mut moved = 0i64;
+                while self.fired != want && moved < total.abs() {
+                    let n = stride.min(total.abs() - moved);
+                    self.step(seek.joint, dir * n)?;
+                    moved += n;
+                }
+                let outcome = if self.fired == want {
+                    SeekOutcome::Found {
+                        travel_rad: self.arm.half_steps_to_angle(seek.joint, moved).abs(),
+                    }
+                } else {
+                    SeekOutcome::Exhausted
+                };
+                Ok(self.observe(Some(outcome)))
+            }
+        }
+    }
+
+    fn stats(&self) -> Option<RigStats> {
+        Some(RigStats {
+            sensor_dispatches: self.robot.round_trips,
+            ..self.stats
+        })
+    }
+
+    fn signal_v(&self) -> Option<f64> {
+        self.signal_v
+    }
+}

@@ -43,6 +43,7 @@ fn every_fixture_replays_against_the_current_engine() {
         "physical-rendered.h5",
         "refused-start.h5",
         "h5py-written.h5",
+        "live-emulator.h5",
     ] {
         assert!(
             names.iter().any(|n| n == want),

@@ -4,6 +4,7 @@
 
 mod cli;
 mod gpu;
+mod live;
 mod record;
 mod report;
 mod sensor_cli;

@@ -23,6 +23,9 @@ pub enum RigKind {
     /// A simulated TeachMover: joints in integer half-steps (with --backlash and
     /// --missed-steps), the physical sensor over the target artwork (or --sensor ideal).
     Sim,
+    /// A real TeachMover on the serial port --port (or `coincide emulate`'s), the sensor
+    /// on an input bit or on the board at --sensor-port.
+    Live,
 }
 
 /// `--sensor`.
@@ -41,6 +44,7 @@ impl RigKind {
         match self {
             RigKind::Analytic => "analytic",
             RigKind::Sim => "sim",
+            RigKind::Live => "live",
         }
     }
 
@@ -48,6 +52,7 @@ impl RigKind {
         match self {
             RigKind::Analytic => "analytic rig (continuous joints)",
             RigKind::Sim => "simulated rig (half-steps)",
+            RigKind::Live => "live TeachMover",
         }
     }
 }
@@ -131,6 +136,18 @@ pub struct InitArgs {
         allow_negative_numbers = true
     )]
     pub baseline: f64,
+    /// With --rig live: the TeachMover's serial port (e.g. /dev/ttyUSB0, or the path
+    /// `coincide emulate` prints).
+    #[arg(long, value_name = "PATH")]
+    pub port: Option<String>,
+    /// With --rig live: the external sensor board's serial port (its protocol in the
+    /// README); without it the trigger is read from the @READ input bit.
+    #[arg(long, value_name = "PATH")]
+    pub sensor_port: Option<String>,
+    /// With --rig live: the link's settings (TOML: baud, timeouts, retries, speed,
+    /// motor signs, sensor bit and polarity, seek step; see the README).
+    #[arg(long, value_name = "FILE")]
+    pub live_settings: Option<std::path::PathBuf>,
     /// Record the run to this HDF5 file (schema: docs/recording-schema.md): the
     /// configuration, every request and observation, the result. Never overwrites a file.
     #[arg(long, value_name = "FILE.h5")]
@@ -240,7 +257,18 @@ pub struct RunSpec {
     pub baseline_deg: f64,
     /// The physical sensor's settings (`--sensor-file`'s contents; `None`: defaults).
     pub sensor_config: Option<SensorConfig>,
+    /// The live link, with --rig live.
+    pub live: Option<LiveSpec>,
     pub settings: Settings,
+}
+
+/// The live rig's ports and settings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiveSpec {
+    pub port: String,
+    pub sensor_port: Option<String>,
+    pub config: coincide_live::LiveConfig,
 }
 
 impl RunSpec {
@@ -272,8 +300,29 @@ impl RunSpec {
         };
         let sensor = args.sensor.unwrap_or(match args.rig {
             RigKind::Analytic => SensorKind::Ideal,
-            RigKind::Sim => SensorKind::Physical,
+            RigKind::Sim | RigKind::Live => SensorKind::Physical,
         });
+        let live = match (args.rig, &args.port) {
+            (RigKind::Live, Some(port)) => Some(LiveSpec {
+                port: port.clone(),
+                sensor_port: args.sensor_port.clone(),
+                config: match &args.live_settings {
+                    Some(p) => coincide_live::LiveConfig::from_toml_file(p)?,
+                    None => coincide_live::LiveConfig::default(),
+                },
+            }),
+            (RigKind::Live, None) => {
+                return Err(CliError::bad_input(
+                    "--rig live needs --port PATH: the TeachMover's serial port (or the path `coincide emulate` prints)",
+                ))
+            }
+            _ if args.port.is_some() || args.sensor_port.is_some() => {
+                return Err(CliError::bad_input(
+                    "--port and --sensor-port are for --rig live",
+                ))
+            }
+            _ => None,
+        };
         Ok(Self {
             rig: args.rig,
             sensor,
@@ -291,6 +340,7 @@ impl RunSpec {
             ink: args.ink.clone(),
             baseline_deg: args.baseline,
             sensor_config,
+            live,
             settings: s,
         })
     }
@@ -392,6 +442,15 @@ pub fn execute(
                 }
             }
         }
+        RigKind::Live => {
+            let live = spec
+                .live
+                .as_ref()
+                .ok_or_else(|| CliError::bad_input("--rig live needs --port PATH"))?;
+            let (rig, j) = live_rig(live, &s, start)?;
+            sensor_json = j;
+            Box::new(rig)
+        }
     };
     let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
         .map_err(CliError::bad_input)?;
@@ -471,7 +530,9 @@ pub fn execute(
 
     let wall_time_s = clock.elapsed().as_secs_f64();
     let stats = rig.stats();
-    let truth = rig.truth().unwrap_or(start);
+    // A robot does not know its true pose: the engine's estimate stands in for it.
+    let truth_known = rig.truth().is_some();
+    let truth = rig.truth().unwrap_or(outcome.pose);
     // Half-steps commanded, from the registers' changes between observations.
     let mut half_steps_moved: i64 = 0;
     let mut previous = s.arm.to_half_steps(&Joints::default());
@@ -508,7 +569,8 @@ pub fn execute(
         "wrist_mm": {"x": wrist.radial_mm, "y": wrist.height_mm},
         "fixed_point": {"pose": pose_json(&outcome.pose),
                         "wrist_mm": {"x": outcome.wrist.radial_mm, "y": outcome.wrist.height_mm}},
-        "error_um": {"x": err_um.0, "y": err_um.1},
+        "error_um": if truth_known { json!({"x": err_um.0, "y": err_um.1}) } else { json!(null) },
+        "truth_known": truth_known,
         "offsets": {"pose": pose_json(&outcome.offsets), "half_steps": steps_json(&offsets_steps)},
         "registers": {"pose": pose_json(&outcome.registers),
                       "half_steps": steps_json(&s.arm.to_half_steps(&outcome.registers))},
@@ -556,9 +618,14 @@ pub fn execute(
             )
             .map_err(CliError::io("standard output"))?;
             if let Some(x) = stats {
+                let (evaluations, dispatches) = if spec.rig == RigKind::Live {
+                    ("sensor reads", "serial round trips")
+                } else {
+                    ("sensor evaluations", "batches")
+                };
                 writeln!(
                     out,
-                    "rig          {} half-steps moved, {} sensor evaluations in {} batches, {:.3} s",
+                    "rig          {} half-steps moved, {} {evaluations} in {} {dispatches}, {:.3} s",
                     x.half_steps_moved, x.sensor_evaluations, x.sensor_dispatches, wall_time_s
                 )
                 .map_err(CliError::io("standard output"))?;
@@ -676,11 +743,18 @@ fn write_text(
         "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B at K / cos δ = {:.4} mm; the estimate the engine reports)",
         o.wrist.radial_mm, o.wrist.height_mm, o.line_b_radial_mm
     )?;
-    writeln!(
-        out,
-        "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − fixed point, after {} cycles)",
-        err_um.0, err_um.1, o.cycles
-    )?;
+    if rig == RigKind::Live {
+        writeln!(
+            out,
+            "residual     unknown: a robot does not know its true pose (the final pose above is the engine's estimate)"
+        )?;
+    } else {
+        writeln!(
+            out,
+            "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − fixed point, after {} cycles)",
+            err_um.0, err_um.1, o.cycles
+        )?;
+    }
     writeln!(out, "offsets      {}   (registers + offsets = work-space angles; the registers count from power-on)", pose_text(&o.offsets))?;
     writeln!(
         out,
@@ -812,3 +886,65 @@ pub fn physical_sensor(
 
 /// Margin above the near end of the detection window that step 2 keeps (mm).
 pub const SENSING_MARGIN_MM: f64 = 0.25;
+/// Set by Ctrl-C during a live run: the rig sends no further motion.
+static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// The flag Ctrl-C sets (the handler is installed once per process).
+pub fn stop_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    STOP.get_or_init(|| {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let f = flag.clone();
+        // Where a handler exists already (a test harness), Ctrl-C keeps its own meaning.
+        let _ = ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::SeqCst));
+        flag
+    })
+    .clone()
+}
+
+/// The live rig on its ports: connected (the registers and the sensor read before any
+/// motion), and its description.
+fn live_rig(
+    live: &LiveSpec,
+    s: &Settings,
+    start: Joints,
+) -> Result<(coincide_live::LiveRig, serde_json::Value), CliError> {
+    use coincide_live::{LiveRig, Readout, SensorBoard, TeachMover};
+    live.config
+        .validate()
+        .map_err(|x| CliError::bad_input(x.to_string()))?;
+    let hint = "check the port path, that nothing else holds it, and the wiring";
+    let robot = TeachMover::open(&live.port, live.config.clone())
+        .map_err(|e| CliError::failed(format!("--port: {e}; {hint}")))?;
+    let readout = match &live.sensor_port {
+        Some(p) => Readout::Board(
+            SensorBoard::open(p, live.config.clone())
+                .map_err(|e| CliError::failed(format!("--sensor-port: {e}; {hint}")))?,
+        ),
+        None => Readout::InputBit,
+    };
+    let j = json!({"kind": "live", "trigger_height_mm": s.engine.trigger_height_mm,
+                   "d_mm": s.arm.l3_mm + s.engine.trigger_height_mm,
+                   "port": live.port, "sensor_port": live.sensor_port,
+                   "readout": match &live.sensor_port {
+                       Some(p) => format!("sensor board on {p}"),
+                       None => format!("@READ input bit {} ({})", live.config.sensor_bit,
+                                       if live.config.sensor_active_high { "high = fired" } else { "low = fired" }),
+                   },
+                   "live": live.config});
+    let rig = LiveRig::connect(
+        s.arm.clone(),
+        live.config.clone(),
+        robot,
+        readout,
+        start,
+        stop_flag(),
+    )
+    .map_err(|e| {
+        CliError::failed(format!(
+            "connecting to the TeachMover on {}: {e}; nothing was moved",
+            live.port
+        ))
+    })?;
+    Ok((rig, j))
+}

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
+mod emulate;
 mod error;
 mod init;
 mod output;
@@ -18,6 +19,31 @@ mod study;
 mod target;
 
 pub use error::CliError;
+pub use init::SensorKind;
+pub use sensor::Backend;
+
+/// The arm `coincide emulate` serves with the default settings, at `start` with ideal
+/// actuators (for tests that run an emulator in-process).
+pub fn emulated_rig(
+    sensor: SensorKind,
+    backend: Backend,
+    start: coincide_arm::Joints,
+) -> Result<coincide_engine::SteppedRig, CliError> {
+    let s = settings::Settings::load(&ConfigFiles {
+        arm: None,
+        target: None,
+        engine: None,
+    })?;
+    emulate::emulated_rig(
+        &s,
+        sensor,
+        backend,
+        coincide_engine::Actuators::default(),
+        start,
+        false,
+        &mut std::io::sink(),
+    )
+}
 
 /// Exit status for a run that failed (a refused motion, a rig error, an I/O error).
 pub const EXIT_FAILED: u8 = 1;
@@ -64,6 +90,10 @@ pub enum Command {
     /// Exit 0 when it matches, 1 at the first divergence, 2 for a file that is not a
     /// readable recording.
     Replay(replay::ReplayArgs),
+    /// Emulate a TeachMover on a pseudo-terminal (it prints the device path): the arm in
+    /// half-steps with the physical or ideal sensor, the protocol byte for byte, faults
+    /// on demand. Run `coincide init --rig live --port PATH` against it.
+    Emulate(emulate::EmulateArgs),
     /// Monte Carlo studies of the simulated initialization (repeatability).
     #[command(subcommand)]
     Study(study::StudyCommand),
@@ -180,6 +210,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         Command::Sensor(cmd) => sensor::run(cmd, cli.verbose, out, err),
         Command::Study(cmd) => study::run(cmd, cli.verbose, out, err),
         Command::Replay(args) => replay::run(args, cli.verbose, out, err),
+        Command::Emulate(args) => emulate::run(args, cli.verbose, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
             let s = settings::Settings::load(&args.files)?;

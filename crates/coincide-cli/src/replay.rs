@@ -302,6 +302,12 @@ fn resimulate(
         )));
     }
     let mut spec: RunSpec = parse(rec, "run_json", &rec.header.run_json)?;
+    if spec.rig == crate::init::RigKind::Live {
+        return Err(CliError::bad_input(format!(
+            "{}: a run on a robot cannot be simulated again from its configuration (the true start pose is unknown); replay its observations instead (without --rig)",
+            rec.path.display()
+        )));
+    }
     if let Some(b) = args.backend {
         spec.backend = b;
     }

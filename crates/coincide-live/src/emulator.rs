@@ -213,7 +213,11 @@ impl Emulator {
         while !stop.load(Ordering::SeqCst) {
             match port.read(&mut chunk) {
                 Ok(n) => line.extend_from_slice(&chunk[..n]),
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                    ) => {}
                 Err(e) => return self.report(format!("the line failed: {e}")),
             }
             while let Some(end) = line.iter().position(|b| *b == b'\r' || *b == b'\n') {
@@ -251,7 +255,11 @@ impl Emulator {
             if let Some(b) = board.as_mut() {
                 match b.read(&mut chunk) {
                     Ok(n) => board_line.extend_from_slice(&chunk[..n]),
-                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
+                        ) => {}
                     Err(e) => return self.report(format!("the sensor board line failed: {e}")),
                 }
                 while let Some(end) = board_line.iter().position(|c| *c == b'\r' || *c == b'\n') {

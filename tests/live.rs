@@ -1,0 +1,208 @@
+//! The live mode end to end, in-process: `coincide init --rig live` against the
+//! emulator on a real pseudo-terminal.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use coincide_arm::ArmConfig;
+use coincide_engine::{Actuators, IdealSensor, SteppedRig};
+use coincide_live::{pty, Emulator, EmulatorReport, Faults, LiveConfig};
+use coincide_target::TargetDescriptor;
+use coincide_tests::{coincide, gpu_renderer, scratch_dir};
+use serde_json::Value;
+
+fn json(s: &str) -> Value {
+    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
+}
+
+/// Runs `coincide init --rig live --port <emulator> extra...` against an emulator of
+/// `rig` (with the sensor board when `board`), and returns the exit code, stdout,
+/// stderr and how the emulator ended.
+fn against_emulator(
+    rig: SteppedRig,
+    board: bool,
+    extra: &[&str],
+) -> (u8, String, String, EmulatorReport) {
+    let line = pty().unwrap();
+    let board_line = board.then(|| pty().unwrap());
+    let stop = Arc::new(AtomicBool::new(false));
+    let emulator = Emulator::new(
+        ArmConfig::teachmover(),
+        LiveConfig::default(),
+        rig,
+        Faults::default(),
+    );
+    let path = line.path.clone();
+    let board_path = board_line.as_ref().map(|b| b.path.clone());
+    let (s, master) = (stop.clone(), line.master);
+    let (board_master, board_slave) = match board_line {
+        Some(b) => (Some(b.master), Some(b.slave)),
+        None => (None, None),
+    };
+    let server = std::thread::spawn(move || emulator.serve(master, board_master, s));
+    let mut args = vec!["init", "--rig", "live", "--port", &path];
+    if let Some(p) = &board_path {
+        args.extend(["--sensor-port", p.as_str()]);
+    }
+    args.extend(extra);
+    let (code, out, err) = coincide(&args);
+    stop.store(true, Ordering::SeqCst);
+    let report = server.join().unwrap();
+    drop((line.slave, board_slave));
+    (code, out, err, report)
+}
+
+fn ideal_rig() -> SteppedRig {
+    SteppedRig::new(
+        ArmConfig::teachmover(),
+        TargetDescriptor::teachmover_t(),
+        IdealSensor::new(8.0),
+        Actuators::default(),
+        coincide_engine_start(),
+    )
+}
+
+fn coincide_engine_start() -> coincide_arm::Joints {
+    coincide_arm::Joints::from_deg(-8.0, 38.0, 280.0)
+}
+
+#[test]
+fn a_live_initialization_on_the_emulator_ends_where_the_simulated_rig_ends() {
+    let (code, out, err, report) = against_emulator(ideal_rig(), false, &["--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    let live = json(&out);
+    let (code, out, err) = coincide(&[
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let sim = json(&out);
+    assert_eq!(live["registers"], sim["registers"]);
+    assert_eq!(live["fixed_point"], sim["fixed_point"]);
+    assert_eq!(live["requests"], sim["requests"]);
+    assert_eq!(live["truth_known"], false);
+    assert!(live["error_um"].is_null(), "a robot's residual is unknown");
+    // The emulated arm is where the simulated one ended.
+    let t = report.truth;
+    for (k, v) in [
+        ("waist_deg", t.waist_rad.to_degrees()),
+        ("shoulder_deg", t.shoulder_rad.to_degrees()),
+    ] {
+        assert!(
+            (sim["final_pose"][k].as_f64().unwrap() - v).abs() < 1e-9,
+            "{k}"
+        );
+    }
+    assert_eq!(live["sensor"]["kind"], "live");
+}
+
+#[test]
+fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
+    // The board's protocol: the same run, the trigger read from the board.
+    let (code, out, err, _) = against_emulator(ideal_rig(), true, &["--format", "json"]);
+    assert_eq!(code, 0, "{err}");
+    let j = json(&out);
+    assert!(j["sensor"]["readout"]
+        .as_str()
+        .unwrap()
+        .starts_with("sensor board on"));
+    let (_, sim, _) = coincide(&[
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ]);
+    assert_eq!(j["registers"], json(&sim)["registers"]);
+
+    // The physical sensor on the renderer, behind the emulator: the simulated rig's end.
+    let Some(renderer) = gpu_renderer("live: the rendered sensor on the emulator") else {
+        return;
+    };
+    drop(renderer);
+    let (code, out, err) = coincide(&[
+        "init",
+        "--rig",
+        "sim",
+        "--backend",
+        "gpu",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let sim = json(&out);
+    let floor = sim["engine"]["sensing_floor_mm"]
+        .as_f64()
+        .unwrap()
+        .to_string();
+    let dir = scratch_dir("live-physical");
+    let engine = dir.join("engine.toml");
+    std::fs::write(&engine, format!("sensing_floor_mm = {floor}\n")).unwrap();
+    let cli = coincide_cli_physical_rig();
+    let (code, out, err, _) = against_emulator(
+        cli,
+        true,
+        &["--engine", engine.to_str().unwrap(), "--format", "json"],
+    );
+    assert_eq!(code, 0, "{err}");
+    let live = json(&out);
+    assert_eq!(live["registers"], sim["registers"]);
+    assert_eq!(live["fixed_point"], sim["fixed_point"]);
+}
+
+/// The stepped rig with the physical sensor as `init --rig sim --backend gpu` makes it.
+fn coincide_cli_physical_rig() -> SteppedRig {
+    coincide_cli::emulated_rig(
+        coincide_cli::SensorKind::Physical,
+        coincide_cli::Backend::Gpu,
+        coincide_engine_start(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_live_recording_replays_and_is_not_simulated_again() {
+    let dir = scratch_dir("live-record");
+    let f = dir.join("live.h5");
+    let (code, out, err, _) =
+        against_emulator(ideal_rig(), false, &["--record", f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("residual     unknown"), "{out}");
+    let (code, out, err) = coincide(&["replay", f.to_str().unwrap()]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.starts_with("matches: 19 requests"), "{out}");
+    let (code, _, err) = coincide(&["replay", f.to_str().unwrap(), "--rig", "sim"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("cannot be simulated again"), "{err}");
+}
+
+#[test]
+fn live_options_are_checked_before_anything_moves() {
+    let (code, _, err) = coincide(&["init", "--rig", "live"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("needs --port"), "{err}");
+    let (code, _, err) = coincide(&["init", "--port", "/dev/null"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("for --rig live"), "{err}");
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "live",
+        "--port",
+        "/dev/coincide-no-such-port",
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("cannot open /dev/coincide-no-such-port"),
+        "{err}"
+    );
+    let dir = scratch_dir("live-settings");
+    let bad = dir.join("live.toml");
+    std::fs::write(&bad, "motor_sign = [1, 2, -1]\n").unwrap();
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "live",
+        "--port",
+        "/dev/null",
+        "--live-settings",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("live.motor_sign[1]"), "{err}");
+}

@@ -6,10 +6,10 @@
 //! is documented, field by field, in `docs/recording-schema.md`; [`SCHEMA_VERSION`]
 //! changes whenever it does.
 //!
-//! [`Recorder`] writes a recording as the run goes: rows are written as they come and
-//! the file is flushed at the end of every seek and at least once a second, so a process
-//! killed mid-run leaves a file that opens and holds every event up to its last flush,
-//! with the root attribute `complete` = 0. [`Recording::open`] reads one back, naming
+//! [`Recorder`] writes a recording as the run goes: the file is flushed (written whole
+//! to a temporary file and renamed over the recording) at the end of every seek and at
+//! least once a second, so a process killed mid-run leaves a file that opens and holds
+//! every event up to its last flush, with the root attribute `complete` = 0. [`Recording::open`] reads one back, naming
 //! what is wrong with a file that is not a readable recording. [`replay`] feeds its
 //! observations to an engine and compares the engine's requests with the recorded ones.
 
@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use hdf5::types::VarLenUnicode;
-use hdf5::{Dataset, File};
+use hdf5::File;
 
 pub use replay::{replay, Divergence, ReplayEnd, ReplayReport};
 pub use row::{phase_code, EventRow, PHASE_CODES};
@@ -107,15 +107,181 @@ pub struct RunResult {
 }
 
 /// A recording being written.
+///
+/// HDF5 is not safe against a writer that dies between two writes: a chunk rewritten
+/// after a flush can leave the flushed index pointing at overwritten bytes (the first
+/// version of this writer lost whole files to SIGKILL that way). So every flush writes
+/// the whole recording afresh to `FILE.h5.tmp`, syncs it, and renames it over
+/// `FILE.h5`: the file at the recording's path is always a complete, closed HDF5 file,
+/// holding every event up to its last flush. A recording is a few hundred rows at most
+/// (one per request, not per half-step), so each flush is a few milliseconds.
 #[derive(Debug)]
 pub struct Recorder {
     path: PathBuf,
-    file: File,
-    events: Dataset,
-    rows: usize,
+    tmp: PathBuf,
+    header: Header,
+    rows: Vec<EventRow>,
     arm: coincide_arm::ArmConfig,
     started: Instant,
+    created_unix_s: f64,
     last_flush: Instant,
+}
+
+impl Recorder {
+    /// Creates the recording at `path` (an empty one, flushed); an existing file is
+    /// left alone and refused.
+    pub fn create(
+        path: &Path,
+        header: &Header,
+        arm: &coincide_arm::ArmConfig,
+    ) -> Result<Self, RecordError> {
+        if path.exists() {
+            return Err(RecordError::Io {
+                path: path.to_path_buf(),
+                message: "exists already; remove it or record to another file (a recording is never overwritten)".into(),
+            });
+        }
+        let mut tmp = path.as_os_str().to_owned();
+        tmp.push(".tmp");
+        let now = Instant::now();
+        let mut recorder = Self {
+            path: path.to_path_buf(),
+            tmp: PathBuf::from(tmp),
+            header: header.clone(),
+            rows: Vec::new(),
+            arm: arm.clone(),
+            started: now,
+            created_unix_s: unix_now_s(),
+            last_flush: now,
+        };
+        recorder.write(None).map_err(|e| match e {
+            RecordError::Write { path, message } => RecordError::Io {
+                path,
+                message: format!("cannot create: {message}"),
+            },
+            other => other,
+        })?;
+        Ok(recorder)
+    }
+
+    /// Events recorded so far.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// Appends one event; flushes at the end of a seek, and when a second has passed
+    /// since the last flush.
+    pub fn record(&mut self, event: &coincide_engine::Event) -> Result<(), RecordError> {
+        self.rows.push(EventRow::from_event(
+            event,
+            self.started.elapsed().as_secs_f64(),
+            &self.arm,
+        ));
+        let seek = matches!(event.request, coincide_engine::Request::Seek(_));
+        if seek || self.last_flush.elapsed().as_secs_f64() >= 1.0 {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes everything so far to the file.
+    pub fn flush(&mut self) -> Result<(), RecordError> {
+        self.write(None)
+    }
+
+    /// Writes the result and marks the recording complete.
+    pub fn finish(mut self, result: &RunResult) -> Result<PathBuf, RecordError> {
+        self.write(Some(result))?;
+        Ok(self.path.clone())
+    }
+
+    /// Writes the whole recording to the temporary file, syncs it, and renames it over
+    /// the recording.
+    fn write(&mut self, result: Option<&RunResult>) -> Result<(), RecordError> {
+        let w = write_err(&self.path);
+        let _ = std::fs::remove_file(&self.tmp);
+        {
+            let file = File::create_excl(&self.tmp).map_err(&w)?;
+            self.write_into(&file, result).map_err(&w)?;
+            file.flush().map_err(&w)?;
+        }
+        let io = |e: std::io::Error| RecordError::Write {
+            path: self.path.clone(),
+            message: e.to_string(),
+        };
+        std::fs::File::open(&self.tmp)
+            .and_then(|f| f.sync_all())
+            .map_err(io)?;
+        std::fs::rename(&self.tmp, &self.path).map_err(io)?;
+        self.last_flush = Instant::now();
+        Ok(())
+    }
+
+    fn write_into(&self, file: &File, result: Option<&RunResult>) -> Result<(), hdf5::Error> {
+        let header = &self.header;
+        put_text(file, "schema", SCHEMA)?;
+        put(file, "schema_version", SCHEMA_VERSION)?;
+        put_text(file, "software", &header.software)?;
+        put(file, "complete", u8::from(result.is_some()))?;
+        put_text(
+            file,
+            "status",
+            result.map_or("running", |r| r.status.as_str()),
+        )?;
+        put(file, "created_unix_s", self.created_unix_s)?;
+        let config = file.create_group("config")?;
+        put_text(&config, "rig", &header.rig)?;
+        put_text(&config, "sensor", &header.sensor)?;
+        put(&config, "seed", header.seed)?;
+        config
+            .new_attr::<f64>()
+            .shape(3)
+            .create("start_deg")
+            .and_then(|a| a.write(&header.start_deg))?;
+        for (name, value) in [
+            ("arm_json", &header.arm_json),
+            ("target_json", &header.target_json),
+            ("engine_json", &header.engine_json),
+            ("sensor_json", &header.sensor_json),
+            ("run_json", &header.run_json),
+            ("target_sha256", &header.target_sha256),
+            ("artwork_sha256", &header.artwork_sha256),
+        ] {
+            put_text(&config, name, value)?;
+        }
+        let mut builder = file
+            .new_dataset::<EventRow>()
+            .chunk(CHUNK_ROWS)
+            .shape(hdf5::Extent::resizable(self.rows.len()));
+        if hdf5::filters::deflate_available() {
+            builder = builder.shuffle().deflate(4);
+        }
+        let events = builder.create("events")?;
+        if !self.rows.is_empty() {
+            events.write(&self.rows)?;
+        }
+        put_text(&events, "phase_codes", &row::phase_codes_text())?;
+        put_text(
+            &events,
+            "codes",
+            "request: 0 read, 1 move, 2 seek; joint: 0 waist, 1 shoulder, 2 elbow, 255 none; \
+             until: 0 none, 1 fired, 2 released; seek_outcome: 0 none, 1 found, 2 exhausted",
+        )?;
+        if let Some(result) = result {
+            let group = file.create_group("result")?;
+            put_text(&group, "status", &result.status)?;
+            put_text(&group, "error", &result.error)?;
+            put_text(&group, "outcome_json", &result.outcome_json)?;
+            put_text(&group, "summary_json", &result.summary_json)?;
+            put(&group, "events", self.rows.len() as u64)?;
+            put(&group, "wall_time_s", self.started.elapsed().as_secs_f64())?;
+        }
+        Ok(())
+    }
 }
 
 fn write_err(path: &Path) -> impl Fn(hdf5::Error) -> RecordError {
@@ -139,138 +305,6 @@ fn put_text(loc: &hdf5::Location, name: &str, value: &str) -> Result<(), hdf5::E
 
 fn put<T: hdf5::H5Type>(loc: &hdf5::Location, name: &str, value: T) -> Result<(), hdf5::Error> {
     loc.new_attr::<T>().create(name)?.write_scalar(&value)
-}
-
-impl Recorder {
-    /// Creates the recording at `path`; an existing file is left alone and refused.
-    pub fn create(
-        path: &Path,
-        header: &Header,
-        arm: &coincide_arm::ArmConfig,
-    ) -> Result<Self, RecordError> {
-        if path.exists() {
-            return Err(RecordError::Io {
-                path: path.to_path_buf(),
-                message: "exists already; remove it or record to another file (a recording is never overwritten)".into(),
-            });
-        }
-        let w = write_err(path);
-        let file = File::create_excl(path).map_err(|e| RecordError::Io {
-            path: path.to_path_buf(),
-            message: format!("cannot create: {e}"),
-        })?;
-        put_text(&file, "schema", SCHEMA).map_err(&w)?;
-        put(&file, "schema_version", SCHEMA_VERSION).map_err(&w)?;
-        put_text(&file, "software", &header.software).map_err(&w)?;
-        put(&file, "complete", 0u8).map_err(&w)?;
-        put_text(&file, "status", "running").map_err(&w)?;
-        put(&file, "created_unix_s", unix_now_s()).map_err(&w)?;
-        let config = file.create_group("config").map_err(&w)?;
-        put_text(&config, "rig", &header.rig).map_err(&w)?;
-        put_text(&config, "sensor", &header.sensor).map_err(&w)?;
-        put(&config, "seed", header.seed).map_err(&w)?;
-        config
-            .new_attr::<f64>()
-            .shape(3)
-            .create("start_deg")
-            .and_then(|a| a.write(&header.start_deg))
-            .map_err(&w)?;
-        for (name, value) in [
-            ("arm_json", &header.arm_json),
-            ("target_json", &header.target_json),
-            ("engine_json", &header.engine_json),
-            ("sensor_json", &header.sensor_json),
-            ("run_json", &header.run_json),
-            ("target_sha256", &header.target_sha256),
-            ("artwork_sha256", &header.artwork_sha256),
-        ] {
-            put_text(&config, name, value).map_err(&w)?;
-        }
-        let mut builder = file
-            .new_dataset::<EventRow>()
-            .chunk(CHUNK_ROWS)
-            .shape(hdf5::Extent::resizable(0));
-        if hdf5::filters::deflate_available() {
-            builder = builder.shuffle().deflate(4);
-        }
-        let events = builder.create("events").map_err(&w)?;
-        put_text(&events, "phase_codes", &row::phase_codes_text()).map_err(&w)?;
-        put_text(
-            &events,
-            "codes",
-            "request: 0 read, 1 move, 2 seek; joint: 0 waist, 1 shoulder, 2 elbow, 255 none; \
-             until: 0 none, 1 fired, 2 released; seek_outcome: 0 none, 1 found, 2 exhausted",
-        )
-        .map_err(&w)?;
-        file.flush().map_err(&w)?;
-        let now = Instant::now();
-        Ok(Self {
-            path: path.to_path_buf(),
-            file,
-            events,
-            rows: 0,
-            arm: arm.clone(),
-            started: now,
-            last_flush: now,
-        })
-    }
-
-    /// Events written so far.
-    pub fn len(&self) -> usize {
-        self.rows
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.rows == 0
-    }
-
-    /// Appends one event; flushes at the end of a seek, and when a second has passed
-    /// since the last flush.
-    pub fn record(&mut self, event: &coincide_engine::Event) -> Result<(), RecordError> {
-        let row = EventRow::from_event(event, self.started.elapsed().as_secs_f64(), &self.arm);
-        let w = write_err(&self.path);
-        self.events.resize(self.rows + 1).map_err(&w)?;
-        self.events
-            .write_slice(&[row], self.rows..self.rows + 1)
-            .map_err(&w)?;
-        self.rows += 1;
-        let seek = matches!(event.request, coincide_engine::Request::Seek(_));
-        if seek || self.last_flush.elapsed().as_secs_f64() >= 1.0 {
-            self.flush()?;
-        }
-        Ok(())
-    }
-
-    /// Writes everything so far to the file.
-    pub fn flush(&mut self) -> Result<(), RecordError> {
-        self.file.flush().map_err(write_err(&self.path))?;
-        self.last_flush = Instant::now();
-        Ok(())
-    }
-
-    /// Writes the result and marks the recording complete.
-    pub fn finish(mut self, result: &RunResult) -> Result<PathBuf, RecordError> {
-        let w = write_err(&self.path);
-        let group = self.file.create_group("result").map_err(&w)?;
-        put_text(&group, "status", &result.status).map_err(&w)?;
-        put_text(&group, "error", &result.error).map_err(&w)?;
-        put_text(&group, "outcome_json", &result.outcome_json).map_err(&w)?;
-        put_text(&group, "summary_json", &result.summary_json).map_err(&w)?;
-        put(&group, "events", self.rows as u64).map_err(&w)?;
-        put(&group, "wall_time_s", self.started.elapsed().as_secs_f64()).map_err(&w)?;
-        self.flush()?;
-        // Last, so that a file marked complete holds everything.
-        self.file
-            .attr("status")
-            .and_then(|a| a.write_scalar(&text(&result.status)?))
-            .map_err(&w)?;
-        self.file
-            .attr("complete")
-            .and_then(|a| a.write_scalar(&1u8))
-            .map_err(&w)?;
-        self.flush()?;
-        Ok(self.path.clone())
-    }
 }
 
 fn unix_now_s() -> f64 {

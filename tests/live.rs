@@ -23,15 +23,19 @@ fn against_emulator(
     board: bool,
     extra: &[&str],
 ) -> (u8, String, String, EmulatorReport) {
+    against_faulty_emulator(rig, board, Faults::default(), extra)
+}
+
+fn against_faulty_emulator(
+    rig: SteppedRig,
+    board: bool,
+    faults: Faults,
+    extra: &[&str],
+) -> (u8, String, String, EmulatorReport) {
     let line = pty().unwrap();
     let board_line = board.then(|| pty().unwrap());
     let stop = Arc::new(AtomicBool::new(false));
-    let emulator = Emulator::new(
-        ArmConfig::teachmover(),
-        LiveConfig::default(),
-        rig,
-        Faults::default(),
-    );
+    let emulator = Emulator::new(ArmConfig::teachmover(), LiveConfig::default(), rig, faults);
     let path = line.path.clone();
     let board_path = board_line.as_ref().map(|b| b.path.clone());
     let (s, master) = (stop.clone(), line.master);
@@ -205,4 +209,53 @@ fn live_options_are_checked_before_anything_moves() {
     ]);
     assert_eq!(code, 2);
     assert!(err.contains("live.motor_sign[1]"), "{err}");
+}
+
+#[test]
+fn a_fault_mid_run_is_a_clear_error_and_the_recording_is_kept() {
+    let dir = scratch_dir("live-fault");
+    let settings = dir.join("live.toml");
+    std::fs::write(&settings, "reply_timeout_ms = 100\nretries = 1\n").unwrap();
+    for (name, faults) in [
+        (
+            "silent",
+            Faults {
+                silent_after: Some(60),
+                ..Faults::default()
+            },
+        ),
+        (
+            "disconnect",
+            Faults {
+                disconnect_after: Some(60),
+                ..Faults::default()
+            },
+        ),
+    ] {
+        let f = dir.join(format!("{name}.h5"));
+        let clock = std::time::Instant::now();
+        let (code, _, err, report) = against_faulty_emulator(
+            ideal_rig(),
+            false,
+            faults,
+            &[
+                "--live-settings",
+                settings.to_str().unwrap(),
+                "--record",
+                f.to_str().unwrap(),
+            ],
+        );
+        assert_eq!(code, 1, "{name}: {err}");
+        assert!(err.contains("no further motion is sent"), "{name}: {err}");
+        assert!(
+            clock.elapsed() < std::time::Duration::from_secs(15),
+            "{name}"
+        );
+        assert!(report.commands >= 60, "{name}");
+        let rec = coincide_record::Recording::open(&f).unwrap();
+        assert!(rec.complete && !rec.events.is_empty(), "{name}");
+        assert_eq!(rec.result.unwrap().status, "error", "{name}");
+        let (code, out, _) = coincide(&["replay", f.to_str().unwrap()]);
+        assert_eq!(code, 0, "{name}: {out}");
+    }
 }

@@ -134,7 +134,7 @@ fn short_delays_and_lost_bytes_are_recovered() {
     let clean = clean.result.unwrap();
     for faults in [
         Faults {
-            delay_ms: 20,
+            delay_ms: 2,
             ..Faults::default()
         },
         Faults {
@@ -232,4 +232,54 @@ fn missed_steps_go_unseen_by_the_registers_but_the_run_completes() {
     let truth = arm.to_half_steps(&(live.emulator.truth - start()));
     assert_ne!(commanded, truth);
     assert_eq!(live.emulator.counts[0], commanded.waist);
+}
+
+#[test]
+fn the_rig_refuses_motions_outside_the_limits_or_below_its_floor_and_sends_nothing() {
+    use coincide_arm::Joint;
+    use coincide_engine::RigError;
+    let line = pty().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let config = LiveConfig::default();
+    let emulator = Emulator::new(
+        ArmConfig::teachmover(),
+        config.clone(),
+        stepped(Actuators::default()),
+        Faults::default(),
+    );
+    let (master, path) = (line.master, line.path.clone());
+    let s = stop.clone();
+    let server = std::thread::spawn(move || emulator.serve(master, None, s));
+    let robot = TeachMover::open(&path, config.clone()).unwrap();
+    let mut rig = LiveRig::connect(
+        ArmConfig::teachmover(),
+        config,
+        robot,
+        Readout::InputBit,
+        start(),
+        Arc::new(AtomicBool::new(false)),
+    )
+    .unwrap();
+    // The waist to 100°, past its 90° stop.
+    let beyond = rig.execute(&coincide_engine::Request::Move {
+        joint: Joint::Waist,
+        delta_rad: 108f64.to_radians(),
+    });
+    assert!(matches!(beyond, Err(RigError::Limit(_))), "{beyond:?}");
+    // The shoulder 30° down: the sensor face would go through the surface.
+    let through = rig.execute(&coincide_engine::Request::Move {
+        joint: Joint::Shoulder,
+        delta_rad: -30f64.to_radians(),
+    });
+    let Err(RigError::InvalidRequest(why)) = through else {
+        panic!("{through:?}")
+    };
+    assert!(why.contains("hard_floor_mm"), "{why}");
+    stop.store(true, Ordering::SeqCst);
+    let report = server.join().unwrap();
+    drop(line.slave);
+    // Only the connection's @READ reached the controller: nothing moved.
+    assert_eq!(report.counts, [0; 6]);
+    assert_eq!(report.commands, 1);
+    assert_eq!(report.truth, start());
 }

@@ -259,3 +259,64 @@ fn a_fault_mid_run_is_a_clear_error_and_the_recording_is_kept() {
         assert_eq!(code, 0, "{name}: {out}");
     }
 }
+
+#[test]
+fn recovered_faults_end_as_the_clean_run_with_the_recording_complete() {
+    let dir = scratch_dir("live-recovered");
+    let settings = dir.join("live.toml");
+    std::fs::write(&settings, "reply_timeout_ms = 60\nretries = 5\n").unwrap();
+    let (_, clean, _, _) = against_emulator(ideal_rig(), false, &["--format", "json"]);
+    let clean = json(&clean);
+    for (name, faults) in [
+        (
+            "delay",
+            Faults {
+                delay_ms: 2,
+                ..Faults::default()
+            },
+        ),
+        (
+            "drop",
+            Faults {
+                drop_probability: 0.01,
+                seed: 5,
+                ..Faults::default()
+            },
+        ),
+        (
+            "garble",
+            Faults {
+                garble_probability: 0.01,
+                seed: 6,
+                ..Faults::default()
+            },
+        ),
+    ] {
+        let f = dir.join(format!("{name}.h5"));
+        let (code, out, err, _) = against_faulty_emulator(
+            ideal_rig(),
+            false,
+            faults,
+            &[
+                "--live-settings",
+                settings.to_str().unwrap(),
+                "--record",
+                f.to_str().unwrap(),
+                "--format",
+                "json",
+            ],
+        );
+        assert_eq!(code, 0, "{name}: {err}");
+        let j = json(&out);
+        assert_eq!(
+            j["registers"], clean["registers"],
+            "{name}: no step lost or doubled"
+        );
+        assert_eq!(j["fixed_point"], clean["fixed_point"], "{name}");
+        let rec = coincide_record::Recording::open(&f).unwrap();
+        assert!(rec.complete, "{name}");
+        assert_eq!(rec.result.unwrap().status, "ok", "{name}");
+        let (code, out, _) = coincide(&["replay", f.to_str().unwrap()]);
+        assert_eq!(code, 0, "{name}: {out}");
+    }
+}

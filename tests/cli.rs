@@ -1,11 +1,6 @@
 //! The command line end to end (in-process): outputs, formats, exit statuses, messages.
 
-use coincide_tests::{coincide, scratch_dir};
-use serde_json::Value;
-
-fn json(s: &str) -> Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
-}
+use coincide_tests::{coincide, json, scratch_dir};
 
 #[test]
 fn init_json_has_the_documented_fields_and_converges() {

@@ -13,6 +13,18 @@ pub fn coincide(args: &[&str]) -> (u8, String, String) {
     )
 }
 
+/// Parses a command's JSON output, showing the text where it is not JSON.
+pub fn json(s: &str) -> serde_json::Value {
+    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
+}
+
+/// Runs `coincide args...` (which must succeed) and parses its JSON output.
+pub fn coincide_json(args: &[&str]) -> serde_json::Value {
+    let (code, out, err) = coincide(args);
+    assert_eq!(code, 0, "coincide {}: {err}\n{out}", args.join(" "));
+    json(&out)
+}
+
 /// A fresh, empty folder under the target directory's temp area for one test.
 pub fn scratch_dir(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("coincide-test-{}-{name}", std::process::id()));

@@ -8,12 +8,7 @@ use coincide_arm::ArmConfig;
 use coincide_engine::{Actuators, IdealSensor, SteppedRig};
 use coincide_live::{pty, Emulator, EmulatorReport, Faults, LiveConfig};
 use coincide_target::TargetDescriptor;
-use coincide_tests::{coincide, gpu_renderer, scratch_dir};
-use serde_json::Value;
-
-fn json(s: &str) -> Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
-}
+use coincide_tests::{coincide, coincide_json, gpu_renderer, json, scratch_dir};
 
 /// Runs `coincide init --rig live --port <emulator> extra...` against an emulator of
 /// `rig` (with the sensor board when `board`), and returns the exit code, stdout,
@@ -75,11 +70,9 @@ fn a_live_initialization_on_the_emulator_ends_where_the_simulated_rig_ends() {
     let (code, out, err, report) = against_emulator(ideal_rig(), false, &["--format", "json"]);
     assert_eq!(code, 0, "{err}");
     let live = json(&out);
-    let (code, out, err) = coincide(&[
+    let sim = coincide_json(&[
         "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
     ]);
-    assert_eq!(code, 0, "{err}");
-    let sim = json(&out);
     assert_eq!(live["registers"], sim["registers"]);
     assert_eq!(live["fixed_point"], sim["fixed_point"]);
     assert_eq!(live["requests"], sim["requests"]);
@@ -109,17 +102,17 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
         .as_str()
         .unwrap()
         .starts_with("sensor board on"));
-    let (_, sim, _) = coincide(&[
+    let sim = coincide_json(&[
         "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
     ]);
-    assert_eq!(j["registers"], json(&sim)["registers"]);
+    assert_eq!(j["registers"], sim["registers"]);
 
     // The physical sensor on the renderer, behind the emulator: the simulated rig's end.
     let Some(renderer) = gpu_renderer("live: the rendered sensor on the emulator") else {
         return;
     };
     drop(renderer);
-    let (code, out, err) = coincide(&[
+    let sim = coincide_json(&[
         "init",
         "--rig",
         "sim",
@@ -128,8 +121,6 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
         "--format",
         "json",
     ]);
-    assert_eq!(code, 0, "{err}");
-    let sim = json(&out);
     let floor = sim["engine"]["sensing_floor_mm"]
         .as_f64()
         .unwrap()
@@ -232,19 +223,8 @@ fn a_fault_mid_run_is_a_clear_error_and_the_recording_is_kept() {
             },
         ),
     ] {
-        let f = dir.join(format!("{name}.h5"));
         let clock = std::time::Instant::now();
-        let (code, _, err, report) = against_faulty_emulator(
-            ideal_rig(),
-            false,
-            faults,
-            &[
-                "--live-settings",
-                settings.to_str().unwrap(),
-                "--record",
-                f.to_str().unwrap(),
-            ],
-        );
+        let (code, _, err, report, status) = recorded_fault_run(&dir, &settings, name, faults);
         assert_eq!(code, 1, "{name}: {err}");
         assert!(err.contains("no further motion is sent"), "{name}: {err}");
         assert!(
@@ -252,11 +232,7 @@ fn a_fault_mid_run_is_a_clear_error_and_the_recording_is_kept() {
             "{name}"
         );
         assert!(report.commands >= 60, "{name}");
-        let rec = coincide_record::Recording::open(&f).unwrap();
-        assert!(rec.complete && !rec.events.is_empty(), "{name}");
-        assert_eq!(rec.result.unwrap().status, "error", "{name}");
-        let (code, out, _) = coincide(&["replay", f.to_str().unwrap()]);
-        assert_eq!(code, 0, "{name}: {out}");
+        assert_eq!(status, "error", "{name}");
     }
 }
 
@@ -292,20 +268,7 @@ fn recovered_faults_end_as_the_clean_run_with_the_recording_complete() {
             },
         ),
     ] {
-        let f = dir.join(format!("{name}.h5"));
-        let (code, out, err, _) = against_faulty_emulator(
-            ideal_rig(),
-            false,
-            faults,
-            &[
-                "--live-settings",
-                settings.to_str().unwrap(),
-                "--record",
-                f.to_str().unwrap(),
-                "--format",
-                "json",
-            ],
-        );
+        let (code, out, err, _, status) = recorded_fault_run(&dir, &settings, name, faults);
         assert_eq!(code, 0, "{name}: {err}");
         let j = json(&out);
         assert_eq!(
@@ -313,10 +276,36 @@ fn recovered_faults_end_as_the_clean_run_with_the_recording_complete() {
             "{name}: no step lost or doubled"
         );
         assert_eq!(j["fixed_point"], clean["fixed_point"], "{name}");
-        let rec = coincide_record::Recording::open(&f).unwrap();
-        assert!(rec.complete, "{name}");
-        assert_eq!(rec.result.unwrap().status, "ok", "{name}");
-        let (code, out, _) = coincide(&["replay", f.to_str().unwrap()]);
-        assert_eq!(code, 0, "{name}: {out}");
+        assert_eq!(status, "ok", "{name}");
     }
+}
+
+/// A live run against an emulator with `faults`, recorded to `dir/name.h5` with the link
+/// settings `settings`; checks that the recording is complete and replays, and returns
+/// the run's exit code, stdout, stderr, the emulator's end and the recording's status.
+fn recorded_fault_run(
+    dir: &std::path::Path,
+    settings: &std::path::Path,
+    name: &str,
+    faults: Faults,
+) -> (u8, String, String, EmulatorReport, String) {
+    let f = dir.join(format!("{name}.h5"));
+    let (code, out, err, report) = against_faulty_emulator(
+        ideal_rig(),
+        false,
+        faults,
+        &[
+            "--live-settings",
+            settings.to_str().unwrap(),
+            "--record",
+            f.to_str().unwrap(),
+            "--format",
+            "json",
+        ],
+    );
+    let rec = coincide_record::Recording::open(&f).unwrap();
+    assert!(rec.complete && !rec.events.is_empty(), "{name}");
+    let (replayed, text, _) = coincide(&["replay", f.to_str().unwrap()]);
+    assert_eq!(replayed, 0, "{name}: {text}");
+    (code, out, err, report, rec.result.unwrap().status)
 }

@@ -4,12 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use coincide_record::EventRow;
-use coincide_tests::{coincide, fixtures_dir, gpu_renderer, python_with_h5py, scratch_dir};
-use serde_json::Value;
-
-fn json(s: &str) -> Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
-}
+use coincide_tests::{coincide, fixtures_dir, gpu_renderer, json, python_with_h5py, scratch_dir};
 
 fn fixtures() -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(fixtures_dir())

@@ -1,11 +1,6 @@
 //! The sensor and target commands end to end (in-process).
 
-use coincide_tests::{coincide, scratch_dir};
-use serde_json::Value;
-
-fn json(s: &str) -> Value {
-    serde_json::from_str(s).unwrap_or_else(|e| panic!("not JSON ({e}):\n{s}"))
-}
+use coincide_tests::{coincide, json, scratch_dir};
 
 #[test]
 fn curve_reports_points_and_the_detection_window() {

@@ -9,7 +9,7 @@ use coincide_engine::{Actuators, Request, Rig, Seek, SeekOutcome, SteppedRig, Un
 use coincide_render::FluxBackend;
 use coincide_sensor::{Sensor, SensorConfig};
 use coincide_sim::PhysicalSensor;
-use coincide_tests::{coincide, gpu_renderer};
+use coincide_tests::{coincide, coincide_json, gpu_renderer};
 
 /// A sheet of plain paper (ρ 0.85) under the whole reach of the arm.
 fn white_sheet() -> Arc<ArtworkSurface> {
@@ -72,9 +72,7 @@ fn sim_json(extra: &[&str]) -> serde_json::Value {
         "json",
     ];
     args.extend_from_slice(extra);
-    let (code, out, err) = coincide(&args);
-    assert_eq!(code, 0, "{err}\n{out}");
-    serde_json::from_str(&out).unwrap()
+    coincide_json(&args)
 }
 
 #[test]

@@ -1,3 +1,5 @@
+use std::f64::consts::{PI, TAU};
+
 use crate::{wrap_pi, ArmConfig, HalfSteps, Joint, Joints};
 
 /// A point in the arm's vertical plane: the report's X (radial) and Y (height).
@@ -56,6 +58,26 @@ impl ArmConfig {
     pub fn sensor_world(&self, j: &Joints) -> [f64; 3] {
         let [x, y, z] = self.wrist_world(j);
         [x, y, z - self.l3_mm]
+    }
+
+    /// The lowest height of the sensor face along a pure rotation of `joint` by
+    /// `delta_rad` from `from` (exact: the minimum of sin over the swept angle; a waist
+    /// rotation keeps the height).
+    pub fn lowest_face_mm(&self, from: &Joints, joint: Joint, delta_rad: f64) -> f64 {
+        let (l, angle, rest) = match joint {
+            Joint::Waist => return self.sensor_face(from).height_mm,
+            Joint::Shoulder => (
+                self.l1_mm,
+                from.shoulder_rad,
+                self.l2_mm * from.elbow_rad.sin(),
+            ),
+            Joint::Elbow => (
+                self.l2_mm,
+                from.elbow_rad,
+                self.l1_mm * from.shoulder_rad.sin(),
+            ),
+        };
+        self.h_mm + rest + l * lowest_sin(angle, angle + delta_rad) - self.l3_mm
     }
 
     /// The relative elbow joint angle B − A, wrapped into (−180°, 180°], in radians.
@@ -142,9 +164,31 @@ impl ArmConfig {
     }
 }
 
+/// The lowest value of sin θ for θ between `a` and `b` (either order), radians.
+pub fn lowest_sin(a: f64, b: f64) -> f64 {
+    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
+    // The minima of sin lie at 3π/2 + 2πn: is one of them inside [lo, hi]?
+    let n = ((lo - 1.5 * PI) / TAU).ceil();
+    let first_min = 1.5 * PI + n * TAU;
+    if first_min <= hi {
+        -1.0
+    } else {
+        lo.sin().min(hi.sin())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lowest_sin_finds_the_interior_minimum() {
+        assert_eq!(lowest_sin(4.0, 5.0), -1.0);
+        assert_eq!(lowest_sin(5.0, 4.0), -1.0);
+        assert_eq!(lowest_sin(4.0 + TAU, 5.0 + TAU), -1.0);
+        assert!((lowest_sin(0.1, 0.2) - 0.1f64.sin()).abs() < 1e-15);
+        assert!((lowest_sin(5.0, 5.5) - 5.0f64.sin()).abs() < 1e-15);
+    }
     use std::f64::consts::{FRAC_PI_2, PI};
 
     fn arm() -> ArmConfig {

@@ -25,7 +25,7 @@ pub use config::{
     JointLimits,
 };
 pub use joints::{HalfSteps, Joint, Joints};
-pub use kinematics::{LimitError, PlanePoint};
+pub use kinematics::{lowest_sin, LimitError, PlanePoint};
 
 /// Wraps an angle into (-π, π].
 pub fn wrap_pi(angle_rad: f64) -> f64 {

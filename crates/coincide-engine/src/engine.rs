@@ -14,7 +14,7 @@ use coincide_arm::{wrap_pi, ArmConfig, ConfigError, Joint, Joints};
 use coincide_target::{Side, TargetDescriptor};
 use serde::{Deserialize, Serialize};
 
-use crate::model::{from_vertical_rad, lowest_sin, Geometry, ModelError};
+use crate::model::{from_vertical_rad, Geometry, ModelError};
 
 /// The engine's settings. Angles in degrees (they come from files and the command line).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -984,22 +984,10 @@ impl Engine {
         self.arm
             .check_limits(&end)
             .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
-        let (l, from, to, rest) = match joint {
-            Joint::Waist => return Ok(()),
-            Joint::Shoulder => (
-                self.arm.l1_mm,
-                pose.shoulder_rad,
-                end.shoulder_rad,
-                self.arm.l2_mm * pose.elbow_rad.sin(),
-            ),
-            Joint::Elbow => (
-                self.arm.l2_mm,
-                pose.elbow_rad,
-                end.elbow_rad,
-                self.arm.l1_mm * pose.shoulder_rad.sin(),
-            ),
-        };
-        let lowest_face = self.arm.h_mm + rest + l * lowest_sin(from, to) - self.arm.l3_mm;
+        if joint == Joint::Waist {
+            return Ok(());
+        }
+        let lowest_face = self.arm.lowest_face_mm(&pose, joint, delta_rad);
         if lowest_face < self.config.min_clearance_mm {
             return Err(EngineError::WouldCollide {
                 phase,
@@ -1086,10 +1074,9 @@ impl Engine {
             let b_line = g
                 .step2(pose.shoulder_rad)
                 .map_err(|source| EngineError::Model { phase, source })?;
-            let lowest_face = self.arm.h_mm
-                + self.arm.l1_mm * pose.shoulder_rad.sin()
-                + self.arm.l2_mm * lowest_sin(pose.elbow_rad, b_line)
-                - self.arm.l3_mm;
+            let lowest_face = self
+                .arm
+                .lowest_face_mm(&pose, Joint::Elbow, b_line - pose.elbow_rad);
             if lowest_face < self.config.sensing_floor_mm {
                 return Err(EngineError::WouldLoseSight {
                     phase,

@@ -9,6 +9,8 @@ use coincide_arm::ArmConfig;
 use serde::Serialize;
 use std::f64::consts::{PI, TAU};
 
+pub use coincide_arm::lowest_sin;
+
 /// Where the model has no answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -167,19 +169,6 @@ impl Geometry {
     }
 }
 
-/// The lowest value of sin θ for θ between `a` and `b` (either order), radians.
-pub fn lowest_sin(a: f64, b: f64) -> f64 {
-    let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
-    // The minima of sin lie at 3π/2 + 2πn: is one of them inside [lo, hi]?
-    let n = ((lo - 1.5 * PI) / TAU).ceil();
-    let first_min = 1.5 * PI + n * TAU;
-    if first_min <= hi {
-        -1.0
-    } else {
-        lo.sin().min(hi.sin())
-    }
-}
-
 /// How far the forearm at `b_rad` is from pointing straight down (rad, ≥ 0).
 pub fn from_vertical_rad(b_rad: f64) -> f64 {
     coincide_arm::wrap_pi(b_rad - 1.5 * PI).abs()
@@ -188,15 +177,6 @@ pub fn from_vertical_rad(b_rad: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn lowest_sin_finds_the_interior_minimum() {
-        assert_eq!(lowest_sin(4.0, 5.0), -1.0);
-        assert_eq!(lowest_sin(5.0, 4.0), -1.0);
-        assert_eq!(lowest_sin(4.0 + TAU, 5.0 + TAU), -1.0);
-        assert!((lowest_sin(0.1, 0.2) - 0.1f64.sin()).abs() < 1e-15);
-        assert!((lowest_sin(5.0, 5.5) - 5.0f64.sin()).abs() < 1e-15);
-    }
 
     #[test]
     fn cycle_matches_the_closed_form_3_4() {

@@ -217,26 +217,7 @@ impl AnalyticRig {
     fn check_path(&self, joint: Joint, delta_rad: f64, request: &Request) -> Result<(), RigError> {
         let end = self.pose.moved(joint, delta_rad);
         self.arm.check_limits(&end).map_err(RigError::Limit)?;
-        let lowest = match joint {
-            Joint::Waist => self.arm.sensor_face(&self.pose).height_mm,
-            Joint::Shoulder | Joint::Elbow => {
-                let (l, from, rest) = if joint == Joint::Shoulder {
-                    (
-                        self.arm.l1_mm,
-                        self.pose.shoulder_rad,
-                        self.arm.l2_mm * self.pose.elbow_rad.sin(),
-                    )
-                } else {
-                    (
-                        self.arm.l2_mm,
-                        self.pose.elbow_rad,
-                        self.arm.l1_mm * self.pose.shoulder_rad.sin(),
-                    )
-                };
-                self.arm.h_mm + rest + l * crate::model::lowest_sin(from, from + delta_rad)
-                    - self.arm.l3_mm
-            }
-        };
+        let lowest = self.arm.lowest_face_mm(&self.pose, joint, delta_rad);
         if lowest < 0.0 {
             return Err(RigError::Collision {
                 height_mm: lowest,

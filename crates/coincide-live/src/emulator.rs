@@ -2,7 +2,6 @@
 //! pseudo-terminal in practice), the arm a [`SteppedRig`] in half-steps with its sensor,
 //! and faults on demand.
 
-use std::io::Read;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -13,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serialport::SerialPort;
 
-use crate::protocol::write_all;
+use crate::protocol::{read_line, write_all};
 use crate::LiveConfig;
 
 /// Faults the emulator injects (all off by default).
@@ -209,23 +208,14 @@ impl Emulator {
         }
         let mut line = Vec::new();
         let mut board_line = Vec::new();
-        let mut chunk = [0u8; 256];
+        let poll = || Instant::now() + Duration::from_millis(5);
         while !stop.load(Ordering::SeqCst) {
-            match port.read(&mut chunk) {
-                Ok(n) => line.extend_from_slice(&chunk[..n]),
-                Err(e)
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
-                    ) => {}
+            let text = match read_line(port.as_mut(), &mut line, poll()) {
+                Ok(Some(text)) => text,
+                Ok(None) => String::new(),
                 Err(e) => return self.report(format!("the line failed: {e}")),
-            }
-            while let Some(end) = line.iter().position(|b| *b == b'\r' || *b == b'\n') {
-                let command: Vec<u8> = line.drain(..=end).collect();
-                let text = String::from_utf8_lossy(&command).trim().to_string();
-                if text.is_empty() {
-                    continue;
-                }
+            };
+            if !text.is_empty() {
                 self.commands += 1;
                 if self
                     .faults
@@ -235,41 +225,28 @@ impl Emulator {
                     return self.report("disconnected (injected)");
                 }
                 let silent = self.faults.silent_after.is_some_and(|n| self.commands > n);
-                let Some(reply) = self.answer(&text) else {
-                    continue;
-                };
-                if silent {
-                    continue;
-                }
-                if self.faults.delay_ms > 0 {
-                    let until = Instant::now() + Duration::from_millis(self.faults.delay_ms);
-                    while Instant::now() < until && !stop.load(Ordering::SeqCst) {
-                        std::thread::sleep(Duration::from_millis(2));
+                if let Some(reply) = self.answer(&text).filter(|_| !silent) {
+                    if self.faults.delay_ms > 0 {
+                        let until = Instant::now() + Duration::from_millis(self.faults.delay_ms);
+                        while Instant::now() < until && !stop.load(Ordering::SeqCst) {
+                            std::thread::sleep(Duration::from_millis(2));
+                        }
                     }
-                }
-                let bytes = self.faulty(&reply);
-                if let Err(e) = write_all(port.as_mut(), &bytes) {
-                    return self.report(format!("the line failed: {e}"));
+                    let bytes = self.faulty(&reply);
+                    if let Err(e) = write_all(port.as_mut(), &bytes) {
+                        return self.report(format!("the line failed: {e}"));
+                    }
                 }
             }
             if let Some(b) = board.as_mut() {
-                match b.read(&mut chunk) {
-                    Ok(n) => board_line.extend_from_slice(&chunk[..n]),
-                    Err(e)
-                        if matches!(
-                            e.kind(),
-                            std::io::ErrorKind::TimedOut | std::io::ErrorKind::Interrupted
-                        ) => {}
-                    Err(e) => return self.report(format!("the sensor board line failed: {e}")),
-                }
-                while let Some(end) = board_line.iter().position(|c| *c == b'\r' || *c == b'\n') {
-                    let q: Vec<u8> = board_line.drain(..=end).collect();
-                    if String::from_utf8_lossy(&q).trim() == "S" {
-                        let reply = self.board_answer();
-                        if let Err(e) = write_all(b.as_mut(), reply.as_bytes()) {
+                match read_line(b.as_mut(), &mut board_line, poll()) {
+                    Ok(Some(q)) if q == "S" => {
+                        if let Err(e) = write_all(b.as_mut(), self.board_answer().as_bytes()) {
                             return self.report(format!("the sensor board line failed: {e}"));
                         }
                     }
+                    Ok(_) => {}
+                    Err(e) => return self.report(format!("the sensor board line failed: {e}")),
                 }
             }
         }

@@ -135,20 +135,14 @@ impl LiveRig {
         let now = self.start + self.registers();
         let end = now.moved(joint, self.arm.half_steps_to_angle(joint, half_steps));
         self.arm.check_limits(&end).map_err(RigError::Limit)?;
-        let n = half_steps.unsigned_abs().max(1);
-        for k in 0..=n {
-            let frac = k as f64 / n as f64;
-            let pose = now.moved(
-                joint,
-                self.arm.half_steps_to_angle(joint, half_steps) * frac,
-            );
-            let h = self.arm.sensor_face(&pose).height_mm;
-            if h < self.config.hard_floor_mm {
-                return Err(RigError::InvalidRequest(format!(
-                    "refusing to move the {joint} by {half_steps} half-steps: by the rig's own estimate the sensor face would go to {h:.2} mm, below live.hard_floor_mm = {} mm",
-                    self.config.hard_floor_mm
-                )));
-            }
+        let h =
+            self.arm
+                .lowest_face_mm(&now, joint, self.arm.half_steps_to_angle(joint, half_steps));
+        if h < self.config.hard_floor_mm {
+            return Err(RigError::InvalidRequest(format!(
+                "refusing to move the {joint} by {half_steps} half-steps: by the rig's own estimate the sensor face would go to {h:.2} mm, below live.hard_floor_mm = {} mm",
+                self.config.hard_floor_mm
+            )));
         }
         Ok(())
     }
@@ -168,16 +162,23 @@ impl LiveRig {
             return Err(self.link(e));
         }
         self.stats.half_steps_moved += half_steps.unsigned_abs();
-        let reading = match self.robot.read() {
-            Ok(r) => r,
-            Err(e) => return Err(self.link(e)),
-        };
-        self.counts = reading.counts;
-        self.fired = match self.sense(&reading) {
-            Ok(f) => f,
-            Err(e) => return Err(self.link(e)),
-        };
-        Ok(())
+        self.read()
+    }
+
+    /// `@READ`, then the sensor: the registers and the trigger state now.
+    fn read(&mut self) -> Result<(), RigError> {
+        let sensed = self
+            .robot
+            .read()
+            .and_then(|reading| Ok((reading.counts, self.sense(&reading)?)));
+        match sensed {
+            Ok((counts, fired)) => {
+                self.counts = counts;
+                self.fired = fired;
+                Ok(())
+            }
+            Err(e) => Err(self.link(e)),
+        }
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
@@ -196,15 +197,7 @@ impl Rig for LiveRig {
         }
         match *request {
             Request::Read => {
-                let reading = match self.robot.read() {
-                    Ok(r) => r,
-                    Err(e) => return Err(self.link(e)),
-                };
-                self.counts = reading.counts;
-                self.fired = match self.sense(&reading) {
-                    Ok(f) => f,
-                    Err(e) => return Err(self.link(e)),
-                };
+                self.read()?;
                 Ok(self.observe(None))
             }
             Request::Move { joint, delta_rad } => {

@@ -164,15 +164,6 @@ impl Recorder {
         Ok(recorder)
     }
 
-    /// Events recorded so far.
-    pub fn len(&self) -> usize {
-        self.rows.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.rows.is_empty()
-    }
-
     /// Appends one event; flushes at the end of a seek, and when a second has passed
     /// since the last flush.
     pub fn record(&mut self, event: &coincide_engine::Event) -> Result<(), RecordError> {

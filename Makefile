@@ -36,3 +36,11 @@ unit:
 # Full benchmark runs (numbers for the README).
 bench:
 	$(CARGO) bench -p coincide-benches
+
+# The Slurm study scripts end to end on a throwaway single-node cluster on this
+# machine (installs munge and Slurm where missing; needs root): a 4-task array job
+# of scripts/slurm/study.sbatch, merged, must equal the unsharded run.
+.PHONY: test-slurm
+test-slurm: setup
+	$(CARGO) build --quiet --bin coincide
+	bash scripts/slurm/test-slurm.sh

@@ -5,9 +5,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use coincide_arm::ArmConfig;
-use coincide_engine::{Actuators, IdealSensor, SteppedRig};
+use coincide_engine::SteppedRig;
 use coincide_live::{pty, Emulator, EmulatorReport, Faults, LiveConfig};
-use coincide_target::TargetDescriptor;
+use coincide_run::{Backend, RunSpec, SensorKind};
 use coincide_tests::{coincide, coincide_json, gpu_renderer, json, scratch_dir};
 
 /// Runs `coincide init --rig live --port <emulator> extra...` against an emulator of
@@ -51,18 +51,20 @@ fn against_faulty_emulator(
     (code, out, err, report)
 }
 
-fn ideal_rig() -> SteppedRig {
-    SteppedRig::new(
-        ArmConfig::teachmover(),
-        TargetDescriptor::teachmover_t(),
-        IdealSensor::new(8.0),
-        Actuators::default(),
-        coincide_engine_start(),
-    )
+/// The stepped rig `init --rig sim` makes with its defaults, with `sensor` on `backend`.
+fn default_sim_rig(sensor: SensorKind, backend: Backend) -> SteppedRig {
+    let spec = RunSpec {
+        sensor,
+        backend,
+        ..RunSpec::default()
+    };
+    coincide_run::stepped_rig(&spec, false, &mut std::io::sink())
+        .unwrap()
+        .0
 }
 
-fn coincide_engine_start() -> coincide_arm::Joints {
-    coincide_arm::Joints::from_deg(-8.0, 38.0, 280.0)
+fn ideal_rig() -> SteppedRig {
+    default_sim_rig(SensorKind::Ideal, Backend::Cpu)
 }
 
 #[test]
@@ -142,12 +144,7 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
 
 /// The stepped rig with the physical sensor as `init --rig sim --backend gpu` makes it.
 fn coincide_cli_physical_rig() -> SteppedRig {
-    coincide_cli::emulated_rig(
-        coincide_cli::SensorKind::Physical,
-        coincide_cli::Backend::Gpu,
-        coincide_engine_start(),
-    )
-    .unwrap()
+    default_sim_rig(SensorKind::Physical, Backend::Gpu)
 }
 
 #[test]

@@ -55,3 +55,12 @@ impl From<coincide_arm::ConfigError> for CliError {
         CliError::bad_input(e)
     }
 }
+
+impl From<coincide_run::Error> for CliError {
+    fn from(e: coincide_run::Error) -> Self {
+        Self {
+            bad_input: e.is_bad_input(),
+            message: e.to_string(),
+        }
+    }
+}

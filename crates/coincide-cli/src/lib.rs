@@ -1,11 +1,16 @@
-//! The `coincide` command line. [`main_with`] runs it with given arguments and output
-//! streams, so tests drive it in-process as well as through the binary.
+//! The `coincide` command line: a shell over `coincide-run`. It parses options into the
+//! library's typed specifications, calls it, maps its errors to exit codes, and renders
+//! its typed results as text, CSV or JSON. [`main_with`] runs it with given arguments
+//! and output streams, so tests drive it in-process as well as through the binary.
 
 use std::ffi::OsString;
 use std::io::Write;
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use coincide_run::{
+    ArtworkFile, Backend, ConfigPaths, Error, RunSpec, SensorKind, Settings, DEFAULT_START_DEG,
+};
 
 mod emulate;
 mod error;
@@ -14,36 +19,10 @@ mod output;
 mod paper;
 mod replay;
 mod sensor;
-mod settings;
 mod study;
 mod target;
 
 pub use error::CliError;
-pub use init::SensorKind;
-pub use sensor::Backend;
-
-/// The arm `coincide emulate` serves with the default settings, at `start` with ideal
-/// actuators (for tests that run an emulator in-process).
-pub fn emulated_rig(
-    sensor: SensorKind,
-    backend: Backend,
-    start: coincide_arm::Joints,
-) -> Result<coincide_engine::SteppedRig, CliError> {
-    let s = settings::Settings::load(&ConfigFiles {
-        arm: None,
-        target: None,
-        engine: None,
-    })?;
-    emulate::emulated_rig(
-        &s,
-        sensor,
-        backend,
-        coincide_engine::Actuators::default(),
-        start,
-        false,
-        &mut std::io::sink(),
-    )
-}
 
 /// Exit status for a run that failed (a refused motion, a rig error, an I/O error).
 pub const EXIT_FAILED: u8 = 1;
@@ -63,14 +42,18 @@ pub const EXIT_BAD_INPUT: u8 = 2;
                   horizontal (A), elbow = absolute angle of link L2 from the forward horizontal \
                   (B, 270° = forearm straight down), waist = azimuth from line A's direction.\n\n\
                   Exit status: 0 success, 1 the run failed, 2 bad input.",
-    after_help = "Start with:  coincide init        (a full initialization on the analytic rig)\n             \
-                  coincide paper table (the report's Table 2-1 from its model)"
+    after_help = "Start with:  coincide init --rig sim  (a simulated initialization with the rendered sensor)\n             \
+                  coincide paper table     (the report's Table 2-1 from its model)"
 )]
 pub struct Cli {
     /// Print every request the engine makes and what the rig answered, and the GPU
     /// adapter in use (to stderr).
     #[arg(long, short, global = true)]
     pub verbose: bool,
+    /// No progress bars on long studies (they are off anyway when stderr is not a
+    /// terminal).
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
     #[command(subcommand)]
     pub command: Command,
 }
@@ -94,7 +77,8 @@ pub enum Command {
     /// half-steps with the physical or ideal sensor, the protocol byte for byte, faults
     /// on demand. Run `coincide init --rig live --port PATH` against it.
     Emulate(emulate::EmulateArgs),
-    /// Monte Carlo studies of the simulated initialization (repeatability).
+    /// Monte Carlo studies of the simulated initialization (repeatability, sweeps),
+    /// shardable onto many machines (--shard, then `study merge`).
     #[command(subcommand)]
     Study(study::StudyCommand),
     /// Target artwork: render a descriptor to PNG (and SVG) for printing and for the sensor.
@@ -118,9 +102,37 @@ pub struct ConfigFiles {
     pub engine: Option<PathBuf>,
 }
 
-/// Repeated readings of every edge (the engine's `edge_*` settings).
+impl ConfigFiles {
+    fn load(&self) -> Result<Settings, Error> {
+        Settings::load(&ConfigPaths {
+            arm: self.arm.clone(),
+            target: self.target.clone(),
+            engine: self.engine.clone(),
+        })
+    }
+}
+
+/// The engine's settings that options can change (over the engine file's).
 #[derive(Debug, Args)]
-pub struct EdgeArgs {
+pub struct EngineArgs {
+    /// Shoulder/elbow cycles after the first step 2 [default: 3, or the engine file's].
+    #[arg(long, value_name = "N")]
+    pub cycles: Option<u32>,
+    /// Sensor face height at which the sensor fires, h (mm) [default: 8]; D = L3 + h.
+    #[arg(long, value_name = "MM", allow_negative_numbers = true)]
+    pub trigger_height: Option<f64>,
+    /// Step 3's shoulder back rotation A_r (deg) [default: 2].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub back_rotation_shoulder: Option<f64>,
+    /// Step 3's elbow back rotation B_r (deg) [default: 5].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub back_rotation_elbow: Option<f64>,
+    /// Waist offset δ back into the start quadrant after line A (deg) [default: 5].
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
+    pub waist_offset: Option<f64>,
+    /// Run the report's precise waist procedure (section 4) before the waist search.
+    #[arg(long)]
+    pub precise_waist: bool,
     /// Readings of every edge the seeks find: with more than 1 the joint backs off and
     /// seeks the edge again from the same side, and the mean of the last N readings is
     /// used once they agree within --edge-tolerance [default: 1, or the engine file's].
@@ -136,28 +148,173 @@ pub struct EdgeArgs {
     /// How far the joint backs off before reading an edge again (deg) [default: 1].
     #[arg(long, value_name = "DEG")]
     pub edge_retreat: Option<f64>,
+    #[command(flatten)]
+    pub files: ConfigFiles,
 }
 
-impl EdgeArgs {
-    /// Sets the engine settings given on the command line, then checks them all.
-    pub fn apply(&self, e: &mut coincide_engine::EngineConfig) -> Result<(), error::CliError> {
+impl EngineArgs {
+    /// The settings files with these options over them, checked.
+    pub fn settings(&self) -> Result<Settings, Error> {
+        let mut s = self.files.load()?;
+        let e = &mut s.engine;
+        let set = |slot: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *slot = v;
+            }
+        };
+        if let Some(v) = self.cycles {
+            e.cycles = v;
+        }
+        set(&mut e.trigger_height_mm, self.trigger_height);
+        set(
+            &mut e.back_rotation_shoulder_deg,
+            self.back_rotation_shoulder,
+        );
+        set(&mut e.back_rotation_elbow_deg, self.back_rotation_elbow);
+        set(&mut e.waist_offset_deg, self.waist_offset);
+        e.precise_waist |= self.precise_waist;
         if let Some(v) = self.edge_samples {
             e.edge_samples = v;
         }
-        if let Some(v) = self.edge_tolerance {
-            e.edge_tolerance_deg = v;
-        }
+        set(&mut e.edge_tolerance_deg, self.edge_tolerance);
         if let Some(v) = self.edge_retries {
             e.edge_retries = v;
         }
-        if let Some(v) = self.edge_retreat {
-            e.edge_retreat_deg = v;
-        }
-        // Name the option rather than the file key where the value came from an option.
-        e.validate().map_err(|x| {
-            error::CliError::bad_input(x.to_string().replace("engine.", "engine setting "))
+        set(&mut e.edge_retreat_deg, self.edge_retreat);
+        s.validate_engine()?;
+        Ok(s)
+    }
+}
+
+/// The simulated arm and its sensor: the options `init`, `study` and `emulate` share,
+/// with one set of defaults.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The sensor [default: physical; the analytic rig has only the ideal one].
+    #[arg(long, value_enum)]
+    pub sensor: Option<SensorKind>,
+    /// Flux backend of the physical sensor: cpu (reference integrator), gpu (wgpu
+    /// renderer), auto (the GPU where an adapter exists).
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: Backend,
+    /// Play between each motor and its joint (half-steps) [default: 2 on a stepped rig].
+    #[arg(long, value_name = "HALF-STEPS")]
+    pub backlash: Option<u32>,
+    /// Probability that a commanded half-step is lost (the register still counts it),
+    /// in [0, 1).
+    #[arg(long, value_name = "P", default_value_t = 0.0)]
+    pub missed_steps: f64,
+    /// Seed of the missed steps and the sensor noise (same seed, same run, bit for bit);
+    /// a study's seed, from which every run's own is derived.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seed: u64,
+    /// Physical sensor settings (TOML, see `coincide sensor config`); its calibration
+    /// height is set to the trigger height h.
+    #[arg(long, value_name = "FILE")]
+    pub sensor_file: Option<PathBuf>,
+    /// Resolution the built-in target artwork is rendered at for the physical sensor (dpi).
+    #[arg(long, value_name = "DPI", default_value_t = 300.0)]
+    pub dpi: f64,
+    /// Your own printed or scanned target instead: a grey-level PNG (0 = ink, 255 =
+    /// paper), placed on the work surface by FILE.placement.toml beside it (as
+    /// `coincide target render` writes it) or by --placement.
+    #[arg(long, value_name = "FILE.png")]
+    pub artwork: Option<PathBuf>,
+    /// Placement of --artwork (TOML with top_left_mm = [x, y] and dpi).
+    #[arg(long, value_name = "FILE", requires = "artwork")]
+    pub placement: Option<PathBuf>,
+    /// Ink the target is printed with (a name of --inks).
+    #[arg(long, value_name = "NAME", default_value = "carbon-black")]
+    pub ink: String,
+    /// Infrared reflectances, TOML `name = reflectance`, paper included (added to or
+    /// replacing the defaults: paper 0.85, carbon-black 0.05, dye-black 0.5, cmy-black
+    /// 0.8). A grey level g maps to ρ_ink + (ρ_paper − ρ_ink)·g/255.
+    #[arg(long, value_name = "FILE")]
+    pub inks: Option<PathBuf>,
+    /// Angle from the arm's plane (radially outward) to the sensor's baseline, emitter
+    /// side (deg).
+    #[arg(
+        long,
+        value_name = "DEG",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    pub baseline: f64,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+}
+
+impl SimArgs {
+    /// A run specification of these options on the simulated rig from `start_deg`.
+    pub fn spec(&self, start_deg: [f64; 3]) -> Result<RunSpec, Error> {
+        let sensor_config = match &self.sensor_file {
+            Some(p) => Some(coincide_sensor::SensorConfig::from_toml_file(p)?),
+            None => None,
+        };
+        let artwork = match &self.artwork {
+            Some(png) => Some(ArtworkFile::load(png, self.placement.as_deref())?),
+            None => None,
+        };
+        let inks = match &self.inks {
+            Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
+            None => None,
+        };
+        Ok(RunSpec {
+            sensor: self.sensor.unwrap_or(SensorKind::Physical),
+            backend: self.backend,
+            start_deg,
+            backlash_half_steps: self.backlash.unwrap_or(coincide_run::DEFAULT_BACKLASH_HALF_STEPS),
+            missed_steps: self.missed_steps,
+            seed: self.seed,
+            dpi: self.dpi,
+            ink: self.ink.clone(),
+            baseline_deg: self.baseline,
+            sensor_config,
+            artwork,
+            inks,
+            settings: self.engine.settings()?,
+            ..RunSpec::default()
         })
     }
+}
+
+/// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.
+pub fn parse_start(option: &str, text: Option<&str>) -> Result<[f64; 3], CliError> {
+    let mut deg = DEFAULT_START_DEG;
+    for part in text
+        .unwrap_or("")
+        .split(',')
+        .map(str::trim)
+        .filter(|p| !p.is_empty())
+    {
+        let (key, value) = part.split_once('=').ok_or_else(|| {
+            CliError::bad_input(format!(
+                "{option}: '{part}' is not KEY=DEG; use e.g. {option} waist=-8,shoulder=38,elbow=277"
+            ))
+        })?;
+        let index = match key.trim() {
+            "waist" => 0,
+            "shoulder" => 1,
+            "elbow" => 2,
+            other => {
+                return Err(CliError::bad_input(format!(
+                    "{option}: unknown joint '{other}'; the joints are waist, shoulder and elbow"
+                )))
+            }
+        };
+        let v: f64 = value.trim().parse().map_err(|_| {
+            CliError::bad_input(format!(
+                "{option}: {key} = '{value}' is not a number of degrees"
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(CliError::bad_input(format!(
+                "{option}: {key} = {v}: must be a finite angle in degrees"
+            )));
+        }
+        deg[index] = v;
+    }
+    Ok(deg)
 }
 
 #[derive(Debug, Args)]
@@ -172,6 +329,22 @@ pub enum Format {
     Text,
     Csv,
     Json,
+}
+
+/// Set by Ctrl-C during a live run or an emulator: no further motion is sent.
+static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
+    std::sync::OnceLock::new();
+
+/// The flag Ctrl-C sets (the handler is installed once per process).
+pub fn stop_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    STOP.get_or_init(|| {
+        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let f = flag.clone();
+        // Where a handler exists already (a test harness), Ctrl-C keeps its own meaning.
+        let _ = ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::SeqCst));
+        flag
+    })
+    .clone()
 }
 
 /// Runs the command line; returns the exit status.
@@ -204,16 +377,20 @@ where
 
 /// Runs a parsed command line.
 pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    let ui = output::Ui {
+        verbose: cli.verbose,
+        quiet: cli.quiet,
+    };
     match &cli.command {
-        Command::Init(args) => init::run(args, cli.verbose, out, err),
+        Command::Init(args) => init::run(args, ui, out, err),
         Command::Paper(cmd) => paper::run(cmd, out, err),
-        Command::Sensor(cmd) => sensor::run(cmd, cli.verbose, out, err),
-        Command::Study(cmd) => study::run(cmd, cli.verbose, out, err),
-        Command::Replay(args) => replay::run(args, cli.verbose, out, err),
-        Command::Emulate(args) => emulate::run(args, cli.verbose, out, err),
+        Command::Sensor(cmd) => sensor::run(cmd, ui, out, err),
+        Command::Study(cmd) => study::run(cmd, ui, out, err),
+        Command::Replay(args) => replay::run(args, ui, out, err),
+        Command::Emulate(args) => emulate::run(args, ui, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::Config(args) => {
-            let s = settings::Settings::load(&args.files)?;
+            let s = args.files.load()?;
             write!(out, "{}", s.to_toml()).map_err(CliError::io("standard output"))
         }
     }

@@ -43,3 +43,106 @@ pub fn write_figure(figure: &Figure, dir: &Path) -> Result<Vec<PathBuf>, CliErro
     )?;
     Ok(vec![csv, write_png(figure, dir)?])
 }
+
+/// What the global options ask of the output.
+#[derive(Debug, Clone, Copy)]
+pub struct Ui {
+    pub verbose: bool,
+    pub quiet: bool,
+}
+
+impl Ui {
+    /// A progress bar on stderr (rate and ETA) for `what`, hidden with `--quiet` or when
+    /// stderr is not a terminal.
+    pub fn progress(&self, what: &str) -> Progress {
+        use std::io::IsTerminal;
+        let bar = (!self.quiet && std::io::stderr().is_terminal()).then(|| {
+            let b = indicatif::ProgressBar::new(0);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg}: {bar:30} {pos}/{len} runs, {per_sec}, ETA {eta}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            b.set_message(what.to_owned());
+            b
+        });
+        Progress { bar }
+    }
+}
+
+/// A progress bar, or nothing.
+#[derive(Debug)]
+pub struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl Progress {
+    /// `done` of `of`.
+    pub fn set(&self, done: u64, of: u64) {
+        if let Some(b) = &self.bar {
+            b.set_length(of);
+            b.set_position(done);
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}
+
+/// One writer shared by several users at once (the notes and the event log of a run).
+pub struct Shared<'a>(std::cell::RefCell<&'a mut dyn std::io::Write>);
+
+impl std::fmt::Debug for Shared<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Shared")
+    }
+}
+
+impl<'a> Shared<'a> {
+    pub fn new(w: &'a mut dyn std::io::Write) -> Self {
+        Self(std::cell::RefCell::new(w))
+    }
+}
+
+impl std::io::Write for &Shared<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.borrow_mut().write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.borrow_mut().flush()
+    }
+}
+
+/// Writes `value` as pretty JSON and a newline.
+pub fn write_json(out: &mut dyn std::io::Write, value: &impl serde::Serialize) -> Result<(), CliError> {
+    let text = serde_json::to_string_pretty(value)
+        .map_err(|e| CliError::failed(format!("cannot render the result as JSON: {e}")))?;
+    writeln!(out, "{text}").map_err(CliError::io("standard output"))
+}
+
+/// Writes a study's plot and data into `dir`: `{stem}.csv`, `{stem}.json` and a PNG per figure.
+pub fn write_outputs(
+    dir: &Path,
+    stem: &str,
+    figures: &[Figure],
+    csv: &str,
+    json: &serde_json::Value,
+) -> Result<Vec<PathBuf>, CliError> {
+    create_dir(dir)?;
+    let text = serde_json::to_string_pretty(json)
+        .map_err(|e| CliError::failed(format!("cannot render {stem}.json: {e}")))?;
+    let mut written = vec![
+        write_atomically(&dir.join(format!("{stem}.csv")), csv.as_bytes())?,
+        write_atomically(&dir.join(format!("{stem}.json")), text.as_bytes())?,
+    ];
+    for f in figures {
+        written.push(write_png(f, dir)?);
+    }
+    Ok(written)
+}

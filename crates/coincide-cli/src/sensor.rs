@@ -1,15 +1,16 @@
 //! `coincide sensor`: the physical sensor's configuration and studies.
 
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
 use coincide_plot::{Figure, Series};
-use coincide_render::{BackendChoice, FluxBackend, PreparedScene, RenderError, Scene};
+use coincide_render::{FluxBackend, PreparedScene, RenderError, Scene};
+use coincide_run::Backend;
 use coincide_sensor::{EdgeSurface, Sensor, SensorConfig, SensorPose};
 use serde_json::json;
 
-use crate::output::{create_dir, write_atomically, write_png};
+use crate::output::{write_outputs, Progress, Ui};
 use crate::{CliError, Format};
 
 #[derive(Debug, Subcommand)]
@@ -133,51 +134,19 @@ pub struct StudyArgs {
     pub backend: Backend,
 }
 
-/// `--backend`.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Backend {
-    Cpu,
-    Gpu,
-    Auto,
-}
-
-impl Backend {
-    /// Opens the backend, telling the user once where `auto` fell back to the CPU, and
-    /// naming the adapter with `--verbose`.
-    pub fn open(self, verbose: bool, err: &mut dyn Write) -> Result<FluxBackend, CliError> {
-        let choice = match self {
-            Backend::Cpu => BackendChoice::Cpu,
-            Backend::Gpu => BackendChoice::Gpu,
-            Backend::Auto => BackendChoice::Auto,
-        };
-        let (b, note) = FluxBackend::open(choice).map_err(render_error)?;
-        if let Some(note) = note {
-            let _ = writeln!(err, "{note}");
-        }
-        if verbose {
-            let _ = match b.adapter() {
-                Some(a) => writeln!(err, "backend: gpu on {a}"),
-                None => writeln!(err, "backend: cpu (the reference integrator)"),
-            };
-        }
-        Ok(b)
-    }
+/// Opens the flux backend (its notes on stderr).
+fn open(b: Backend, ui: Ui, err: &mut dyn Write) -> Result<FluxBackend, CliError> {
+    Ok(coincide_run::open_backend(b, ui.verbose, err)?)
 }
 
 /// The backend as JSON output records it.
-pub fn backend_json(b: &FluxBackend) -> serde_json::Value {
-    json!({"name": b.name(), "adapter": b.adapter()})
+fn backend_json(b: &FluxBackend) -> serde_json::Value {
+    serde_json::to_value(coincide_run::BackendReport::of(b)).unwrap_or_default()
 }
 
 /// A renderer error as the command reports it: artwork it cannot take is bad input.
-pub fn render_error(e: RenderError) -> CliError {
-    match e {
-        RenderError::BadArtwork(_) => CliError::bad_input(e),
-        _ => CliError::failed(e),
-    }
+fn render_error(e: RenderError) -> CliError {
+    coincide_run::Error::Render(e).into()
 }
 
 #[derive(Debug, Args)]
@@ -282,30 +251,6 @@ fn load(file: &SensorFile) -> Result<Sensor, CliError> {
     Sensor::new(config).map_err(CliError::bad_input)
 }
 
-/// Writes a study's plot and data into `dir`: `{stem}.csv`, `{stem}.json` and a PNG per figure.
-pub fn write_outputs(
-    dir: &Path,
-    stem: &str,
-    figures: &[Figure],
-    csv: &str,
-    json: &serde_json::Value,
-) -> Result<Vec<PathBuf>, CliError> {
-    create_dir(dir)?;
-    let mut written = vec![
-        write_atomically(&dir.join(format!("{stem}.csv")), csv.as_bytes())?,
-        write_atomically(
-            &dir.join(format!("{stem}.json")),
-            serde_json::to_string_pretty(json)
-                .unwrap_or_default()
-                .as_bytes(),
-        )?,
-    ];
-    for f in figures {
-        written.push(write_png(f, dir)?);
-    }
-    Ok(written)
-}
-
 /// A signal-vs-something plot with the trigger thresholds drawn in.
 fn signal_figure(
     id: &'static str,
@@ -370,30 +315,20 @@ fn fluxes(
     s: &Sensor,
     poses: &[SensorPose],
     scene: &PreparedScene,
-    err: &mut dyn Write,
-    what: &str,
+    progress: &Progress,
 ) -> Result<Vec<f64>, CliError> {
     let block = if b.name() == "gpu" { 4096 } else { 32 };
     let mut out = Vec::with_capacity(poses.len());
     for chunk in poses.chunks(block) {
         out.extend(b.flux(s.config(), scene, chunk).map_err(render_error)?);
-        progress(err, what, out.len() - 1, poses.len());
+        progress.set(out.len() as u64, poses.len() as u64);
     }
     Ok(out)
 }
 
-pub fn progress(err: &mut dyn Write, what: &str, i: usize, n: usize) {
-    if n >= 20 && (i + 1).is_multiple_of((n / 20).max(1)) || i + 1 == n {
-        let _ = write!(err, "\r{what}: {:>3} % ({}/{n})", 100 * (i + 1) / n, i + 1);
-        if i + 1 == n {
-            let _ = writeln!(err);
-        }
-    }
-}
-
 pub fn run(
     cmd: &SensorCommand,
-    verbose: bool,
+    ui: Ui,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
@@ -413,16 +348,16 @@ pub fn run(
             )
             .map_err(CliError::io("standard output"))
         }
-        SensorCommand::Curve(a) => curve(a, verbose, out, err),
-        SensorCommand::Edge(a) => edge(a, verbose, out, err),
-        SensorCommand::TriggerHeight(a) => trigger_height(a, verbose, out, err),
-        SensorCommand::Scan(a) => scan(a, verbose, out, err),
+        SensorCommand::Curve(a) => curve(a, ui, out, err),
+        SensorCommand::Edge(a) => edge(a, ui, out, err),
+        SensorCommand::TriggerHeight(a) => trigger_height(a, ui, out, err),
+        SensorCommand::Scan(a) => scan(a, ui, out, err),
     }
 }
 
 fn curve(
     a: &CurveArgs,
-    verbose: bool,
+    ui: Ui,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
@@ -435,10 +370,10 @@ fn curve(
         )));
     }
     let s = load(&a.study.file)?;
-    let mut b = a.study.backend.open(verbose, err)?;
+    let mut b = open(a.study.backend, ui, err)?;
     let scene = b.prepare(Scene::Uniform(rho)).map_err(render_error)?;
     let poses: Vec<SensorPose> = heights.iter().map(|h| SensorPose::at_height(*h)).collect();
-    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor curve")?;
+    let flux = fluxes(&mut b, &s, &poses, &scene, &ui.progress("sensor curve"))?;
     // The trigger state coming down from above, as in step 1.
     let mut trig = s.trigger();
     let mut fired = vec![false; heights.len()];
@@ -502,7 +437,7 @@ fn curve(
 
 fn edge(
     a: &EdgeArgs,
-    verbose: bool,
+    ui: Ui,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
@@ -533,10 +468,10 @@ fn edge(
         height_mm: a.height,
         baseline_rad: 0.0,
     };
-    let mut b = a.study.backend.open(verbose, err)?;
+    let mut b = open(a.study.backend, ui, err)?;
     let scene = b.prepare(Scene::Edge(surface)).map_err(render_error)?;
     let poses: Vec<SensorPose> = positions.iter().map(|p| pose(*p)).collect();
-    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor edge")?;
+    let flux = fluxes(&mut b, &s, &poses, &scene, &ui.progress("sensor edge"))?;
     let (mut rising, mut falling) = (vec![false; positions.len()], vec![false; positions.len()]);
     let mut t = s.trigger();
     for i in 0..positions.len() {
@@ -637,7 +572,7 @@ fn edge(
 
 fn trigger_height(
     a: &StudyArgs,
-    verbose: bool,
+    ui: Ui,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
@@ -650,8 +585,9 @@ fn trigger_height(
     for axis in 0..2 {
         jobs.extend(tilts.iter().map(|t| (Some(axis), *t)));
     }
-    let mut b = a.backend.open(verbose, err)?;
+    let mut b = open(a.backend, ui, err)?;
     let width = b.batch_width();
+    let progress = ui.progress("sensor trigger-height");
     let mut results: Vec<Option<f64>> = Vec::with_capacity(jobs.len());
     for (i, (axis, x)) in jobs.iter().enumerate() {
         let (sensor, rho) = match axis {
@@ -672,7 +608,7 @@ fn trigger_height(
             })
             .map_err(render_error)?;
         results.push(h);
-        progress(err, "trigger height", i, jobs.len());
+        progress.set(i as u64 + 1, jobs.len() as u64);
     }
     let by_rho = results[..rhos.len()].to_vec();
     let by_tilt = [
@@ -773,7 +709,7 @@ fn trigger_height(
 
 fn scan(
     a: &ScanArgs,
-    verbose: bool,
+    ui: Ui,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
@@ -843,12 +779,12 @@ fn scan(
             baseline_rad: baseline,
         })
         .collect();
-    let mut b = a.study.backend.open(verbose, err)?;
+    let mut b = open(a.study.backend, ui, err)?;
     let art = std::sync::Arc::new(art);
     let scene = b
         .prepare(Scene::Artwork(art.clone()))
         .map_err(render_error)?;
-    let flux = fluxes(&mut b, &s, &poses, &scene, err, "sensor scan")?;
+    let flux = fluxes(&mut b, &s, &poses, &scene, &ui.progress("sensor scan"))?;
     let mut trig = s.trigger();
     let rows: Vec<(f64, [f64; 2], f64, bool)> = points
         .iter()

@@ -7,7 +7,7 @@ use crate::RenderError;
 
 /// What the adapter is: its name, driver and kind, as printed with `--verbose` and
 /// recorded in JSON output.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct AdapterSummary {
     pub name: String,
     pub backend: String,

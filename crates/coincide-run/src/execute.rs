@@ -1,0 +1,381 @@
+//! A run: a [`RunSpec`] checked, its rig and engine built, the procedure run with an
+//! optional recording, and the [`RunReport`].
+
+use std::io::Write;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+use coincide_arm::Joints;
+use coincide_engine::{
+    run as run_engine, Actuators, AnalyticRig, Engine, Event, IdealSensor, Phase, Rig, SteppedRig,
+};
+
+use crate::error::check_probability;
+use crate::report::{offsets, pose_steps, FailureReport, FixedPoint, PlaneMm, RunReport};
+use crate::sensor::{physical_sensor, sha256_hex, SensorReport};
+use crate::settings::Settings;
+use crate::spec::{LiveSpec, RigKind, RunSpec, SensorKind};
+use crate::Error;
+
+/// How a run is carried out (none of it changes what the run is).
+#[derive(Debug, Default)]
+pub struct RunOptions<'a> {
+    /// Record the run to this HDF5 file (never overwritten).
+    pub record: Option<&'a Path>,
+    /// Name the GPU adapter in the notes.
+    pub verbose: bool,
+    /// Set by the caller (Ctrl-C) to stop a live rig's motion.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+/// A rig built from a specification, with what the engine needs to know of it.
+pub struct BuiltRig {
+    pub rig: Box<dyn Rig>,
+    pub sensor: SensorReport,
+    /// The settings the engine runs with (the sensing floor raised to the physical
+    /// sensor's).
+    pub settings: Settings,
+}
+
+impl std::fmt::Debug for BuiltRig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BuiltRig")
+            .field("sensor", &self.sensor)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Checks everything in `spec` that can be checked without building anything.
+pub fn check(spec: &RunSpec) -> Result<(), Error> {
+    spec.settings.validate_engine()?;
+    if !spec.start().is_finite() {
+        return Err(Error::out_of_range(
+            "start pose",
+            format!("{:?} deg", spec.start_deg),
+            "every angle must be a finite number",
+        ));
+    }
+    check_probability("--missed-steps", spec.missed_steps)?;
+    if spec.backlash_half_steps > 10_000 {
+        return Err(Error::out_of_range(
+            "--backlash",
+            spec.backlash_half_steps,
+            "must lie in [0, 10000] half-steps",
+        ));
+    }
+    match spec.rig {
+        RigKind::Analytic if spec.backlash_half_steps > 0 || spec.missed_steps > 0.0 => {
+            Err(Error::Conflict(
+                "--backlash and --missed-steps need a stepped rig: add --rig sim".into(),
+            ))
+        }
+        RigKind::Analytic if spec.sensor == SensorKind::Physical => Err(Error::Conflict(
+            "--sensor physical needs the simulated rig: add --rig sim (the analytic rig has the ideal sensor only)".into(),
+        )),
+        RigKind::Live if spec.live.is_none() => Err(Error::Conflict(
+            "--rig live needs --port PATH: the TeachMover's serial port (or the path `coincide emulate` prints)".into(),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// The rig's own target: the nominal one with line A misplaced by `misplace_e_mm`.
+fn rig_target(spec: &RunSpec) -> Result<coincide_target::TargetDescriptor, Error> {
+    let mut t = spec.settings.target.clone();
+    t.line_a.e_mm += spec.misplace_e_mm;
+    t.validate().map_err(|x| match x {
+        coincide_arm::ConfigError::OutOfRange { value, valid, .. } => Error::OutOfRange {
+            name: "--misplace-e".into(),
+            value,
+            expected: valid,
+        },
+        other => Error::Config(other),
+    })?;
+    Ok(t)
+}
+
+/// Builds the rig `spec` describes (checked first). `notes` gets the backend's notes.
+pub fn build_rig(
+    spec: &RunSpec,
+    options: &RunOptions<'_>,
+    notes: &mut dyn Write,
+) -> Result<BuiltRig, Error> {
+    check(spec)?;
+    let (rig, sensor, settings): (Box<dyn Rig>, SensorReport, Settings) = match spec.rig {
+        RigKind::Analytic => {
+            let s = spec.settings.clone();
+            let ideal = IdealSensor::new(s.engine.trigger_height_mm);
+            let rig = AnalyticRig::new(s.arm.clone(), rig_target(spec)?, ideal, spec.start());
+            (Box::new(rig), SensorReport::ideal(&s), s)
+        }
+        RigKind::Sim => {
+            let (rig, report, s) = stepped_rig(spec, options.verbose, notes)?;
+            (Box::new(rig), report, s)
+        }
+        RigKind::Live => {
+            let live = spec
+                .live
+                .as_ref()
+                .ok_or_else(|| Error::Conflict("--rig live needs --port PATH".into()))?;
+            let s = spec.settings.clone();
+            let stop = options.stop.clone().unwrap_or_default();
+            let (rig, report) = live_rig(live, &s, spec.start(), stop)?;
+            (Box::new(rig), report, s)
+        }
+    };
+    Ok(BuiltRig {
+        rig,
+        sensor,
+        settings,
+    })
+}
+
+/// The live rig on its ports: connected (the registers and the sensor read before any
+/// motion), and its description.
+fn live_rig(
+    live: &LiveSpec,
+    s: &Settings,
+    start: Joints,
+    stop: Arc<AtomicBool>,
+) -> Result<(coincide_live::LiveRig, SensorReport), Error> {
+    use coincide_live::{LiveRig, Readout, SensorBoard, TeachMover};
+    live.config.validate()?;
+    let robot = TeachMover::open(&live.port, live.config.clone()).map_err(|e| Error::Port {
+        what: "--port",
+        message: e.to_string(),
+    })?;
+    let readout = match &live.sensor_port {
+        Some(p) => Readout::Board(SensorBoard::open(p, live.config.clone()).map_err(|e| {
+            Error::Port {
+                what: "--sensor-port",
+                message: e.to_string(),
+            }
+        })?),
+        None => Readout::InputBit,
+    };
+    let report = SensorReport::Live {
+        trigger_height_mm: s.engine.trigger_height_mm,
+        d_mm: s.arm.l3_mm + s.engine.trigger_height_mm,
+        port: live.port.clone(),
+        sensor_port: live.sensor_port.clone(),
+        readout: match &live.sensor_port {
+            Some(p) => format!("sensor board on {p}"),
+            None => format!(
+                "@READ input bit {} ({})",
+                live.config.sensor_bit,
+                if live.config.sensor_active_high {
+                    "high = fired"
+                } else {
+                    "low = fired"
+                }
+            ),
+        },
+        live: live.config.clone(),
+    };
+    let rig = LiveRig::connect(s.arm.clone(), live.config.clone(), robot, readout, start, stop)
+        .map_err(|e| Error::Connect {
+            port: live.port.clone(),
+            message: e.to_string(),
+        })?;
+    Ok((rig, report))
+}
+
+/// The recording's header of a run.
+fn record_header(spec: &RunSpec, s: &Settings, sensor: &SensorReport) -> coincide_record::Header {
+    let json = |v: &dyn erased::Json| v.to_json();
+    let target_json = json(&s.target);
+    coincide_record::Header {
+        software: format!("coincide {}", env!("CARGO_PKG_VERSION")),
+        rig: spec.rig.name().into(),
+        sensor: spec.sensor.name().into(),
+        seed: spec.seed,
+        start_deg: spec.start_deg,
+        arm_json: json(&s.arm),
+        target_sha256: sha256_hex(target_json.as_bytes()),
+        target_json,
+        engine_json: json(&s.engine),
+        sensor_json: json(sensor),
+        run_json: json(spec),
+        artwork_sha256: sensor.artwork_sha256().to_owned(),
+    }
+}
+
+/// JSON texts of the header's parts (their types cannot fail to serialize).
+mod erased {
+    pub(super) trait Json {
+        fn to_json(&self) -> String;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn to_json(&self) -> String {
+            serde_json::to_string(self).unwrap_or_default()
+        }
+    }
+}
+
+/// Runs `spec`: builds its rig, runs the engine from the start estimate, records it
+/// with `options.record`, calls `on_event` with every request and its answer, and
+/// returns the report. A run that stops is [`Error::Run`], with the recording (if any)
+/// finished and marked with the error.
+pub fn execute(
+    spec: &RunSpec,
+    options: &RunOptions<'_>,
+    notes: &mut dyn Write,
+    on_event: &mut dyn FnMut(&Event),
+) -> Result<RunReport, Error> {
+    let BuiltRig {
+        mut rig,
+        sensor,
+        settings: s,
+    } = build_rig(spec, options, notes)?;
+    let start = spec.start();
+    let mut engine =
+        Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start).map_err(Error::Refused)?;
+    let mut recorder = match options.record {
+        Some(path) => Some(coincide_record::Recorder::create(
+            path,
+            &record_header(spec, &s, &sensor),
+            &s.arm,
+        )?),
+        None => None,
+    };
+    let mut record_error: Option<coincide_record::RecordError> = None;
+    let mut events: Vec<Event> = Vec::new();
+    let clock = std::time::Instant::now();
+    let result = run_engine(&mut engine, rig.as_mut(), |ev| {
+        if let (Some(r), None) = (recorder.as_mut(), &record_error) {
+            record_error = r.record(ev).err();
+        }
+        on_event(ev);
+        events.push(ev.clone());
+    });
+    if let Some(e) = record_error {
+        return Err(e.into());
+    }
+    let outcome = match result {
+        Ok(o) => o,
+        Err(source) => {
+            let e = Error::Run {
+                source,
+                pose: events.last().and_then(|ev| ev.truth),
+            };
+            if let Some(r) = recorder {
+                let summary = FailureReport::of(&e);
+                r.finish(&coincide_record::RunResult {
+                    status: "error".into(),
+                    error: summary.error.clone(),
+                    outcome_json: "{}".into(),
+                    summary_json: serde_json::to_string(&summary).unwrap_or_default(),
+                })?;
+            }
+            return Err(e);
+        }
+    };
+    let wall_time_s = clock.elapsed().as_secs_f64();
+    let stats = rig.stats();
+    // A robot does not know its true pose: the engine's estimate stands in for it.
+    let truth_known = rig.truth().is_some();
+    let truth = rig.truth().unwrap_or(outcome.pose);
+    // Half-steps commanded, from the registers' changes between observations.
+    let mut half_steps_moved: i64 = 0;
+    let mut previous = s.arm.to_half_steps(&Joints::default());
+    for ev in &events {
+        let now = s.arm.to_half_steps(&ev.observation.registers);
+        let d = now - previous;
+        half_steps_moved += d.waist.abs() + d.shoulder.abs() + d.elbow.abs();
+        previous = now;
+    }
+    let wrist = s.arm.wrist(&truth);
+    let report = RunReport {
+        status: "ok",
+        rig: spec.rig.name(),
+        half_steps_moved: stats.map_or(half_steps_moved, |x| x.half_steps_moved as i64),
+        sensor,
+        sensor_evaluations: stats.map(|x| x.sensor_evaluations),
+        sensor_dispatches: stats.map(|x| x.sensor_dispatches),
+        wall_time_s,
+        seed: spec.seed,
+        start: (&start).into(),
+        final_pose: (&truth).into(),
+        wrist_mm: PlaneMm {
+            x: wrist.radial_mm,
+            y: wrist.height_mm,
+        },
+        fixed_point: FixedPoint {
+            pose: (&outcome.pose).into(),
+            wrist_mm: PlaneMm {
+                x: outcome.wrist.radial_mm,
+                y: outcome.wrist.height_mm,
+            },
+        },
+        error_um: truth_known.then(|| PlaneMm {
+            x: 1000.0 * (wrist.radial_mm - outcome.wrist.radial_mm),
+            y: 1000.0 * (wrist.height_mm - outcome.wrist.height_mm),
+        }),
+        truth_known,
+        offsets: offsets(&s.arm, &outcome),
+        registers: pose_steps(&s.arm, &outcome.registers),
+        cycles: outcome.cycles,
+        cycle_wrist_heights_mm: events
+            .iter()
+            .filter(|ev| matches!(ev.phase, Phase::Step2(_)))
+            .filter_map(|ev| ev.truth.map(|t| s.arm.wrist(&t).height_mm))
+            .collect(),
+        line_b_radial_mm: outcome.line_b_radial_mm,
+        requests: outcome.requests,
+        seeks: outcome.seeks,
+        edges: outcome.edges.clone(),
+        engine: s.engine.clone(),
+        target: s.target.name.clone(),
+        misplace_e_mm: spec.misplace_e_mm,
+    };
+    if let Some(r) = recorder {
+        r.finish(&coincide_record::RunResult {
+            status: "ok".into(),
+            error: String::new(),
+            outcome_json: serde_json::to_string(&outcome).unwrap_or_default(),
+            summary_json: serde_json::to_string(&report).unwrap_or_default(),
+        })?;
+    }
+    Ok(report)
+}
+
+/// The stepped rig of a simulated `spec` (its rig kind aside): at the start, with the
+/// ideal or the physical sensor, the settings' sensing floor raised to the sensor's.
+pub fn stepped_rig(
+    spec: &RunSpec,
+    verbose: bool,
+    notes: &mut dyn Write,
+) -> Result<(SteppedRig, SensorReport, Settings), Error> {
+    let mut s = spec.settings.clone();
+    let target = rig_target(spec)?;
+    let start = spec.start();
+    let b = i64::from(spec.backlash_half_steps);
+    let actuators = Actuators {
+        backlash_half_steps: [b, b, b],
+        missed_step_probability: spec.missed_steps,
+        seed: spec.seed,
+    };
+    Ok(match spec.sensor {
+        SensorKind::Ideal => {
+            let ideal = IdealSensor::new(s.engine.trigger_height_mm);
+            let report = SensorReport::ideal(&s);
+            let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
+            (rig, report, s)
+        }
+        SensorKind::Physical => {
+            let built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
+            s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(built.sensing_floor_mm);
+            let rig =
+                SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)
+                    .map_err(|e| Error::Run {
+                        source: coincide_engine::RunError::Rig {
+                            phase: Phase::ReadStart,
+                            source: e,
+                        },
+                        pose: None,
+                    })?;
+            (rig, SensorReport::Physical(Box::new(built.report)), s)
+        }
+    })
+}

@@ -1,0 +1,41 @@
+//! Runs and studies of coincide as a library: everything the `coincide` command does
+//! between parsing its options and printing its results.
+//!
+//! - [`RunSpec`]: a run, resolved and versioned (the recording's `run_json`);
+//!   [`execute`] builds its rig and engine, runs it (optionally recording it) and
+//!   returns a typed [`RunReport`], whose serialization is `init --format json`.
+//! - [`replay_recorded`] and [`resimulate`]: a recording fed back to the engine, or its
+//!   configuration simulated again, with typed differences.
+//! - [`study`]: Monte Carlo studies (repeatability, sweeps) whose every run is seeded
+//!   from (study seed, run index), so that shards computed anywhere merge into the
+//!   study an unsharded run gives.
+//! - [`Error`]: one error type; [`Error::is_bad_input`] tells the caller's input from a
+//!   run that failed.
+#![warn(unreachable_pub)]
+
+mod error;
+mod execute;
+mod replay;
+mod report;
+mod sensor;
+mod settings;
+mod spec;
+pub mod study;
+
+pub use error::Error;
+pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
+pub use replay::{
+    replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay,
+    ReplayDetail, ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
+};
+pub use report::{FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport};
+pub use sensor::{
+    open_backend, physical_sensor, raster_sha256, sha256_hex, BackendReport, BuiltSensor,
+    PhysicalReport, PhysicalSpec, SensorReport, SENSING_MARGIN_MM,
+};
+pub use settings::{ConfigPaths, Settings};
+pub use spec::{
+    ArtworkFile, Backend, LiveSpec, RigKind, RunSpec, SensorKind, DEFAULT_BACKLASH_HALF_STEPS,
+    DEFAULT_START_DEG,
+    RUN_SPEC_VERSION,
+};

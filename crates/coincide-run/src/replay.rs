@@ -1,0 +1,401 @@
+//! A recording fed back to the current engine ([`replay_recorded`]), or its
+//! configuration simulated again ([`resimulate`]), with typed differences.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use coincide_arm::{ArmConfig, HalfSteps, Joints};
+use coincide_engine::{Engine, EngineConfig, Outcome, Phase, Request};
+use coincide_record::{replay as replay_events, Recording, ReplayEnd};
+use coincide_target::TargetDescriptor;
+use serde::{Deserialize, Serialize};
+
+use crate::report::{PlaneMm, PoseDeg};
+use crate::{execute, Backend, Error, FailureReport, RigKind, RunOptions, RunReport, RunSpec};
+
+fn parse<T: serde::de::DeserializeOwned>(
+    r: &Recording,
+    name: &str,
+    text: &str,
+) -> Result<T, Error> {
+    serde_json::from_str(text).map_err(|e| Error::Recording {
+        path: r.path.clone(),
+        why: format!("'/config' attribute '{name}' is not a valid description: {e}"),
+    })
+}
+
+/// Whether a replay or a re-simulation agrees with its recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ReplayStatus {
+    Matches,
+    /// The replayed engine parted from the recording.
+    Diverged,
+    /// The re-simulation ended differently.
+    Differs,
+}
+
+/// A request and the phase it was made in.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RequestAt {
+    pub phase: Phase,
+    pub request: Request,
+}
+
+impl RequestAt {
+    fn of(p: Option<(Phase, Request)>) -> Option<Self> {
+        p.map(|(phase, request)| Self { phase, request })
+    }
+}
+
+impl std::fmt::Display for RequestAt {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {}", self.phase, self.request)
+    }
+}
+
+/// How the engine's run under the replay ended.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ReplayDetail {
+    /// The engine's request `index` parted from the recorded one.
+    Diverged {
+        index: usize,
+        why: String,
+        recorded: Option<RequestAt>,
+        new: Option<RequestAt>,
+        /// The engine's pose estimate then.
+        estimate: Option<PoseDeg>,
+    },
+    /// The recording ended while the engine had more requests: an incomplete
+    /// recording, or a run that stopped on a rig error (`recorded_error`).
+    RecordingEnded {
+        next: RequestAt,
+        recorded_error: Option<String>,
+    },
+    /// The engine stopped with `error` (as recorded, where the statuses match).
+    Stopped {
+        error: String,
+        recorded_error: Option<String>,
+    },
+    /// The engine finished; `differences` lists where its result differs from the
+    /// recorded outcome beyond the tolerance.
+    Finished {
+        differences: Vec<String>,
+        pose: PoseDeg,
+        offsets: PoseDeg,
+        /// The recorded run's error, where it stopped instead.
+        #[serde(skip)]
+        recorded_error: Option<String>,
+    },
+}
+
+/// The replay of a recording's observations.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Replay {
+    pub file: PathBuf,
+    pub software: String,
+    pub complete: bool,
+    pub recorded_requests: usize,
+    pub matched: usize,
+    pub status: ReplayStatus,
+    #[serde(flatten)]
+    pub detail: ReplayDetail,
+}
+
+/// Feeds the recorded observations to the current engine and compares its requests
+/// with the recorded ones, rotations within `tolerance_deg`.
+pub fn replay_recorded(rec: &Recording, tolerance_deg: f64) -> Result<Replay, Error> {
+    if !(tolerance_deg.is_finite() && tolerance_deg >= 0.0) {
+        return Err(Error::out_of_range(
+            "--tolerance",
+            tolerance_deg,
+            "a non-negative angle in degrees",
+        ));
+    }
+    let arm: ArmConfig = parse(rec, "arm_json", &rec.header.arm_json)?;
+    let target: TargetDescriptor = parse(rec, "target_json", &rec.header.target_json)?;
+    let engine: EngineConfig = parse(rec, "engine_json", &rec.header.engine_json)?;
+    let s = rec.header.start_deg;
+    let start = Joints::from_deg(s[0], s[1], s[2]);
+    let mut engine = Engine::new(arm, &target, engine, start).map_err(|e| Error::Recording {
+        path: rec.path.clone(),
+        why: format!("the recorded configuration is refused: {e}"),
+    })?;
+    let tol = tolerance_deg.to_radians();
+    let rep = replay_events(&mut engine, &rec.events, tol);
+    let recorded_error = rec
+        .result
+        .as_ref()
+        .filter(|r| r.status == "error")
+        .map(|r| r.error.clone());
+    let (ok, detail) = match rep.end {
+        ReplayEnd::Diverged(d) => (
+            false,
+            ReplayDetail::Diverged {
+                index: d.index,
+                why: d.why,
+                recorded: RequestAt::of(d.recorded),
+                new: RequestAt::of(d.new),
+                estimate: d.estimate.as_ref().map(PoseDeg::from),
+            },
+        ),
+        // A complete recording that ran out: the run stopped on a rig error (its failed
+        // request has no observation), or the recording lost rows.
+        ReplayEnd::RecordingEnded { next } => (
+            !rec.complete || recorded_error.is_some(),
+            ReplayDetail::RecordingEnded {
+                next: RequestAt {
+                    phase: next.0,
+                    request: next.1,
+                },
+                recorded_error,
+            },
+        ),
+        ReplayEnd::Failed(e) => {
+            let recorded = rec.result.as_ref().map(|r| r.error.clone());
+            (
+                recorded.as_ref().is_none_or(|r| *r == e.to_string()),
+                ReplayDetail::Stopped {
+                    error: e.to_string(),
+                    recorded_error: recorded,
+                },
+            )
+        }
+        ReplayEnd::Finished(outcome) => {
+            let recorded: Option<serde_json::Value> = rec
+                .result
+                .as_ref()
+                .and_then(|r| serde_json::from_str(&r.outcome_json).ok());
+            let differences = compare_outcome(recorded.as_ref(), &outcome, tol);
+            (
+                differences.is_empty() && recorded_error.is_none(),
+                ReplayDetail::Finished {
+                    differences,
+                    pose: (&outcome.pose).into(),
+                    offsets: (&outcome.offsets).into(),
+                    recorded_error,
+                },
+            )
+        }
+    };
+    Ok(Replay {
+        file: rec.path.clone(),
+        software: rec.software.clone(),
+        complete: rec.complete,
+        recorded_requests: rep.recorded,
+        matched: rep.matched,
+        status: if ok {
+            ReplayStatus::Matches
+        } else {
+            ReplayStatus::Diverged
+        },
+        detail,
+    })
+}
+
+/// The engine's outcome as a recording keeps it (`/result` attribute `outcome_json`).
+#[derive(Debug, Deserialize)]
+struct RecordedOutcome {
+    pose: RecordedJoints,
+    offsets: RecordedJoints,
+}
+
+#[derive(Debug, Deserialize)]
+struct RecordedJoints {
+    waist_rad: f64,
+    shoulder_rad: f64,
+    elbow_rad: f64,
+}
+
+/// The differences between a recorded outcome and a new one, beyond `tol` (rad).
+fn compare_outcome(
+    recorded: Option<&serde_json::Value>,
+    outcome: &Outcome,
+    tol: f64,
+) -> Vec<String> {
+    let Some(r) = recorded else {
+        return vec!["the recording has no outcome to compare with".into()];
+    };
+    let r: RecordedOutcome = match RecordedOutcome::deserialize(r) {
+        Ok(r) => r,
+        Err(e) => return vec![format!("the recorded outcome does not read: {e}")],
+    };
+    let mut differs = Vec::new();
+    for (name, old, new) in [
+        ("pose", &r.pose, &outcome.pose),
+        ("offsets", &r.offsets, &outcome.offsets),
+    ] {
+        for (key, x, v) in [
+            ("waist_rad", old.waist_rad, new.waist_rad),
+            ("shoulder_rad", old.shoulder_rad, new.shoulder_rad),
+            ("elbow_rad", old.elbow_rad, new.elbow_rad),
+        ] {
+            if (x - v).abs() > tol {
+                differs.push(format!("{name}.{key}: recorded {x:.12}, now {v:.12} rad"));
+            }
+        }
+    }
+    differs
+}
+
+/// What a re-simulation accepts as equal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResimulationTolerance {
+    /// Final pose, per joint (deg).
+    pub pose_deg: f64,
+    /// The residual of the true wrist (µm).
+    pub wrist_um: f64,
+}
+
+/// The parts of a recorded run report a re-simulation compares.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedSummary {
+    pub status: String,
+    #[serde(default)]
+    pub error: Option<String>,
+    #[serde(default)]
+    pub registers: Option<RecordedRegisters>,
+    #[serde(default)]
+    pub final_pose: Option<PoseDeg>,
+    #[serde(default)]
+    pub error_um: Option<PlaneMm>,
+}
+
+/// The registers of a recorded report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedRegisters {
+    pub half_steps: HalfSteps,
+}
+
+/// The run made again: its report, or how it stopped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum NewRun {
+    Finished(Box<RunReport>),
+    Stopped(FailureReport),
+}
+
+/// A recorded configuration simulated again, compared with its recorded report.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Resimulation {
+    pub file: PathBuf,
+    pub rig: &'static str,
+    pub status: ReplayStatus,
+    pub differences: Vec<String>,
+    pub tolerance_deg: f64,
+    pub tolerance_um: f64,
+    pub recorded: RecordedSummary,
+    pub new: NewRun,
+}
+
+/// Runs the recorded configuration again on the simulator (on `backend` instead of the
+/// recorded one, if given) and compares: status, registers to the half-step, final
+/// pose and wrist residual within `tol`.
+pub fn resimulate(
+    rec: &Recording,
+    backend: Option<Backend>,
+    tol: ResimulationTolerance,
+    verbose: bool,
+    notes: &mut dyn Write,
+) -> Result<Resimulation, Error> {
+    let refuse = |why: &str| Error::Recording {
+        path: rec.path.clone(),
+        why: why.into(),
+    };
+    if rec.header.run_json.trim().is_empty() || rec.header.run_json.trim() == "{}" {
+        return Err(refuse("the recording has no run description ('/config' attribute 'run_json'), so it cannot be simulated again; replay its observations instead (without --rig)"));
+    }
+    let mut spec: RunSpec = parse(rec, "run_json", &rec.header.run_json)?;
+    if spec.rig == RigKind::Live {
+        return Err(refuse("a run on a robot cannot be simulated again from its configuration (the true start pose is unknown); replay its observations instead (without --rig)"));
+    }
+    if let Some(b) = backend {
+        spec.backend = b;
+    }
+    let recorded: RecordedSummary = rec
+        .result
+        .as_ref()
+        .and_then(|r| serde_json::from_str(&r.summary_json).ok())
+        .ok_or_else(|| refuse("the recording has no result to compare with (it is incomplete, or has no '/result' summary_json)"))?;
+    let options = RunOptions {
+        verbose,
+        ..RunOptions::default()
+    };
+    let new = match execute(&spec, &options, notes, &mut |_| {}) {
+        Ok(r) => NewRun::Finished(Box::new(r)),
+        Err(e) => NewRun::Stopped(FailureReport::of(&e)),
+    };
+    let mut differs = Vec::new();
+    match (&new, recorded.status.as_str()) {
+        (NewRun::Finished(n), "ok") => {
+            if let Some(r) = &recorded.registers {
+                let (a, b) = (r.half_steps, n.registers.half_steps);
+                for (j, x, y) in [
+                    ("waist", a.waist, b.waist),
+                    ("shoulder", a.shoulder, b.shoulder),
+                    ("elbow", a.elbow, b.elbow),
+                ] {
+                    if x != y {
+                        differs.push(format!(
+                            "final {j} register: recorded {x}, now {y} half-steps"
+                        ));
+                    }
+                }
+            }
+            if let Some(p) = &recorded.final_pose {
+                let q = n.final_pose;
+                for (j, x, y) in [
+                    ("waist", p.waist_deg, q.waist_deg),
+                    ("shoulder", p.shoulder_deg, q.shoulder_deg),
+                    ("elbow", p.elbow_deg, q.elbow_deg),
+                ] {
+                    if (x - y).abs() > tol.pose_deg {
+                        differs.push(format!("final pose {j}: recorded {x:.9}°, now {y:.9}°"));
+                    }
+                }
+            }
+            if let (Some(a), Some(b)) = (recorded.error_um, n.error_um) {
+                for (axis, x, y) in [("x", a.x, b.x), ("y", a.y, b.y)] {
+                    if (x - y).abs() > tol.wrist_um {
+                        differs.push(format!(
+                            "wrist residual {axis}: recorded {x:+.3} µm, now {y:+.3} µm"
+                        ));
+                    }
+                }
+            }
+        }
+        (NewRun::Stopped(n), "error") => {
+            if recorded.error.as_deref() != Some(n.error.as_str()) {
+                differs.push(format!(
+                    "error: recorded {:?}, now {:?}",
+                    recorded.error.as_deref().unwrap_or(""),
+                    n.error
+                ));
+            }
+        }
+        (NewRun::Finished(_), old) => {
+            differs.push(format!("status: recorded \"{old}\", now \"ok\""));
+        }
+        (NewRun::Stopped(n), old) => {
+            differs.push(format!(
+                "status: recorded \"{old}\", now \"error\" \"{}\"",
+                n.error
+            ));
+        }
+    }
+    Ok(Resimulation {
+        file: rec.path.clone(),
+        rig: "sim",
+        status: if differs.is_empty() {
+            ReplayStatus::Matches
+        } else {
+            ReplayStatus::Differs
+        },
+        differences: differs,
+        tolerance_deg: tol.pose_deg,
+        tolerance_um: tol.wrist_um,
+        recorded,
+        new,
+    })
+}

@@ -1,0 +1,247 @@
+//! What a run is made from: [`RunSpec`], resolved from options and files before anything
+//! is built, kept in every recording (`/config` attribute `run_json`) and run again by
+//! [`crate::resimulate`].
+
+use std::path::PathBuf;
+
+use coincide_arm::Joints;
+use coincide_artwork::Inks;
+use coincide_sensor::SensorConfig;
+use serde::{Deserialize, Serialize};
+
+use crate::settings::Settings;
+
+/// The version of [`RunSpec`] this library writes. Version 1 is the layout before the
+/// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged.
+pub const RUN_SPEC_VERSION: u32 = 2;
+
+fn version_1() -> u32 {
+    1
+}
+
+/// Which rig answers the engine's requests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum RigKind {
+    /// The report's model: continuous joints, the ideal sensor, exact crossings.
+    Analytic,
+    /// A simulated TeachMover: joints in integer half-steps (with --backlash and
+    /// --missed-steps), the physical sensor over the target artwork (or --sensor ideal).
+    Sim,
+    /// A real TeachMover on the serial port --port (or `coincide emulate`'s), the sensor
+    /// on an input bit or on the board at --sensor-port.
+    Live,
+}
+
+impl RigKind {
+    /// `analytic`, `sim` or `live`, as the JSON report and the recording name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            RigKind::Analytic => "analytic",
+            RigKind::Sim => "sim",
+            RigKind::Live => "live",
+        }
+    }
+
+    /// A few words for the text report.
+    pub fn describe(self) -> &'static str {
+        match self {
+            RigKind::Analytic => "analytic rig (continuous joints)",
+            RigKind::Sim => "simulated rig (half-steps)",
+            RigKind::Live => "live TeachMover",
+        }
+    }
+}
+
+/// The sensor a simulated arm carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum SensorKind {
+    /// The report's ideal sensor: fires at h over white, releases over black.
+    Ideal,
+    /// The physical IR sensor (coincide-sensor) over the target artwork, calibrated to
+    /// fire at h over the paper.
+    Physical,
+}
+
+impl SensorKind {
+    /// `ideal` or `physical`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorKind::Ideal => "ideal",
+            SensorKind::Physical => "physical",
+        }
+    }
+}
+
+/// The physical sensor's flux backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The reference integrator (f64, adaptive, all cores).
+    Cpu,
+    /// The wgpu renderer (f32, batched; lavapipe where there is no GPU), within 0.5 % of
+    /// the reference's peak flux.
+    Gpu,
+    /// The GPU where an adapter exists, else the CPU reference.
+    Auto,
+}
+
+impl Backend {
+    pub(crate) fn choice(self) -> coincide_render::BackendChoice {
+        match self {
+            Backend::Cpu => coincide_render::BackendChoice::Cpu,
+            Backend::Gpu => coincide_render::BackendChoice::Gpu,
+            Backend::Auto => coincide_render::BackendChoice::Auto,
+        }
+    }
+}
+
+/// Printed artwork from a file (a PNG from `coincide target render`, or a scan), placed
+/// on the work surface.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ArtworkFile {
+    /// The grey-level PNG (0 = full ink, 255 = bare paper).
+    pub png: PathBuf,
+    /// World position of the image's top-left corner (mm).
+    pub top_left_mm: [f64; 2],
+    /// Its resolution (dots per inch).
+    pub dpi: f64,
+}
+
+/// Everything a run is made from, resolved from the options and files: what `--record`
+/// keeps and [`crate::resimulate`] runs again.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// The layout of this description ([`RUN_SPEC_VERSION`]; 1 where it is missing).
+    #[serde(default = "version_1")]
+    pub spec_version: u32,
+    pub rig: RigKind,
+    pub sensor: SensorKind,
+    pub backend: Backend,
+    /// The operator's start estimate, and the simulated rig's true start (deg).
+    pub start_deg: [f64; 3],
+    /// The rig's target has line A this far from the waist axis beyond the descriptor's
+    /// e (mm); the engine assumes the descriptor.
+    pub misplace_e_mm: f64,
+    pub backlash_half_steps: u32,
+    /// Probability that a commanded half-step is lost.
+    pub missed_steps: f64,
+    /// Seed of the missed steps and the sensor noise.
+    pub seed: u64,
+    /// Resolution the built-in artwork is rendered at (dpi).
+    pub dpi: f64,
+    /// The ink the target is printed with (a name in `inks`).
+    pub ink: String,
+    /// Angle from the arm's plane to the sensor's baseline (deg).
+    pub baseline_deg: f64,
+    /// The physical sensor's settings (`None`: the reference sensor).
+    pub sensor_config: Option<SensorConfig>,
+    /// Artwork from a file instead of the target rendered at `dpi`.
+    #[serde(default)]
+    pub artwork: Option<ArtworkFile>,
+    /// Infrared reflectances by name, `paper` included (`None`: the defaults).
+    #[serde(default)]
+    pub inks: Option<Inks>,
+    /// The live link, with `rig = live`.
+    pub live: Option<LiveSpec>,
+    pub settings: Settings,
+}
+
+/// The live rig's ports and settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiveSpec {
+    pub port: String,
+    pub sensor_port: Option<String>,
+    pub config: coincide_live::LiveConfig,
+}
+
+/// The default start: sensor 20 mm above white paper beyond line B, 8° off line A, the
+/// forearm 7° from vertical (inside the physical sensor's tolerance).
+pub const DEFAULT_START_DEG: [f64; 3] = [-8.0, 38.0, 277.0];
+
+/// Play between each motor and its joint on a simulated rig where none is given
+/// (half-steps): the TeachMover's cable drive has some.
+pub const DEFAULT_BACKLASH_HALF_STEPS: u32 = 2;
+
+impl Default for RunSpec {
+    /// The README's main job: the simulated rig with the physical sensor.
+    fn default() -> Self {
+        Self {
+            spec_version: RUN_SPEC_VERSION,
+            rig: RigKind::Sim,
+            sensor: SensorKind::Physical,
+            backend: Backend::Auto,
+            start_deg: DEFAULT_START_DEG,
+            misplace_e_mm: 0.0,
+            backlash_half_steps: DEFAULT_BACKLASH_HALF_STEPS,
+            missed_steps: 0.0,
+            seed: 1,
+            dpi: 300.0,
+            ink: "carbon-black".into(),
+            baseline_deg: 0.0,
+            sensor_config: None,
+            artwork: None,
+            inks: None,
+            live: None,
+            settings: Settings::default(),
+        }
+    }
+}
+
+impl RunSpec {
+    /// The start estimate as joints.
+    pub fn start(&self) -> Joints {
+        let s = self.start_deg;
+        Joints::from_deg(s[0], s[1], s[2])
+    }
+
+    /// The physical sensor this run's options describe.
+    pub fn physical(&self) -> crate::sensor::PhysicalSpec {
+        crate::sensor::PhysicalSpec {
+            sensor_config: self.sensor_config.clone(),
+            dpi: self.dpi,
+            ink: self.ink.clone(),
+            inks: self.inks.clone(),
+            artwork: self.artwork.clone(),
+            baseline_deg: self.baseline_deg,
+            backend: self.backend,
+            paper_reflectance: None,
+            ink_reflectance: None,
+            tilt_deg: None,
+        }
+    }
+}
+
+/// The keys of a placement file (`coincide target render` writes more; they are ignored).
+#[derive(Debug, Deserialize)]
+struct Placement {
+    top_left_mm: [f64; 2],
+    dpi: f64,
+}
+
+impl ArtworkFile {
+    /// `png` placed by `placement`, or by `FILE.placement.toml` beside it.
+    pub fn load(png: &std::path::Path, placement: Option<&std::path::Path>) -> Result<Self, crate::Error> {
+        let path = placement.map_or_else(|| png.with_extension("placement.toml"), PathBuf::from);
+        let p: Placement = coincide_arm::ConfigError::load_toml(&path, "artwork placement")?;
+        if !(p.dpi.is_finite() && p.dpi > 0.0) || p.top_left_mm.iter().any(|v| !v.is_finite()) {
+            return Err(crate::Error::out_of_range(
+                format!("{}: dpi, top_left_mm", path.display()),
+                format!("{}, {:?}", p.dpi, p.top_left_mm),
+                "a resolution > 0 dpi and a finite position in mm",
+            ));
+        }
+        Ok(Self {
+            png: png.to_path_buf(),
+            top_left_mm: p.top_left_mm,
+            dpi: p.dpi,
+        })
+    }
+}

@@ -1,0 +1,226 @@
+//! What the runs of a simulated study share, what each draws, and running one.
+
+use coincide_arm::{Joint, Joints};
+use coincide_engine::{
+    run as run_engine, Actuators, Engine, IdealPathSensor, IdealSensor, PathSensor, Request, Rig,
+    SteppedRig,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use super::{RunResult, RunRow};
+use crate::error::check_probability;
+use crate::sensor::{physical_sensor, PhysicalSpec, SensorReport};
+use crate::{Error, Settings};
+
+/// How the simulated runs of a study are made (the options `study` shares with
+/// `init --rig sim`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimStudy {
+    pub settings: Settings,
+    pub sensor: crate::SensorKind,
+    /// The physical sensor, with `sensor = physical`.
+    pub physical: PhysicalSpec,
+    /// The nominal start pose (deg).
+    pub start_deg: [f64; 3],
+    /// Start poses are drawn uniformly within ± this of the nominal start, per joint (deg).
+    pub spread_deg: f64,
+    /// Before each run every joint travels a random distance within ± this to reach its
+    /// start (deg), so that the backlash is taken up from either side.
+    pub travel_deg: f64,
+    pub backlash_half_steps: u32,
+    pub missed_step_probability: f64,
+    /// The study's seed: run i draws from (seed, i) alone.
+    pub seed: u64,
+}
+
+impl SimStudy {
+    /// Checks the ranges of the shared options.
+    pub fn validate(&self) -> Result<(), Error> {
+        for (name, v, max) in [
+            ("--spread", self.spread_deg, 10.0),
+            ("--travel", self.travel_deg, 30.0),
+        ] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                return Err(Error::out_of_range(
+                    name,
+                    v,
+                    format!("must lie in [0, {max}] degrees"),
+                ));
+            }
+        }
+        check_probability("--missed-steps", self.missed_step_probability)?;
+        if self.start_deg.iter().any(|v| !v.is_finite()) {
+            return Err(Error::out_of_range(
+                "--start",
+                format!("{:?}", self.start_deg),
+                "every angle must be a finite number of degrees",
+            ));
+        }
+        self.settings.validate_engine()
+    }
+
+    /// The nominal start as joints.
+    pub fn start(&self) -> Joints {
+        let s = self.start_deg;
+        Joints::from_deg(s[0], s[1], s[2])
+    }
+}
+
+/// The generator of run `index` of a study seeded `seed`: ChaCha8 seeded with the study
+/// seed, on the stream `index`. Nothing else feeds it.
+pub fn run_rng(seed: u64, index: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index);
+    rng
+}
+
+/// What one run drew: its true start, the travel before it, the seed of its actuators
+/// and sensor noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Draw {
+    /// The run's seed (missed steps, sensor noise).
+    pub seed: u64,
+    /// The start pose (deg).
+    pub start_deg: [f64; 3],
+    /// The travel to it, per joint (deg).
+    pub travel_deg: [f64; 3],
+}
+
+const JOINTS: [Joint; 3] = [Joint::Waist, Joint::Shoulder, Joint::Elbow];
+
+impl Draw {
+    /// Run `index`'s draw: offsets within ± `spread_deg` of `nominal`, travels within
+    /// ± `travel_deg`, and a seed.
+    pub fn new(seed: u64, index: u64, nominal: Joints, spread_deg: f64, travel_deg: f64) -> Self {
+        let mut rng = run_rng(seed, index);
+        let mut start_deg = [0.0; 3];
+        let mut travel = [0.0; 3];
+        for (k, joint) in JOINTS.iter().enumerate() {
+            let offset: f64 = rng.random_range(-1.0..=1.0) * spread_deg;
+            start_deg[k] = nominal.get(*joint).to_degrees() + offset;
+            travel[k] = rng.random_range(-1.0..=1.0) * travel_deg;
+        }
+        Self {
+            seed: rng.random(),
+            start_deg,
+            travel_deg: travel,
+        }
+    }
+
+    fn start(&self) -> Joints {
+        let s = self.start_deg;
+        Joints::from_deg(s[0], s[1], s[2])
+    }
+}
+
+/// A study's sensor and the settings its engines run with; reused run after run (the
+/// physical sensor's artwork and tables are made once).
+pub(crate) struct Runner {
+    sensor: Option<Box<dyn PathSensor>>,
+    pub(crate) settings: Settings,
+    pub(crate) report: SensorReport,
+}
+
+impl Runner {
+    /// The sensor of `sim` for `settings` (a sweep's value changes them) and `physical`.
+    pub(crate) fn new(
+        sim: &SimStudy,
+        settings: Settings,
+        physical: &PhysicalSpec,
+        verbose: bool,
+        notes: &mut dyn std::io::Write,
+    ) -> Result<Self, Error> {
+        let mut settings = settings;
+        let (sensor, report): (Box<dyn PathSensor>, SensorReport) = match sim.sensor {
+            crate::SensorKind::Ideal => (
+                Box::new(IdealPathSensor::new(
+                    IdealSensor::new(settings.engine.trigger_height_mm),
+                    settings.target.clone(),
+                )),
+                SensorReport::ideal(&settings),
+            ),
+            crate::SensorKind::Physical => {
+                let b = physical_sensor(physical, &settings, &settings.target, verbose, notes)?;
+                settings.engine.sensing_floor_mm =
+                    settings.engine.sensing_floor_mm.max(b.sensing_floor_mm);
+                (
+                    Box::new(b.sensor),
+                    SensorReport::Physical(Box::new(b.report)),
+                )
+            }
+        };
+        Ok(Self {
+            sensor: Some(sensor),
+            settings,
+            report,
+        })
+    }
+
+    /// Runs the initialization of `draw` on the stepped rig: the rig starts `travel`
+    /// before the start pose and moves there, then the engine runs from the start.
+    pub(crate) fn run(&mut self, sim: &SimStudy, index: u64, draw: Draw) -> RunRow {
+        let s = &self.settings;
+        let Some(mut sensor) = self.sensor.take() else {
+            return row(index, draw, Err("the study's sensor was lost by an earlier run".into()));
+        };
+        sensor.reseed(draw.seed);
+        let start = draw.start();
+        let mut before = start;
+        for (k, joint) in JOINTS.iter().enumerate() {
+            before.set(*joint, before.get(*joint) - draw.travel_deg[k].to_radians());
+        }
+        let b = i64::from(sim.backlash_half_steps);
+        let actuators = Actuators {
+            backlash_half_steps: [b, b, b],
+            missed_step_probability: sim.missed_step_probability,
+            seed: draw.seed,
+        };
+        let mut rig = match SteppedRig::with_sensor(s.arm.clone(), sensor, actuators, before) {
+            Ok(r) => r,
+            Err(e) => return row(index, draw, Err(e.to_string())),
+        };
+        let mut pre = Ok(());
+        for (k, joint) in JOINTS.iter().enumerate() {
+            if pre.is_ok() {
+                pre = rig
+                    .execute(&Request::Move {
+                        joint: *joint,
+                        delta_rad: draw.travel_deg[k].to_radians(),
+                    })
+                    .map(|_| ());
+            }
+        }
+        let outcome = match pre {
+            Err(e) => Err(format!("travel to the start: {e}")),
+            Ok(()) => Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
+                .map_err(|e| e.to_string())
+                .and_then(|mut engine| {
+                    run_engine(&mut engine, &mut rig, |_| {}).map_err(|e| e.to_string())
+                }),
+        };
+        let truth = rig.truth_pose();
+        let result = outcome.map(|o| {
+            let w = s.arm.wrist(&truth);
+            let d = s.arm.to_half_steps(&truth) - s.arm.to_half_steps(&o.pose);
+            RunResult::Ok {
+                error_x_um: 1000.0 * (w.radial_mm - o.wrist.radial_mm),
+                error_y_um: 1000.0 * (w.height_mm - o.wrist.height_mm),
+                joint_error_half_steps: [d.waist, d.shoulder, d.elbow],
+            }
+        });
+        self.sensor = Some(rig.into_sensor());
+        row(index, draw, result)
+    }
+}
+
+fn row(index: u64, draw: Draw, result: Result<RunResult, String>) -> RunRow {
+    RunRow {
+        index,
+        draw,
+        value: None,
+        result: result.unwrap_or_else(|error| RunResult::Failed { error }),
+    }
+}

@@ -1,0 +1,207 @@
+//! Monte Carlo studies of the simulated initialization, shardable.
+//!
+//! Every run of a study draws its randomness (start offsets, travel, missed steps,
+//! sensor noise) from a generator seeded by (study seed, run index) alone
+//! ([`run_rng`]), so run *i* is the same whichever shard, machine or order computes
+//! it. A study is run as a [`Shard`] of its run indices (all of them: `0/1`), giving
+//! [`StudyRuns`]: its specification and one typed row per run. [`merge`] checks that
+//! shards make one whole study and joins them; the summaries ([`repeatability`],
+//! [`sweep`]) are computed from the rows in index order, so a merged study and an
+//! unsharded one are equal to the bit.
+
+mod draws;
+pub mod repeatability;
+mod shard;
+mod stats;
+pub mod sweep;
+
+pub use draws::{run_rng, Draw, SimStudy};
+pub use shard::{merge, read_shard_file, shard_file_name, write_shard_file, Shard, StudyRuns};
+pub use stats::Summary;
+
+use serde::{Deserialize, Serialize};
+
+/// Which study a set of runs belongs to, with its specification.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "study", rename_all = "lowercase")]
+pub enum StudySpec {
+    Repeatability(repeatability::RepeatabilitySpec),
+    Sweep(sweep::SweepSpec),
+}
+
+impl StudySpec {
+    /// `repeatability` or `sweep`: the stem of the study's files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            StudySpec::Repeatability(_) => "repeatability",
+            StudySpec::Sweep(_) => "sweep",
+        }
+    }
+
+    /// How many runs the whole study has.
+    pub fn total_runs(&self) -> u64 {
+        match self {
+            StudySpec::Repeatability(r) => u64::from(r.runs),
+            StudySpec::Sweep(s) => s.values.len() as u64 * u64::from(s.runs_per_value),
+        }
+    }
+
+    /// Checks the specification.
+    pub fn validate(&self) -> Result<(), crate::Error> {
+        match self {
+            StudySpec::Repeatability(r) => r.validate(),
+            StudySpec::Sweep(s) => s.validate(),
+        }
+    }
+
+    /// Computes `shard`'s runs; `progress(done, of)` after each.
+    pub fn run(
+        &self,
+        shard: Shard,
+        verbose: bool,
+        notes: &mut dyn std::io::Write,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> Result<StudyRuns, crate::Error> {
+        self.validate()?;
+        shard.check()?;
+        let clock = std::time::Instant::now();
+        let (rows, sensor) = match self {
+            StudySpec::Repeatability(r) => r.run_rows(shard, verbose, notes, progress)?,
+            StudySpec::Sweep(s) => s.run_rows(shard, verbose, notes, progress)?,
+        };
+        Ok(StudyRuns {
+            spec: self.clone(),
+            shards: vec![shard],
+            sensor,
+            wall_time_s: clock.elapsed().as_secs_f64(),
+            rows,
+        })
+    }
+}
+
+/// How one run of a study ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "lowercase")]
+pub enum RunResult {
+    /// It finished: the true final wrist − the fixed point (µm), and the true joints −
+    /// the fixed-point pose (half-steps).
+    Ok {
+        error_x_um: f64,
+        error_y_um: f64,
+        joint_error_half_steps: [i64; 3],
+    },
+    /// It stopped: why.
+    Failed { error: String },
+}
+
+/// One run of a study: its inputs and its result.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunRow {
+    /// The run's index in the whole study.
+    pub index: u64,
+    /// What was drawn for it.
+    #[serde(flatten)]
+    pub draw: Draw,
+    /// For a sweep: the swept value.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    #[serde(flatten)]
+    pub result: RunResult,
+}
+
+impl RunRow {
+    /// The wrist error (µm), for a run that finished.
+    pub fn error_um(&self) -> Option<[f64; 2]> {
+        match self.result {
+            RunResult::Ok {
+                error_x_um,
+                error_y_um,
+                ..
+            } => Some([error_x_um, error_y_um]),
+            RunResult::Failed { .. } => None,
+        }
+    }
+}
+
+/// A run that stopped, as a summary lists it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Failure {
+    pub index: u64,
+    #[serde(flatten)]
+    pub draw: Draw,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub value: Option<f64>,
+    pub error: String,
+}
+
+impl Failure {
+    fn of(row: &RunRow) -> Option<Self> {
+        match &row.result {
+            RunResult::Failed { error } => Some(Self {
+                index: row.index,
+                draw: row.draw.clone(),
+                value: row.value,
+                error: error.clone(),
+            }),
+            RunResult::Ok { .. } => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let d = &self.draw;
+        write!(
+            f,
+            "run {} (start waist={:.3},shoulder={:.3},elbow={:.3}, travel {:+.3}°/{:+.3}°/{:+.3}°, seed {}",
+            self.index,
+            d.start_deg[0],
+            d.start_deg[1],
+            d.start_deg[2],
+            d.travel_deg[0],
+            d.travel_deg[1],
+            d.travel_deg[2],
+            d.seed
+        )?;
+        if let Some(v) = self.value {
+            write!(f, ", value {v}")?;
+        }
+        write!(f, "): {}", self.error)
+    }
+}
+
+/// Every run as a CSV table: inputs, status, results, error message.
+pub fn runs_csv(rows: &[RunRow]) -> String {
+    let mut c = String::from(
+        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,error\n",
+    );
+    for r in rows {
+        let d = &r.draw;
+        let value = r.value.map_or(String::new(), |v| v.to_string());
+        let head = format!(
+            "{},{value},{},{},{},{},{},{},{}",
+            r.index,
+            d.seed,
+            d.start_deg[0],
+            d.start_deg[1],
+            d.start_deg[2],
+            d.travel_deg[0],
+            d.travel_deg[1],
+            d.travel_deg[2]
+        );
+        match &r.result {
+            RunResult::Ok {
+                error_x_um,
+                error_y_um,
+                joint_error_half_steps: [w, s, e],
+            } => c.push_str(&format!(
+                "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},\n"
+            )),
+            RunResult::Failed { error } => c.push_str(&format!(
+                "{head},failed,,,,,,\"{}\"\n",
+                error.replace('"', "\"\"").replace('\n', " ")
+            )),
+        }
+    }
+    c
+}

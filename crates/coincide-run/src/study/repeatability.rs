@@ -1,0 +1,128 @@
+//! `study repeatability`: N initializations from random starts, each after a random
+//! travel (so that backlash shows): the spread of the final wrist and joint errors.
+
+use serde::{Deserialize, Serialize};
+
+use super::draws::{Draw, Runner, SimStudy};
+use super::{Failure, RunRow, Shard, StudyRuns, StudySpec, Summary};
+use crate::sensor::SensorReport;
+use crate::Error;
+
+/// The most runs a study takes.
+pub const MAX_RUNS: u32 = 100_000_000;
+
+/// A repeatability study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RepeatabilitySpec {
+    pub sim: SimStudy,
+    /// Initializations to run.
+    pub runs: u32,
+}
+
+impl RepeatabilitySpec {
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.runs == 0 || self.runs > MAX_RUNS {
+            return Err(Error::out_of_range(
+                "--runs",
+                self.runs,
+                format!("must lie in [1, {MAX_RUNS}]"),
+            ));
+        }
+        self.sim.validate()
+    }
+
+    pub(super) fn run_rows(
+        &self,
+        shard: Shard,
+        verbose: bool,
+        notes: &mut dyn std::io::Write,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> Result<(Vec<RunRow>, Option<SensorReport>), Error> {
+        let sim = &self.sim;
+        let mut runner = Runner::new(sim, sim.settings.clone(), &sim.physical, verbose, notes)?;
+        let indices = shard.indices(u64::from(self.runs));
+        let n = indices.end - indices.start;
+        let mut rows = Vec::with_capacity(n as usize);
+        for (k, i) in indices.enumerate() {
+            let draw = Draw::new(sim.seed, i, sim.start(), sim.spread_deg, sim.travel_deg);
+            rows.push(runner.run(sim, i, draw));
+            progress(k as u64 + 1, n);
+        }
+        Ok((rows, Some(runner.report)))
+    }
+}
+
+/// Per-axis summaries of the final wrist error (µm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct XySummary {
+    pub x: Option<Summary>,
+    pub y: Option<Summary>,
+}
+
+/// Per-joint summaries of the joint error (half-steps).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct JointSummary {
+    pub waist: Option<Summary>,
+    pub shoulder: Option<Summary>,
+    pub elbow: Option<Summary>,
+}
+
+/// A repeatability study's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RepeatabilitySummary {
+    /// Runs in the study, finished or not.
+    pub runs: usize,
+    pub succeeded: usize,
+    pub failed: usize,
+    /// Every run that stopped, with its start, travel and seed.
+    pub failures: Vec<Failure>,
+    /// True final wrist − fixed point (µm), over the runs that finished.
+    pub error_um: XySummary,
+    /// True joints − fixed-point pose (half-steps).
+    pub joint_error_half_steps: JointSummary,
+    /// Compute time, all shards together (s).
+    pub wall_time_s: f64,
+    pub config: RepeatabilitySpec,
+    /// The sensor the runs used (the first shard's).
+    pub sensor: Option<SensorReport>,
+}
+
+/// Summarizes a repeatability study's runs (whole or merged).
+pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
+    let StudySpec::Repeatability(spec) = &runs.spec else {
+        return Err(Error::Shards(format!(
+            "these are runs of a {} study, not of a repeatability study",
+            runs.spec.name()
+        )));
+    };
+    let ok: Vec<&RunRow> = runs.rows.iter().filter(|r| r.error_um().is_some()).collect();
+    let col = |f: &dyn Fn(&RunRow) -> Option<f64>| ok.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
+    let joint = |k: usize| {
+        Summary::of(&col(&|r| match r.result {
+            super::RunResult::Ok {
+                joint_error_half_steps,
+                ..
+            } => Some(joint_error_half_steps[k] as f64),
+            super::RunResult::Failed { .. } => None,
+        }))
+    };
+    Ok(RepeatabilitySummary {
+        runs: runs.rows.len(),
+        succeeded: ok.len(),
+        failed: runs.rows.len() - ok.len(),
+        failures: runs.rows.iter().filter_map(Failure::of).collect(),
+        error_um: XySummary {
+            x: Summary::of(&col(&|r| r.error_um().map(|e| e[0]))),
+            y: Summary::of(&col(&|r| r.error_um().map(|e| e[1]))),
+        },
+        joint_error_half_steps: JointSummary {
+            waist: joint(0),
+            shoulder: joint(1),
+            elbow: joint(2),
+        },
+        wall_time_s: runs.wall_time_s,
+        config: spec.clone(),
+        sensor: runs.sensor.clone(),
+    })
+}

@@ -1,0 +1,341 @@
+//! Shards of a study: which run indices a shard computes, its file (JSON Lines), and
+//! the merge of shards into the whole study.
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::{RunRow, StudySpec};
+use crate::sensor::SensorReport;
+use crate::Error;
+
+/// Shard `index` of `count` (0-based): the contiguous block of run indices
+/// `[total·index/count, total·(index+1)/count)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: u32,
+    pub count: u32,
+}
+
+impl Shard {
+    /// The whole study.
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Checks `index < count`, `count ≥ 1`.
+    pub fn check(&self) -> Result<(), Error> {
+        if self.count == 0 || self.index >= self.count {
+            return Err(Error::out_of_range(
+                "--shard",
+                format!("{}/{}", self.index, self.count),
+                "I/N with N ≥ 1 and 0 ≤ I < N (I counts from 0)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The run indices of this shard in a study of `total` runs.
+    pub fn indices(&self, total: u64) -> std::ops::Range<u64> {
+        let (i, n) = (u128::from(self.index), u128::from(self.count));
+        let t = u128::from(total);
+        // Both bounds are ≤ total, so they fit in u64.
+        let lo = (t * i / n) as u64;
+        let hi = (t * (i + 1) / n) as u64;
+        lo..hi
+    }
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
+}
+
+/// Runs of a study: the whole of it, one shard, or merged shards.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyRuns {
+    pub spec: StudySpec,
+    /// The shards these runs come from.
+    pub shards: Vec<Shard>,
+    /// The sensor the first shard ran with (per sweep value: the first value's).
+    pub sensor: Option<SensorReport>,
+    /// Compute time, all shards together (s).
+    pub wall_time_s: f64,
+    /// One row per run, in index order.
+    pub rows: Vec<RunRow>,
+}
+
+/// The first line of a shard file.
+#[derive(Debug, Serialize, Deserialize)]
+struct ShardHeader {
+    /// `coincide-study-shard`.
+    format: String,
+    version: u32,
+    software: String,
+    shard: Shard,
+    total_runs: u64,
+    wall_time_s: f64,
+    sensor: Option<SensorReport>,
+    spec: StudySpec,
+}
+
+const FORMAT: &str = "coincide-study-shard";
+const VERSION: u32 = 1;
+
+/// `STUDY-shard-I-of-N.jsonl`.
+pub fn shard_file_name(spec: &StudySpec, shard: Shard) -> String {
+    format!(
+        "{}-shard-{}-of-{}.jsonl",
+        spec.name(),
+        shard.index,
+        shard.count
+    )
+}
+
+/// Writes one shard's runs to `dir` (created if missing) as JSON Lines: a header line
+/// (format, shard, the study's specification, its sensor, wall time), then one line per
+/// run. Written to a temporary name and renamed, so a file under the final name is
+/// complete.
+pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> {
+    let [shard] = runs.shards[..] else {
+        return Err(Error::Shards(format!(
+            "a shard file holds one shard; these runs come from {} shards",
+            runs.shards.len()
+        )));
+    };
+    std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
+    let path = dir.join(shard_file_name(&runs.spec, shard));
+    let tmp = path.with_extension("jsonl.partial");
+    let header = ShardHeader {
+        format: FORMAT.into(),
+        version: VERSION,
+        software: format!("coincide {}", env!("CARGO_PKG_VERSION")),
+        shard,
+        total_runs: runs.spec.total_runs(),
+        wall_time_s: runs.wall_time_s,
+        sensor: runs.sensor.clone(),
+        spec: runs.spec.clone(),
+    };
+    let mut text = serde_json::to_string(&header).unwrap_or_default();
+    text.push('\n');
+    for r in &runs.rows {
+        text.push_str(&serde_json::to_string(r).unwrap_or_default());
+        text.push('\n');
+    }
+    let mut f = std::fs::File::create(&tmp).map_err(Error::write(&tmp))?;
+    f.write_all(text.as_bytes()).map_err(Error::write(&tmp))?;
+    f.sync_all().map_err(Error::write(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(Error::write(&path))?;
+    Ok(path)
+}
+
+/// Reads a shard file, checking every line.
+pub fn read_shard_file(path: &Path) -> Result<StudyRuns, Error> {
+    let bad = |why: String| Error::Shards(format!("{}: {why}", path.display()));
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let (_, first) = lines.next().ok_or_else(|| bad("the file is empty".into()))?;
+    let header: ShardHeader = serde_json::from_str(first)
+        .map_err(|e| bad(format!("line 1 is not a study shard header: {e}")))?;
+    if header.format != FORMAT || header.version != VERSION {
+        return Err(bad(format!(
+            "format {} version {}; this coincide reads {FORMAT} version {VERSION}",
+            header.format, header.version
+        )));
+    }
+    header.shard.check().map_err(|e| bad(e.to_string()))?;
+    let mut rows = Vec::new();
+    for (n, line) in lines {
+        let row: RunRow = serde_json::from_str(line)
+            .map_err(|e| bad(format!("line {} is not a run: {e}", n + 1)))?;
+        rows.push(row);
+    }
+    if header.total_runs != header.spec.total_runs() {
+        return Err(bad(format!(
+            "the header says {} runs, its specification {}",
+            header.total_runs,
+            header.spec.total_runs()
+        )));
+    }
+    let expected = header.shard.indices(header.total_runs);
+    let got: Vec<u64> = rows.iter().map(|r| r.index).collect();
+    if !got.iter().copied().eq(expected.clone()) {
+        return Err(bad(format!(
+            "shard {} of a {}-run study should hold runs {}..{} in order, holds {} rows (a truncated or edited file?)",
+            header.shard,
+            header.total_runs,
+            expected.start,
+            expected.end,
+            rows.len()
+        )));
+    }
+    Ok(StudyRuns {
+        spec: header.spec,
+        shards: vec![header.shard],
+        sensor: header.sensor,
+        wall_time_s: header.wall_time_s,
+        rows,
+    })
+}
+
+/// The shard files among `paths`: files as given, folders' `*.jsonl` files.
+fn shard_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
+    let mut files = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let entries = std::fs::read_dir(p)
+                .map_err(|e| Error::Shards(format!("{}: cannot list it: {e}", p.display())))?;
+            let mut found: Vec<PathBuf> = entries
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "jsonl"))
+                .collect();
+            found.sort();
+            if found.is_empty() {
+                return Err(Error::Shards(format!(
+                    "{}: no shard files (*.jsonl) in this folder",
+                    p.display()
+                )));
+            }
+            files.extend(found);
+        } else if p.is_file() {
+            files.push(p.clone());
+        } else {
+            return Err(Error::Shards(format!(
+                "{}: no such file or folder",
+                p.display()
+            )));
+        }
+    }
+    Ok(files)
+}
+
+/// Merges the shard files in `paths` (files, or folders of `*.jsonl`) into the whole
+/// study: all of one specification and one shard count, every shard once. Names the
+/// files that differ, and the shards missing or given twice.
+pub fn merge(paths: &[PathBuf]) -> Result<StudyRuns, Error> {
+    let files = shard_files(paths)?;
+    let mut shards: BTreeMap<u32, (PathBuf, StudyRuns)> = BTreeMap::new();
+    let mut first: Option<(PathBuf, StudySpec, u32)> = None;
+    for f in files {
+        let runs = read_shard_file(&f)?;
+        let shard = runs.shards[0];
+        match &first {
+            None => first = Some((f.clone(), runs.spec.clone(), shard.count)),
+            Some((f0, spec, count)) => {
+                if runs.spec != *spec {
+                    return Err(Error::Shards(format!(
+                        "{} and {} are shards of different studies (their specifications differ: {}); merge the shards of one study",
+                        f0.display(),
+                        f.display(),
+                        first_difference(spec, &runs.spec)
+                    )));
+                }
+                if shard.count != *count {
+                    return Err(Error::Shards(format!(
+                        "{} is one of {} shards, {} one of {count}: merge the shards of one run of the study",
+                        f.display(),
+                        shard.count,
+                        f0.display()
+                    )));
+                }
+            }
+        }
+        if let Some((other, _)) = shards.get(&shard.index) {
+            return Err(Error::Shards(format!(
+                "shard {shard} is given twice: {} and {}",
+                other.display(),
+                f.display()
+            )));
+        }
+        shards.insert(shard.index, (f, runs));
+    }
+    let Some((_, spec, count)) = first else {
+        return Err(Error::Shards("no shard files given".into()));
+    };
+    let missing: Vec<String> = (0..count)
+        .filter(|i| !shards.contains_key(i))
+        .map(|i| {
+            let r = Shard { index: i, count }.indices(spec.total_runs());
+            format!("{i}/{count} (runs {}..{})", r.start, r.end)
+        })
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::Shards(format!(
+            "shards missing: {}",
+            missing.join(", ")
+        )));
+    }
+    let mut merged = StudyRuns {
+        spec,
+        shards: Vec::new(),
+        sensor: None,
+        wall_time_s: 0.0,
+        rows: Vec::new(),
+    };
+    for (_, (_, runs)) in shards {
+        merged.shards.extend(runs.shards);
+        merged.sensor = merged.sensor.or(runs.sensor);
+        merged.wall_time_s += runs.wall_time_s;
+        merged.rows.extend(runs.rows);
+    }
+    Ok(merged)
+}
+
+/// The first key path at which two specifications differ, for the message.
+fn first_difference(a: &StudySpec, b: &StudySpec) -> String {
+    fn walk(a: &serde_json::Value, b: &serde_json::Value, path: &str) -> Option<String> {
+        use serde_json::Value::Object;
+        match (a, b) {
+            (Object(x), Object(y)) => {
+                for (k, v) in x {
+                    let p = if path.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{path}.{k}")
+                    };
+                    match y.get(k) {
+                        Some(w) => {
+                            if let Some(d) = walk(v, w, &p) {
+                                return Some(d);
+                            }
+                        }
+                        None => return Some(format!("{p} only in the first")),
+                    }
+                }
+                y.keys()
+                    .find(|k| !x.contains_key(*k))
+                    .map(|k| format!("{path}.{k} only in the second"))
+            }
+            _ if a != b => Some(format!("{path}: {a} vs {b}")),
+            _ => None,
+        }
+    }
+    let (a, b) = (
+        serde_json::to_value(a).unwrap_or_default(),
+        serde_json::to_value(b).unwrap_or_default(),
+    );
+    walk(&a, &b, "").unwrap_or_else(|| "in a value that prints alike".into())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Shard;
+
+    #[test]
+    fn shards_cover_every_index_once() {
+        for total in [0u64, 1, 7, 40, 1_000_003] {
+            for count in [1u32, 2, 3, 7, 64] {
+                let mut next = 0;
+                for index in 0..count {
+                    let r = Shard { index, count }.indices(total);
+                    assert_eq!(r.start, next, "total {total}, shard {index}/{count}");
+                    next = r.end;
+                }
+                assert_eq!(next, total);
+            }
+        }
+        assert!(Shard { index: 4, count: 4 }.check().is_err());
+        assert!(Shard { index: 0, count: 0 }.check().is_err());
+    }
+}

@@ -1,0 +1,270 @@
+//! `study sweep`: the final wrist error vs one parameter, a few simulated runs per
+//! value, beside the ideal model's (the analytic rig): the report's Figures 7 to 10
+//! redone with a physical sensor and quantized actuators.
+
+use coincide_engine::{run as run_engine, AnalyticRig, Engine, IdealSensor};
+use serde::{Deserialize, Serialize};
+
+use super::draws::{Draw, Runner, SimStudy};
+use super::{Failure, RunResult, RunRow, Shard, StudyRuns, StudySpec, Summary};
+use crate::sensor::{PhysicalSpec, SensorReport};
+use crate::{Error, Settings};
+
+/// What a sweep varies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum SweepParam {
+    /// Step 3's elbow back rotation B_r (deg).
+    BackRotation,
+    /// Line B's distance from the waist axis, K (mm); the artwork is redrawn.
+    K,
+    /// The trigger height h (mm); the sensor is recalibrated to it.
+    TriggerHeight,
+    /// The paper's reflectance (the sensor stays calibrated on the standard white).
+    Background,
+    /// The ink's reflectance.
+    Ink,
+    /// The package's tilt about its baseline (deg), thresholds of the untilted sensor.
+    Tilt,
+    /// The start elbow angle B_1 (deg; 270 = forearm vertical).
+    StartElbow,
+}
+
+impl SweepParam {
+    /// The parameter with its unit, for tables and plots.
+    pub fn label(self) -> &'static str {
+        match self {
+            SweepParam::BackRotation => "elbow back rotation B_r (deg)",
+            SweepParam::K => "line B distance K (mm)",
+            SweepParam::TriggerHeight => "trigger height h (mm)",
+            SweepParam::Background => "paper reflectance",
+            SweepParam::Ink => "ink reflectance",
+            SweepParam::Tilt => "sensor tilt about the baseline (deg)",
+            SweepParam::StartElbow => "start elbow angle B_1 (deg)",
+        }
+    }
+}
+
+/// A sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    pub sim: SimStudy,
+    pub param: SweepParam,
+    /// The values, in the parameter's unit.
+    pub values: Vec<f64>,
+    /// Simulated runs per value.
+    pub runs_per_value: u32,
+}
+
+/// A value's settings, sensor and nominal start.
+struct Point {
+    settings: Settings,
+    physical: PhysicalSpec,
+    start: coincide_arm::Joints,
+}
+
+impl SweepSpec {
+    pub fn validate(&self) -> Result<(), Error> {
+        if self.values.is_empty() || self.values.len() > 200 {
+            return Err(Error::out_of_range(
+                "--values",
+                format!("{} values", self.values.len()),
+                "a sweep takes 1 to 200 values",
+            ));
+        }
+        if self.runs_per_value == 0 || self.runs_per_value > 10_000 {
+            return Err(Error::out_of_range(
+                "--runs",
+                self.runs_per_value,
+                "must lie in [1, 10000]",
+            ));
+        }
+        self.sim.validate()
+    }
+
+    /// The settings, sensor and start at value `v`, checked.
+    fn point(&self, v: f64) -> Result<Point, String> {
+        let mut settings = self.sim.settings.clone();
+        let mut physical = self.sim.physical.clone();
+        let mut start = self.sim.start();
+        match self.param {
+            SweepParam::BackRotation => settings.engine.back_rotation_elbow_deg = v,
+            SweepParam::K => settings.target.line_b.k_mm = v,
+            SweepParam::TriggerHeight => settings.engine.trigger_height_mm = v,
+            SweepParam::Background => physical.paper_reflectance = Some(v),
+            SweepParam::Ink => physical.ink_reflectance = Some(v),
+            SweepParam::Tilt => physical.tilt_deg = Some([v, 0.0]),
+            SweepParam::StartElbow => start.elbow_rad = v.to_radians(),
+        }
+        settings
+            .engine
+            .validate()
+            .map_err(|e| e.to_string())
+            .and_then(|_| settings.target.validate().map_err(|e| e.to_string()))
+            .map_err(|e| format!("{} = {v}: {e}", self.param.label()))?;
+        Ok(Point {
+            settings,
+            physical,
+            start,
+        })
+    }
+
+    pub(super) fn run_rows(
+        &self,
+        shard: Shard,
+        verbose: bool,
+        notes: &mut dyn std::io::Write,
+        progress: &mut dyn FnMut(u64, u64),
+    ) -> Result<(Vec<RunRow>, Option<SensorReport>), Error> {
+        let per = u64::from(self.runs_per_value);
+        let indices = shard.indices(self.values.len() as u64 * per);
+        let n = indices.end - indices.start;
+        let mut rows = Vec::with_capacity(n as usize);
+        let mut sensor = None;
+        // (value index, its runner or why it has none)
+        let mut current: Option<(u64, Result<(Runner, coincide_arm::Joints), String>)> = None;
+        for (k, g) in indices.enumerate() {
+            let (vi, r) = (g / per, g % per);
+            let v = self.values[vi as usize];
+            if current.as_ref().is_none_or(|(i, _)| *i != vi) {
+                let built = self.point(v).and_then(|p| {
+                    Runner::new(&self.sim, p.settings, &p.physical, verbose && k == 0, notes)
+                        .map(|runner| (runner, p.start))
+                        .map_err(|e| format!("{} = {v}: {e}", self.param.label()))
+                });
+                if let (Ok((runner, _)), None) = (&built, &sensor) {
+                    sensor = Some(runner.report.clone());
+                }
+                current = Some((vi, built));
+            }
+            let draw = |start| Draw::new(self.sim.seed, r, start, self.sim.spread_deg, self.sim.travel_deg);
+            let mut row = match current.as_mut().map(|(_, b)| b) {
+                Some(Ok((runner, start))) => {
+                    let d = draw(*start);
+                    runner.run(&self.sim, g, d)
+                }
+                Some(Err(why)) => RunRow {
+                    index: g,
+                    draw: draw(self.sim.start()),
+                    value: None,
+                    result: RunResult::Failed { error: why.clone() },
+                },
+                None => unreachable_row(g),
+            };
+            row.value = Some(v);
+            rows.push(row);
+            progress(k as u64 + 1, n);
+        }
+        Ok((rows, sensor))
+    }
+}
+
+/// A row for a value that was never set up (cannot happen: `current` is set above).
+fn unreachable_row(index: u64) -> RunRow {
+    RunRow {
+        index,
+        draw: Draw {
+            seed: 0,
+            start_deg: [f64::NAN; 3],
+            travel_deg: [0.0; 3],
+        },
+        value: None,
+        result: RunResult::Failed {
+            error: "internal: the sweep value was not set up".into(),
+        },
+    }
+}
+
+/// The analytic rig's final wrist error (µm) at a value: the ideal model's answer.
+fn model_error_um(p: &Point) -> Option<[f64; 2]> {
+    let s = &p.settings;
+    let mut rig = AnalyticRig::new(
+        s.arm.clone(),
+        s.target.clone(),
+        IdealSensor::new(s.engine.trigger_height_mm),
+        p.start,
+    );
+    let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), p.start).ok()?;
+    let o = run_engine(&mut engine, &mut rig, |_| {}).ok()?;
+    let w = s.arm.wrist(&rig.truth_pose());
+    Some([
+        1000.0 * (w.radial_mm - o.wrist.radial_mm),
+        1000.0 * (w.height_mm - o.wrist.height_mm),
+    ])
+}
+
+/// A point of the model's curve (µm).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ModelError {
+    pub x: f64,
+    pub y: f64,
+}
+
+/// One value of a sweep.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepPoint {
+    pub value: f64,
+    /// Runs at this value that finished, and that stopped.
+    pub runs: usize,
+    pub failed: usize,
+    pub failures: Vec<Failure>,
+    pub error_um: super::repeatability::XySummary,
+    /// The ideal model's error at this value (the analytic rig), where it finishes.
+    pub model_error_um: Option<ModelError>,
+}
+
+/// A sweep's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SweepSummary {
+    /// The parameter with its unit.
+    pub param: &'static str,
+    pub points: Vec<SweepPoint>,
+    pub wall_time_s: f64,
+    pub config: SweepSpec,
+    pub sensor: Option<SensorReport>,
+}
+
+/// Summarizes a sweep's runs (whole or merged).
+pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
+    let StudySpec::Sweep(spec) = &runs.spec else {
+        return Err(Error::Shards(format!(
+            "these are runs of a {} study, not of a sweep",
+            runs.spec.name()
+        )));
+    };
+    let per = spec.runs_per_value as usize;
+    let points = spec
+        .values
+        .iter()
+        .enumerate()
+        .map(|(vi, v)| {
+            let rows = runs.rows.get(vi * per..(vi + 1) * per).unwrap_or_default();
+            let ex: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[0]).collect();
+            let ey: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[1]).collect();
+            SweepPoint {
+                value: *v,
+                runs: ex.len(),
+                failed: rows.len() - ex.len(),
+                failures: rows.iter().filter_map(Failure::of).collect(),
+                error_um: super::repeatability::XySummary {
+                    x: Summary::of(&ex),
+                    y: Summary::of(&ey),
+                },
+                model_error_um: spec
+                    .point(*v)
+                    .ok()
+                    .and_then(|p| model_error_um(&p))
+                    .map(|[x, y]| ModelError { x, y }),
+            }
+        })
+        .collect();
+    Ok(SweepSummary {
+        param: spec.param.label(),
+        points,
+        wall_time_s: runs.wall_time_s,
+        config: spec.clone(),
+        sensor: runs.sensor.clone(),
+    })
+}

@@ -283,7 +283,15 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
         "same seed, same result, bit for bit (but the wall time)"
     );
     let (code, ideal, err) = coincide(&[
-        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--backlash",
+        "0",
+        "--format",
+        "json",
     ]);
     assert_eq!(code, 0, "{err}");
     let j = json(&ideal);

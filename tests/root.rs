@@ -9,3 +9,4 @@ mod record;
 mod report;
 mod sensor_cli;
 mod sim;
+mod study;

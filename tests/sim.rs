@@ -170,7 +170,12 @@ fn the_repeatability_study_reports_its_statistics_and_repeats_itself() {
     }
     // The backlash shows: starts from either side give different ends.
     assert!(j["error_um"]["x"]["std"].as_f64().unwrap() > 0.0);
-    assert_eq!(j["config"]["backlash_half_steps"], 3);
+    assert_eq!(j["config"]["sim"]["backlash_half_steps"], 3);
+    assert_eq!(
+        (j["succeeded"].as_u64(), j["failed"].as_u64()),
+        (Some(40), Some(0))
+    );
+    assert!(j["error_um"]["x"]["median"].is_f64());
     for f in [
         "repeatability.csv",
         "repeatability.json",

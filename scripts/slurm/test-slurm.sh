@@ -9,9 +9,9 @@
 #      munge files are read or written), and waits for the node to be idle;
 #   3. submits scripts/slurm/study.sbatch as a 4-task array job (one shard per
 #      task), waits for it, merges the shards with `coincide study merge` and
-#      checks the merged result equals the unsharded run: repeatability.csv byte
-#      for byte, the summaries (stdout --format json and repeatability.json)
-#      equal once every "wall_time_s" key is dropped;
+#      checks the merged result equals the unsharded run: repeatability.csv (and
+#      the PNG plots) byte for byte, the summaries (stdout of --format json, and
+#      repeatability.json) equal once every "wall_time_s" key is dropped;
 #   4. stops every daemon and job process it started (on success, failure or
 #      interrupt) and removes the temporary directory (kept on failure).
 #
@@ -389,16 +389,22 @@ timeout "$job_timeout" "$coincide" "${study_args[@]}" --out "$unsharded" --forma
     >"$unsharded/stdout.json" 2>"$tmp/log/unsharded.stderr.log" ||
     fail "the unsharded study failed"
 
-csv=$(find "$unsharded" -maxdepth 1 -name '*.csv' -printf '%f\n' | sort)
-[ -n "$csv" ] || fail "the unsharded run wrote no .csv in $unsharded"
-for f in $csv; do
+# Every output of the unsharded run must come out of the merge too: the data
+# (CSV) and plots (PNG) byte for byte, the JSON summaries but for wall_time_s.
+# (Its runs' file, *.jsonl, is the merge's input, not one of its outputs.)
+[ -f "$unsharded/repeatability.csv" ] || fail "the unsharded run wrote no repeatability.csv in $unsharded"
+exact=()
+summaries=(stdout.json)
+while IFS= read -r f; do
+    case $f in
+    stdout.json | *.jsonl) ;;
+    *.json) summaries+=("$f") ;;
+    *) exact+=("$f") ;;
+    esac
+done < <(find "$unsharded" -maxdepth 1 -type f -printf '%f\n' | sort)
+for f in "${exact[@]}"; do
     [ -f "$merged/$f" ] || fail "the merge wrote no $f"
     cmp -s "$unsharded/$f" "$merged/$f" || fail "$f differs between the merged and the unsharded run ($(cmp "$unsharded/$f" "$merged/$f" 2>&1))"
-done
-summaries=(stdout.json)
-for f in "$unsharded"/*.json; do
-    f=$(basename "$f")
-    [ "$f" = stdout.json ] || summaries+=("$f")
 done
 for f in "${summaries[@]}"; do
     [ -f "$merged/$f" ] || fail "the merge wrote no $f"
@@ -423,5 +429,5 @@ if a != b:
     sys.exit(1)
 EOF
 done
-say "merged == unsharded: ${csv//$'\n'/, } byte for byte; ${summaries[*]} equal but for wall_time_s"
+say "merged == unsharded: ${exact[*]} byte for byte; ${summaries[*]} equal but for wall_time_s"
 say "PASSED ($(($(date +%s) - t0)) s from submit to check)"

@@ -15,6 +15,7 @@
 //!
 //! Lengths are millimetres, angles radians inside; degrees appear only in files and on
 //! the command line, and half-steps are integers.
+#![warn(unreachable_pub)]
 
 mod config;
 mod joints;

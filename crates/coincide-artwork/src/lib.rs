@@ -7,6 +7,7 @@
 //!   placed in world coordinates; [`Raster::write_png`] and [`svg`] for printing at 1:1.
 //! - [`ArtworkSurface`]: a raster read back (from a PNG through `image`) at its physical
 //!   scale and place, as a [`coincide_sensor::Surface`] for the sensor.
+#![warn(unreachable_pub)]
 
 use std::collections::BTreeMap;
 use std::path::Path;

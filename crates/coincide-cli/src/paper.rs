@@ -217,7 +217,7 @@ fn write_table(
             r.cycle,
             -r.step2_lowest_sensor_mm,
             wrap_360_deg(p.b_initial_deg),
-            coincide_engine::model::from_vertical_rad(p.b_initial_deg.to_radians()).to_degrees(),
+            coincide_engine::from_vertical_rad(p.b_initial_deg.to_radians()).to_degrees(),
             t.tolerance_deg
         )?;
     }

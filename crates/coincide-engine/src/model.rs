@@ -9,7 +9,7 @@ use coincide_arm::ArmConfig;
 use serde::Serialize;
 use std::f64::consts::{PI, TAU};
 
-pub use coincide_arm::lowest_sin;
+pub(crate) use coincide_arm::lowest_sin;
 
 /// Where the model has no answer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

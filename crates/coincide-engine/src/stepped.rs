@@ -1,5 +1,7 @@
 //! The stepped rig: the arm in integer half-steps, as a TeachMover moves, with optional
-//! backlash and missed steps, and the ideal sensor evaluated after every half-step.
+//! backlash and missed steps. Each motion is planned half-step by half-step (limits,
+//! collisions); the sensor ([`PathSensor`]) is asked about the whole path at once: the
+//! first state change along it, or its final state.
 
 use coincide_arm::{ArmConfig, HalfSteps, Joint, Joints};
 use coincide_target::TargetDescriptor;

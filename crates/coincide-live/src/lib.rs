@@ -1,6 +1,6 @@
 //! The live mode: the MICROBOT TeachMover on a serial port, and an emulator of it.
 //!
-//! - [`protocol`]: `@STEP`, `@READ`, `@RESET` framed as in `shared/notes/teachmover.md`
+//! - the protocol ([`TeachMover`], [`SensorBoard`]): `@STEP`, `@READ`, `@RESET` framed as in `shared/notes/teachmover.md`
 //!   (upper-case ASCII, CR-ended, a status line per command), with timeouts, retries,
 //!   resynchronisation and the lost-`@STEP` rule (read back before repeating); the
 //!   external sensor board's line protocol.
@@ -9,10 +9,11 @@
 //!   error or Ctrl-C.
 //! - [`Emulator`]: the controller over a pseudo-terminal, the arm a stepped rig with the
 //!   physical or ideal sensor, with injected faults.
+#![warn(unreachable_pub)]
 
 mod config;
-pub mod emulator;
-pub mod protocol;
+mod emulator;
+mod protocol;
 mod rig;
 
 pub use config::LiveConfig;

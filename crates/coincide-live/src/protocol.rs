@@ -57,7 +57,7 @@ fn status(line: &str) -> Option<i64> {
 }
 
 /// Parses `k1,k2,k3,k4,k5,k6,i`.
-pub fn parse_counts(line: &str) -> Option<Reading> {
+pub(crate) fn parse_counts(line: &str) -> Option<Reading> {
     let v: Vec<i64> = line
         .split(',')
         .map(|x| x.trim().parse::<i64>())
@@ -94,7 +94,7 @@ impl std::fmt::Debug for TeachMover {
 }
 
 /// Opens a serial port at 8N1, no flow control.
-pub fn open_port(path: &str, baud: u32) -> Result<Box<dyn SerialPort>, LinkError> {
+pub(crate) fn open_port(path: &str, baud: u32) -> Result<Box<dyn SerialPort>, LinkError> {
     serialport::new(path, baud)
         .data_bits(serialport::DataBits::Eight)
         .parity(serialport::Parity::None)
@@ -361,7 +361,7 @@ impl std::fmt::Debug for SensorBoard {
 }
 
 /// Parses the board's `<volts>,<0|1>`.
-pub fn parse_board(line: &str) -> Option<(f64, bool)> {
+pub(crate) fn parse_board(line: &str) -> Option<(f64, bool)> {
     let (v, f) = line.split_once(',')?;
     let v: f64 = v.trim().parse().ok()?;
     let fired = match f.trim() {

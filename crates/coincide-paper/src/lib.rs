@@ -1,6 +1,7 @@
 //! The report reproduced from its own model ([`coincide_engine::model`]): Table 2-1,
 //! the data behind Figures 5 to 10 and 12, and the report's claims beside what the model
 //! gives. Everything here is pure computation; writing files and plots is the CLI's.
+#![warn(unreachable_pub)]
 
 mod claims;
 mod figures;

@@ -1,5 +1,6 @@
 //! Figures as data: series of `(x, y)` points with labelled axes, written as CSV, and
 //! (with the `png` feature) drawn as PNG plots.
+#![warn(unreachable_pub)]
 
 use serde::Serialize;
 

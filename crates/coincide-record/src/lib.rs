@@ -12,6 +12,7 @@
 //! every event up to its last flush, with the root attribute `complete` = 0. [`Recording::open`] reads one back, naming
 //! what is wrong with a file that is not a readable recording. [`replay`] feeds its
 //! observations to an engine and compares the engine's requests with the recorded ones.
+#![warn(unreachable_pub)]
 
 mod replay;
 mod row;

@@ -9,10 +9,11 @@
 //!
 //! Error bound (tested on every run against the CPU reference): within 0.5 % of the
 //! peak flux on uniform planes from 2 to 30 mm, across straight edges and over the T
-//! target artwork, at the default 128 × 128 cells; trigger heights within 0.01 mm.
+//! target artwork, at the default 64 × 64 cells; trigger heights within 0.01 mm.
 //!
 //! [`FluxBackend`] chooses between this renderer and the CPU reference
 //! (`--backend cpu|gpu|auto`).
+#![warn(unreachable_pub)]
 
 mod backend;
 mod context;

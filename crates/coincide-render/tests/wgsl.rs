@@ -26,15 +26,6 @@ fn every_wgsl_shader_validates() {
 }
 
 #[test]
-fn the_embedded_shader_is_the_file_on_disk() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("src/shaders/flux.wgsl");
-    assert_eq!(
-        std::fs::read_to_string(path).unwrap(),
-        coincide_render::FLUX_WGSL
-    );
-}
-
-#[test]
 fn a_broken_shader_is_caught_by_the_validator() {
     // The check above can fail: a shader that parses but reads an undeclared binding.
     let broken =

@@ -285,7 +285,8 @@ pub struct Resimulation {
     pub differences: Vec<String>,
     pub tolerance_deg: f64,
     pub tolerance_um: f64,
-    pub recorded: RecordedSummary,
+    /// The recorded report as the file holds it.
+    pub recorded: serde_json::Value,
     pub new: NewRun,
 }
 
@@ -313,11 +314,15 @@ pub fn resimulate(
     if let Some(b) = backend {
         spec.backend = b;
     }
-    let recorded: RecordedSummary = rec
+    let recorded_json: serde_json::Value = rec
         .result
         .as_ref()
         .and_then(|r| serde_json::from_str(&r.summary_json).ok())
         .ok_or_else(|| refuse("the recording has no result to compare with (it is incomplete, or has no '/result' summary_json)"))?;
+    let recorded = RecordedSummary::deserialize(&recorded_json).map_err(|e| Error::Recording {
+        path: rec.path.clone(),
+        why: format!("'/result' summary_json is not a run report: {e}"),
+    })?;
     let options = RunOptions {
         verbose,
         ..RunOptions::default()
@@ -395,7 +400,7 @@ pub fn resimulate(
         differences: differs,
         tolerance_deg: tol.pose_deg,
         tolerance_um: tol.wrist_um,
-        recorded,
+        recorded: recorded_json,
         new,
     })
 }

@@ -10,6 +10,7 @@
 //! ([`flux`]), double precision, accuracy first.
 //!
 //! Units: millimetres, watts, watts per steradian, volts, amperes, ohms.
+#![warn(unreachable_pub)]
 
 mod config;
 mod electronics;

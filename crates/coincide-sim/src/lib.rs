@@ -11,6 +11,7 @@
 //! interpolation error, < 2e-5 of the peak flux); the rest go to the backend together. The
 //! Schmitt trigger then runs over the signals in the path's order, with the seeded
 //! noise drawn once per pose it sees.
+#![warn(unreachable_pub)]
 
 use std::sync::Arc;
 

@@ -16,6 +16,7 @@
 //! The procedure starts over white paper beyond line B on the side of line A away from
 //! the body: the waist finds line A by turning toward the body, and step 2 finds line B
 //! by moving the hand inward onto the head.
+#![warn(unreachable_pub)]
 
 use std::path::Path;
 

@@ -58,6 +58,9 @@ pub struct SweepSpec {
     pub runs_per_value: u32,
 }
 
+/// A value's runner and nominal start, or why the value cannot run.
+type Setup = Result<(Runner, coincide_arm::Joints), String>;
+
 /// A value's settings, sensor and nominal start.
 struct Point {
     settings: Settings,
@@ -124,7 +127,7 @@ impl SweepSpec {
         let mut rows = Vec::with_capacity(n as usize);
         let mut sensor = None;
         // (value index, its runner or why it has none)
-        let mut current: Option<(u64, Result<(Runner, coincide_arm::Joints), String>)> = None;
+        let mut current: Option<(u64, Setup)> = None;
         for (k, g) in indices.enumerate() {
             let (vi, r) = (g / per, g % per);
             let v = self.values[vi as usize];
@@ -139,7 +142,15 @@ impl SweepSpec {
                 }
                 current = Some((vi, built));
             }
-            let draw = |start| Draw::new(self.sim.seed, r, start, self.sim.spread_deg, self.sim.travel_deg);
+            let draw = |start| {
+                Draw::new(
+                    self.sim.seed,
+                    r,
+                    start,
+                    self.sim.spread_deg,
+                    self.sim.travel_deg,
+                )
+            };
             let mut row = match current.as_mut().map(|(_, b)| b) {
                 Some(Ok((runner, start))) => {
                     let d = draw(*start);
@@ -241,8 +252,16 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
         .enumerate()
         .map(|(vi, v)| {
             let rows = runs.rows.get(vi * per..(vi + 1) * per).unwrap_or_default();
-            let ex: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[0]).collect();
-            let ey: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[1]).collect();
+            let ex: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.error_um())
+                .map(|e| e[0])
+                .collect();
+            let ey: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.error_um())
+                .map(|e| e[1])
+                .collect();
             SweepPoint {
                 value: *v,
                 runs: ex.len(),

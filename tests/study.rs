@@ -1,0 +1,269 @@
+//! The run and study library against the command line: the library's run report is what
+//! `init --format json` prints; a study's run i is the same in any shard; merged shards
+//! are the unsharded study, to the bit; bad shards are refused with exit 2.
+
+use std::path::Path;
+
+use coincide_run::study::repeatability::RepeatabilitySpec;
+use coincide_run::study::{merge, Shard, SimStudy, StudySpec};
+use coincide_run::{execute, RigKind, RunOptions, RunSpec, SensorKind};
+use coincide_tests::{coincide, coincide_json, json, scratch_dir};
+
+/// `v` without its `wall_time_s` keys (at any depth): the only thing that differs
+/// between two computations of the same run.
+fn timeless(mut v: serde_json::Value) -> serde_json::Value {
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.remove("wall_time_s");
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut v);
+    v
+}
+
+#[test]
+fn the_library_report_is_what_init_prints() {
+    for (rig, args) in [
+        (RigKind::Analytic, vec!["init", "--format", "json"]),
+        (
+            RigKind::Sim,
+            vec![
+                "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+            ],
+        ),
+    ] {
+        let spec = RunSpec {
+            rig,
+            sensor: SensorKind::Ideal,
+            backlash_half_steps: if rig == RigKind::Analytic {
+                0
+            } else {
+                coincide_run::DEFAULT_BACKLASH_HALF_STEPS
+            },
+            ..RunSpec::default()
+        };
+        let report = execute(
+            &spec,
+            &RunOptions::default(),
+            &mut std::io::sink(),
+            &mut |_| {},
+        )
+        .unwrap();
+        let library = serde_json::to_value(&report).unwrap();
+        let cli = coincide_json(&args);
+        assert_eq!(timeless(library), timeless(cli), "{rig:?}");
+        // Typed all the way: the report's fields are the printed values.
+        assert_eq!(report.rig, rig.name());
+        assert!(report.error_um.is_some() && report.truth_known);
+    }
+}
+
+fn small_study(runs: u32, seed: u64) -> StudySpec {
+    let spec = RunSpec {
+        sensor: SensorKind::Ideal,
+        ..RunSpec::default()
+    };
+    StudySpec::Repeatability(RepeatabilitySpec {
+        sim: SimStudy {
+            physical: spec.physical(),
+            sensor: spec.sensor,
+            start_deg: spec.start_deg,
+            spread_deg: 2.0,
+            travel_deg: 3.0,
+            backlash_half_steps: 2,
+            missed_step_probability: 0.01,
+            seed,
+            settings: spec.settings,
+        },
+        runs,
+    })
+}
+
+#[test]
+fn run_i_is_the_same_in_any_shard() {
+    let spec = small_study(14, 5);
+    let sink = &mut std::io::sink();
+    let whole = spec.run(Shard::ALL, false, sink, &mut |_, _| {}).unwrap();
+    assert_eq!(whole.rows.len(), 14);
+    for count in [2, 3, 7] {
+        for index in 0..count {
+            let shard = Shard { index, count };
+            let part = spec.run(shard, false, sink, &mut |_, _| {}).unwrap();
+            let r = shard.indices(14);
+            assert_eq!(
+                part.rows,
+                whole.rows[r.start as usize..r.end as usize],
+                "shard {shard}"
+            );
+        }
+    }
+    // Missed steps at p = 0.01 make the runs differ from each other: the draws are real.
+    let distinct: std::collections::BTreeSet<String> = whole
+        .rows
+        .iter()
+        .map(|r| format!("{:?}", r.error_um()))
+        .collect();
+    assert!(distinct.len() > 10, "{distinct:?}");
+    // Another study seed gives other runs.
+    let other = small_study(14, 6)
+        .run(Shard::ALL, false, sink, &mut |_, _| {})
+        .unwrap();
+    assert_ne!(other.rows[0].draw, whole.rows[0].draw);
+}
+
+/// Runs `coincide study ARGS --out DIR [--shard I/N]` and returns its JSON on stdout.
+fn study(args: &[&str], out: &Path, shard: Option<&str>) -> (u8, String, String) {
+    let mut a: Vec<&str> = args.to_vec();
+    let out = out.to_str().unwrap();
+    a.extend(["--out", out]);
+    if let Some(s) = shard {
+        a.extend(["--shard", s]);
+    } else {
+        a.extend(["--format", "json"]);
+    }
+    coincide(&a)
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+#[test]
+fn merged_shards_are_the_unsharded_study() {
+    let dir = scratch_dir("study-merge");
+    for (stem, args) in [
+        (
+            "repeatability",
+            vec![
+                "study",
+                "repeatability",
+                "--sensor",
+                "ideal",
+                "--runs",
+                "21",
+                "--seed",
+                "3",
+                "--missed-steps",
+                "0.005",
+            ],
+        ),
+        (
+            "sweep",
+            vec![
+                "study",
+                "sweep",
+                "--sensor",
+                "ideal",
+                "--param",
+                "back-rotation",
+                "--values",
+                "3:7:2",
+                "--runs",
+                "3",
+                "--seed",
+                "4",
+            ],
+        ),
+    ] {
+        let whole = dir.join(format!("{stem}-whole"));
+        let (code, out, err) = study(&args, &whole, None);
+        assert_eq!(code, 0, "{err}");
+        let whole_json = timeless(json(&out));
+        let whole_csv = read(&whole.join(format!("{stem}.csv")));
+        assert!(whole.join(format!("{stem}-x.png")).exists());
+        for n in [1u32, 2, 7] {
+            let shards: Vec<std::path::PathBuf> = (0..n)
+                .map(|i| {
+                    let d = dir.join(format!("{stem}-{n}-{i}"));
+                    let (code, _, err) = study(&args, &d, Some(&format!("{i}/{n}")));
+                    assert_eq!(code, 0, "{err}");
+                    d
+                })
+                .collect();
+            let merged = dir.join(format!("{stem}-merged-{n}"));
+            let mut m = vec!["study", "merge", "--format", "json", "--out"];
+            m.push(merged.to_str().unwrap());
+            m.extend(shards.iter().map(|p| p.to_str().unwrap()));
+            let j = coincide_json(&m);
+            assert_eq!(timeless(j), whole_json, "{stem}, {n} shards");
+            assert_eq!(
+                read(&merged.join(format!("{stem}.csv"))),
+                whole_csv,
+                "{stem}, {n} shards: the CSV of every run"
+            );
+        }
+    }
+}
+
+#[test]
+fn merge_refuses_mismatched_missing_and_repeated_shards() {
+    let dir = scratch_dir("study-merge-refused");
+    let args = ["study", "repeatability", "--sensor", "ideal", "--runs", "9"];
+    let shard = |name: &str, extra: &[&str], s: &str| {
+        let d = dir.join(name);
+        let mut a = args.to_vec();
+        a.extend_from_slice(extra);
+        let (code, _, err) = study(&a, &d, Some(s));
+        assert_eq!(code, 0, "{err}");
+        d
+    };
+    let s0 = shard("s0", &[], "0/3");
+    let s1 = shard("s1", &[], "1/3");
+    let s2 = shard("s2", &[], "2/3");
+    let other = shard("other", &["--seed", "2"], "2/3");
+    let p = |d: &std::path::PathBuf| d.to_str().unwrap().to_owned();
+    let cases: [(Vec<String>, &str); 4] = [
+        (vec![p(&s0), p(&s1)], "shards missing: 2/3 (runs 6..9)"),
+        (
+            vec![p(&s0), p(&s1), p(&s1), p(&s2)],
+            "shard 1/3 is given twice",
+        ),
+        (vec![p(&s0), p(&s1), p(&other)], "sim.seed: 1 vs 2"),
+        (vec![p(&dir.join("nowhere"))], "no such file or folder"),
+    ];
+    for (paths, says) in cases {
+        let mut a = vec!["study".to_owned(), "merge".to_owned()];
+        a.extend(paths);
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        let (code, out, err) = coincide(&a);
+        assert_eq!(code, 2, "{a:?}: {out}{err}");
+        assert!(err.contains(says), "{a:?}: {err}");
+    }
+    // A truncated shard file is named, not merged short.
+    let f = s2.join("repeatability-shard-2-of-3.jsonl");
+    let text = read(&f);
+    let cut: Vec<&str> = text.lines().collect();
+    std::fs::write(&f, cut[..cut.len() - 1].join("\n")).unwrap();
+    let (code, _, err) = coincide(&["study", "merge", &p(&s0), &p(&s1), &p(&s2)]);
+    assert_eq!(code, 2);
+    assert!(err.contains("truncated or edited"), "{err}");
+    assert!(merge(&[s0, s1]).is_err());
+    // --shard without --out, and a shard out of range.
+    let (code, _, err) = coincide(&[
+        "study",
+        "repeatability",
+        "--sensor",
+        "ideal",
+        "--shard",
+        "3/3",
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--shard needs --out"), "{err}");
+    let (code, _, err) = coincide(&[
+        "study",
+        "repeatability",
+        "--sensor",
+        "ideal",
+        "--shard",
+        "3/3",
+        "--out",
+        dir.join("x").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--shard = 3/3"), "{err}");
+}

@@ -231,7 +231,7 @@ fn a_shader_that_does_not_compile_is_an_error_not_a_panic() {
     let ctx = coincide_render::GpuContext::new().unwrap();
     let broken = coincide_render::FLUX_WGSL.replace("fn flux_main", "fn flux_main(");
     match FluxRenderer::with_source(ctx, &broken) {
-        Err(RenderError::Shader(msg)) => assert!(!msg.is_empty()),
+        Err(RenderError::Shader { message }) => assert!(!message.is_empty()),
         other => panic!("expected a shader error, got {other:?}"),
     }
 }
@@ -244,7 +244,17 @@ fn artwork_larger_than_the_adapter_allows_is_refused_with_the_limit() {
     let max = r.context().limits.max_texture_dimension_2d;
     let grey = vec![255u8; (max as usize + 1) * 2];
     match r.upload(max + 1, 2, &grey, [0.0, 0.0], 0.1) {
-        Err(RenderError::BadArtwork(msg)) => {
+        Err(e) => {
+            let RenderError::BadArtwork {
+                width_px,
+                max_texture_px,
+                ..
+            } = &e
+            else {
+                panic!("expected a refusal of the artwork, got {e:?}")
+            };
+            assert_eq!((*width_px, *max_texture_px), (max + 1, max));
+            let msg = e.to_string();
             assert!(
                 msg.contains(&max.to_string()) && msg.contains("dpi"),
                 "{msg}"
@@ -268,7 +278,7 @@ fn a_lost_device_fails_the_batch_with_a_clear_error() {
         &[SensorPose::at_height(8.0)],
     );
     match got {
-        Err(RenderError::DeviceLost(_) | RenderError::Gpu(_)) => {}
+        Err(RenderError::DeviceLost { .. } | RenderError::Gpu { .. }) => {}
         other => panic!("expected an error, got {other:?}"),
     }
 }

@@ -15,15 +15,29 @@ pub enum RigError {
     Collision { height_mm: f64, request: String },
     #[error("the arm reached a joint stop: {0}")]
     Limit(coincide_arm::LimitError),
-    #[error("invalid request: {0}")]
-    InvalidRequest(String),
+    /// A rotation that is not a finite number; nothing moved.
+    #[error("invalid request: {request}: the rotation must be a finite number of degrees")]
+    NotFinite { request: String },
+    /// A motion the rig refuses by its own estimate of the pose: the sensor face would
+    /// go below `floor_mm`; nothing moved.
+    #[error("invalid request: refusing to move the {joint} by {half_steps} half-steps: by the rig's own estimate the sensor face would go to {face_mm:.2} mm, below live.hard_floor_mm = {floor_mm} mm")]
+    BelowFloor {
+        joint: Joint,
+        half_steps: i64,
+        face_mm: f64,
+        floor_mm: f64,
+    },
     /// The sensor could not be evaluated (a GPU error, say); the arm did not move.
-    #[error("the sensor failed: {0}")]
-    Sensor(String),
-    /// The link to a robot failed, or the rig stopped it; the message says where the
-    /// arm was left.
-    #[error("{0}")]
-    Robot(String),
+    #[error("the sensor failed: {message}")]
+    Sensor { message: String },
+    /// The link to a robot failed, or the rig stopped it (`halted`: no further motion is
+    /// sent); `arm` says where the arm was left.
+    #[error("{why}{}{arm}", if *.halted { "; no further motion is sent; " } else if .arm.is_empty() { "" } else { "; " })]
+    Robot {
+        why: String,
+        halted: bool,
+        arm: String,
+    },
 }
 
 /// Something that carries out the engine's requests: a model, a simulation, a
@@ -280,7 +294,9 @@ impl Rig for AnalyticRig {
             Request::Read => Ok(self.observe(None)),
             Request::Move { joint, delta_rad } => {
                 if !delta_rad.is_finite() {
-                    return Err(RigError::InvalidRequest(format!("{request:?}")));
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
                 }
                 self.check_path(*joint, *delta_rad, request)?;
                 // Follow the trigger output along the path (it has hysteresis).
@@ -295,7 +311,9 @@ impl Rig for AnalyticRig {
             }
             Request::Seek(s) => {
                 if !s.delta_rad.is_finite() {
-                    return Err(RigError::InvalidRequest(format!("{request:?}")));
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
                 }
                 self.seek(s, request)
             }

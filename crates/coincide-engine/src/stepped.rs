@@ -294,7 +294,9 @@ impl SteppedRig {
 
     fn half_steps(&self, joint: Joint, delta_rad: f64, request: &Request) -> Result<i64, RigError> {
         if !delta_rad.is_finite() {
-            return Err(RigError::InvalidRequest(format!("{request:?}")));
+            return Err(RigError::NotFinite {
+                request: request.to_string(),
+            });
         }
         Ok(self.arm.angle_to_half_steps(joint, delta_rad))
     }

@@ -120,9 +120,13 @@ impl LiveRig {
 
     /// Stops the rig for good, with `why` and where the arm is.
     fn halt(&mut self, why: String) -> RigError {
-        let message = format!("{why}; no further motion is sent; {}", self.whereabouts());
-        self.halted = Some(message.clone());
-        RigError::Robot(message)
+        let e = RigError::Robot {
+            why,
+            halted: true,
+            arm: self.whereabouts(),
+        };
+        self.halted = Some(e.to_string());
+        e
     }
 
     fn link(&mut self, e: LinkError) -> RigError {
@@ -139,10 +143,12 @@ impl LiveRig {
             self.arm
                 .lowest_face_mm(&now, joint, self.arm.half_steps_to_angle(joint, half_steps));
         if h < self.config.hard_floor_mm {
-            return Err(RigError::InvalidRequest(format!(
-                "refusing to move the {joint} by {half_steps} half-steps: by the rig's own estimate the sensor face would go to {h:.2} mm, below live.hard_floor_mm = {} mm",
-                self.config.hard_floor_mm
-            )));
+            return Err(RigError::BelowFloor {
+                joint,
+                half_steps,
+                face_mm: h,
+                floor_mm: self.config.hard_floor_mm,
+            });
         }
         Ok(())
     }
@@ -193,7 +199,11 @@ impl LiveRig {
 impl Rig for LiveRig {
     fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
         if let Some(why) = &self.halted {
-            return Err(RigError::Robot(format!("halted earlier: {why}")));
+            return Err(RigError::Robot {
+                why: format!("halted earlier: {why}"),
+                halted: false,
+                arm: String::new(),
+            });
         }
         match *request {
             Request::Read => {
@@ -202,7 +212,9 @@ impl Rig for LiveRig {
             }
             Request::Move { joint, delta_rad } => {
                 if !delta_rad.is_finite() {
-                    return Err(RigError::InvalidRequest(format!("{request}")));
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
                 }
                 let n = self.arm.angle_to_half_steps(joint, delta_rad);
                 self.check(joint, n)?;
@@ -213,7 +225,9 @@ impl Rig for LiveRig {
             }
             Request::Seek(seek) => {
                 if !seek.delta_rad.is_finite() {
-                    return Err(RigError::InvalidRequest(format!("{request}")));
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
                 }
                 self.stats.seeks += 1;
                 let total = self.arm.angle_to_half_steps(seek.joint, seek.delta_rad);

@@ -66,7 +66,11 @@ fn live_run(actuators: Actuators, faults: Faults, config: LiveConfig) -> Live {
     let result = (|| {
         let robot = TeachMover::open(&path, config.clone()).map_err(|e| RunError::Rig {
             phase: coincide_engine::Phase::ReadStart,
-            source: coincide_engine::RigError::Robot(e.to_string()),
+            source: coincide_engine::RigError::Robot {
+                why: e.to_string(),
+                halted: false,
+                arm: String::new(),
+            },
         })?;
         let mut rig = LiveRig::connect(
             ArmConfig::teachmover(),
@@ -78,7 +82,11 @@ fn live_run(actuators: Actuators, faults: Faults, config: LiveConfig) -> Live {
         )
         .map_err(|e| RunError::Rig {
             phase: coincide_engine::Phase::ReadStart,
-            source: coincide_engine::RigError::Robot(e.to_string()),
+            source: coincide_engine::RigError::Robot {
+                why: e.to_string(),
+                halted: false,
+                arm: String::new(),
+            },
         })?;
         run(&mut engine(), &mut rig, |e| events.push(e.clone()))
     })();
@@ -271,10 +279,12 @@ fn the_rig_refuses_motions_outside_the_limits_or_below_its_floor_and_sends_nothi
         joint: Joint::Shoulder,
         delta_rad: -30f64.to_radians(),
     });
-    let Err(RigError::InvalidRequest(why)) = through else {
+    let Err(RigError::BelowFloor { joint, face_mm, .. }) = through else {
         panic!("{through:?}")
     };
-    assert!(why.contains("hard_floor_mm"), "{why}");
+    assert_eq!(joint, Joint::Shoulder);
+    assert!(face_mm < 0.0, "{face_mm}");
+    assert!(through.unwrap_err().to_string().contains("hard_floor_mm"));
     stop.store(true, Ordering::SeqCst);
     let report = server.join().unwrap();
     drop(line.slave);

@@ -208,9 +208,10 @@ impl FluxBackend {
                     r.flux(config, &g.artwork, g.print, &moved)
                 }
             },
-            (FluxBackend::Gpu(_), None) => Err(RenderError::Gpu(
-                "the scene was prepared for another backend".into(),
-            )),
+            (FluxBackend::Gpu(_), None) => Err(RenderError::Gpu {
+                during: "a batch".into(),
+                message: "the scene was prepared for another backend".into(),
+            }),
             (FluxBackend::Cpu, _) => Ok(flux_many(config, poses, scene.surface().as_surface())),
         }
     }

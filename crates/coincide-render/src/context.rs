@@ -61,15 +61,17 @@ impl GpuContext {
                             .to_lowercase()
                             .contains(&wanted.to_lowercase())
                     })
-                    .ok_or_else(|| {
-                        RenderError::NoAdapter(format!(
+                    .ok_or_else(|| RenderError::NoAdapter {
+                        why: format!(
                             "WGPU_ADAPTER_NAME={wanted} matches none of the adapters found ({})",
                             if names.is_empty() {
                                 "none".to_string()
                             } else {
                                 names.join(", ")
                             }
-                        ))
+                        ),
+                        wanted: Some(wanted.clone()),
+                        found: names.clone(),
                     })?
             }
             Err(_) => instance
@@ -78,7 +80,11 @@ impl GpuContext {
                     ..Default::default()
                 })
                 .await
-                .map_err(|e| RenderError::NoAdapter(e.to_string()))?,
+                .map_err(|e| RenderError::NoAdapter {
+                    wanted: None,
+                    found: Vec::new(),
+                    why: e.to_string(),
+                })?,
         };
         let info = adapter.get_info();
         let summary = AdapterSummary {
@@ -98,7 +104,11 @@ impl GpuContext {
                 ..Default::default()
             })
             .await
-            .map_err(|e| RenderError::NoAdapter(format!("{}: {e}", summary.name)))?;
+            .map_err(|e| RenderError::NoAdapter {
+                wanted: None,
+                found: vec![summary.name.clone()],
+                why: format!("{}: {e}", summary.name),
+            })?;
         let errors = Arc::new(Mutex::new(Vec::new()));
         let sink = errors.clone();
         device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
@@ -140,13 +150,19 @@ impl GpuContext {
     /// Fails if the device is lost or has reported an error.
     pub fn check(&self, during: &str) -> Result<(), RenderError> {
         if let Some(why) = self.lost() {
-            return Err(RenderError::DeviceLost(format!("{during}: {why}")));
+            return Err(RenderError::DeviceLost {
+                during: during.to_owned(),
+                why,
+            });
         }
         let errors = self.take_errors();
         if errors.is_empty() {
             Ok(())
         } else {
-            Err(RenderError::Gpu(format!("{during}: {}", errors.join("; "))))
+            Err(RenderError::Gpu {
+                during: during.to_owned(),
+                message: errors.join("; "),
+            })
         }
     }
 }

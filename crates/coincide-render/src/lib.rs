@@ -27,18 +27,45 @@ pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     /// No adapter (or none matching the request): the CPU reference still works.
-    #[error("no GPU adapter: {0} (use --backend cpu for the CPU reference; on a machine without a GPU, install Mesa's Vulkan driver, mesa-vulkan-drivers, for lavapipe)")]
-    NoAdapter(String),
+    #[error("no GPU adapter: {why} (use --backend cpu for the CPU reference; on a machine without a GPU, install Mesa's Vulkan driver, mesa-vulkan-drivers, for lavapipe)")]
+    NoAdapter {
+        /// The adapter asked for by `WGPU_ADAPTER_NAME`, if any.
+        wanted: Option<String>,
+        /// The adapters found.
+        found: Vec<String>,
+        why: String,
+    },
     /// The flux shader did not compile or validate.
-    #[error("the flux shader failed to compile: {0}")]
-    Shader(String),
-    /// Artwork the GPU cannot take.
-    #[error("artwork cannot go to the GPU: {0}")]
-    BadArtwork(String),
+    #[error("the flux shader failed to compile: {message}")]
+    Shader { message: String },
+    /// Artwork the GPU cannot take: its size, and the largest texture the adapter has.
+    #[error("artwork cannot go to the GPU: {width_px} × {height_px} texels{}", bad_artwork_text(.bytes, .max_texture_px, .mm_per_px, .width_px, .height_px))]
+    BadArtwork {
+        width_px: u32,
+        height_px: u32,
+        /// Bytes of grey given (must be width × height).
+        bytes: usize,
+        max_texture_px: u32,
+        mm_per_px: f64,
+    },
     /// The device was lost or hung; nothing it returned is used.
-    #[error("the GPU device was lost: {0}")]
-    DeviceLost(String),
+    #[error("the GPU device was lost {during}: {why}")]
+    DeviceLost { during: String, why: String },
     /// Any other error the device reported.
-    #[error("GPU error: {0}")]
-    Gpu(String),
+    #[error("GPU error {during}: {message}")]
+    Gpu { during: String, message: String },
+}
+
+fn bad_artwork_text(bytes: &usize, max: &u32, mm_per_px: &f64, w: &u32, h: &u32) -> String {
+    let (w, h) = (*w, *h);
+    if w == 0 || h == 0 || *bytes != w as usize * h as usize {
+        format!(" with {bytes} bytes of grey")
+    } else if !(mm_per_px.is_finite() && *mm_per_px > 0.0) {
+        format!(": texel size {mm_per_px} mm must be > 0")
+    } else {
+        format!(
+            " is larger than this adapter's largest texture ({max} × {max}); render the artwork at a lower dpi (at most {:.0} dpi for it)",
+            25.4 / mm_per_px * f64::from(*max) / f64::from(w.max(h))
+        )
+    }
 }

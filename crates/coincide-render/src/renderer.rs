@@ -160,7 +160,9 @@ impl FluxRenderer {
             cache: None,
         });
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Shader(e.to_string()));
+            return Err(RenderError::Shader {
+                message: e.to_string(),
+            });
         }
         ctx.check("compiling the flux shader")?;
         Ok(Self {
@@ -198,23 +200,20 @@ impl FluxRenderer {
         mm_per_px: f64,
     ) -> Result<GpuArtwork, RenderError> {
         let max = self.ctx.limits.max_texture_dimension_2d;
-        if width == 0 || height == 0 || grey.len() != width as usize * height as usize {
-            return Err(RenderError::BadArtwork(format!(
-                "{width} × {height} texels with {} bytes of grey",
-                grey.len()
-            )));
-        }
-        if width > max || height > max {
-            return Err(RenderError::BadArtwork(format!(
-                "{width} × {height} texels is larger than this adapter's largest texture \
-                 ({max} × {max}); render the artwork at a lower dpi (at most {:.0} dpi for it)",
-                25.4 / mm_per_px * f64::from(max) / f64::from(width.max(height))
-            )));
-        }
-        if !(mm_per_px.is_finite() && mm_per_px > 0.0) {
-            return Err(RenderError::BadArtwork(format!(
-                "texel size {mm_per_px} mm must be > 0"
-            )));
+        let bad = width == 0
+            || height == 0
+            || grey.len() != width as usize * height as usize
+            || width > max
+            || height > max
+            || !(mm_per_px.is_finite() && mm_per_px > 0.0);
+        if bad {
+            return Err(RenderError::BadArtwork {
+                width_px: width,
+                height_px: height,
+                bytes: grey.len(),
+                max_texture_px: max,
+                mm_per_px,
+            });
         }
         let size = wgpu::Extent3d {
             width,
@@ -364,7 +363,10 @@ impl FluxRenderer {
         let pose_bytes = bytes_f32(&data);
         self.ensure_buffers(pose_bytes.len(), items * 4)?;
         let Some(b) = &self.buffers else {
-            return Err(RenderError::Gpu("buffers were not created".into()));
+            return Err(RenderError::Gpu {
+                during: "preparing a batch".into(),
+                message: "buffers were not created".into(),
+            });
         };
         let device = &self.ctx.device;
         let queue = &self.ctx.queue;
@@ -415,7 +417,10 @@ impl FluxRenderer {
         encoder.copy_buffer_to_buffer(&b.output, 0, &b.readback, 0, items as u64 * 4);
         let submission = queue.submit([encoder.finish()]);
         if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Gpu(e.to_string()));
+            return Err(RenderError::Gpu {
+                during: "submitting a batch".into(),
+                message: e.to_string(),
+            });
         }
 
         let slice = b.readback.slice(0..items as u64 * 4);
@@ -429,30 +434,35 @@ impl FluxRenderer {
         });
         if let Err(e) = polled {
             self.ctx.check("waiting for a batch")?;
-            return Err(RenderError::DeviceLost(format!(
-                "the GPU did not finish a batch of {} poses within {} s: {e}",
-                poses.len(),
-                self.ctx.timeout.as_secs()
-            )));
+            return Err(RenderError::DeviceLost {
+                during: format!("running a batch of {} poses", poses.len()),
+                why: format!(
+                    "it did not finish within {} s: {e}",
+                    self.ctx.timeout.as_secs()
+                ),
+            });
         }
         match rx.try_recv() {
             Ok(Ok(())) => {}
             Ok(Err(e)) => {
                 self.ctx.check("reading a batch back")?;
-                return Err(RenderError::DeviceLost(format!(
-                    "reading a batch back failed: {e}"
-                )));
+                return Err(RenderError::DeviceLost {
+                    during: "reading a batch back".into(),
+                    why: e.to_string(),
+                });
             }
             Err(_) => {
                 self.ctx.check("reading a batch back")?;
-                return Err(RenderError::DeviceLost(
-                    "the batch finished but its results never arrived".into(),
-                ));
+                return Err(RenderError::DeviceLost {
+                    during: "reading a batch back".into(),
+                    why: "the batch finished but its results never arrived".into(),
+                });
             }
         }
-        let mapped = slice
-            .get_mapped_range()
-            .map_err(|e| RenderError::Gpu(format!("reading a batch back: {e}")))?;
+        let mapped = slice.get_mapped_range().map_err(|e| RenderError::Gpu {
+            during: "reading a batch back".into(),
+            message: e.to_string(),
+        })?;
         let partial: Vec<f32> = mapped
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
@@ -487,9 +497,12 @@ impl FluxRenderer {
         }
         let max = self.ctx.limits.max_storage_buffer_binding_size as usize;
         if pose_bytes > max {
-            return Err(RenderError::Gpu(format!(
-                "a batch needs a {pose_bytes}-byte pose buffer; this adapter binds at most {max} bytes"
-            )));
+            return Err(RenderError::Gpu {
+                during: "preparing a batch".into(),
+                message: format!(
+                    "a batch needs a {pose_bytes}-byte pose buffer; this adapter binds at most {max} bytes"
+                ),
+            });
         }
         let pose_capacity = pose_bytes.next_power_of_two().min(max).max(pose_bytes);
         let output_capacity = output_bytes.next_power_of_two().max(256);

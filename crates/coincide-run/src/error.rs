@@ -94,7 +94,7 @@ impl Error {
             | Error::Refused(_)
             | Error::Recording { .. }
             | Error::Shards(_) => true,
-            Error::Render(e) => matches!(e, RenderError::BadArtwork(_)),
+            Error::Render(e) => matches!(e, RenderError::BadArtwork { .. }),
             Error::Run { source, .. } => run_error_is_bad_input(source),
             Error::Record(e) => !matches!(e, coincide_record::RecordError::Write { .. }),
             Error::Port { .. } | Error::Connect { .. } | Error::Write { .. } => false,

@@ -117,7 +117,9 @@ impl UniformTable {
 
 /// What the sensor reports as a [`PathSensor`] error.
 fn sensor_error(e: RenderError) -> RigError {
-    RigError::Sensor(e.to_string())
+    RigError::Sensor {
+        message: e.to_string(),
+    }
 }
 
 /// The physical sensor over printed artwork, as the stepped rig's sensor.

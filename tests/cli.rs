@@ -297,10 +297,11 @@ fn init_on_the_stepped_rig_is_deterministic_and_within_a_half_step() {
     let j = json(&ideal);
     assert_eq!(j["rig"], "sim");
     assert!(j["half_steps_moved"].as_i64().unwrap() > 500);
-    // One shoulder half-step moves the hand 158 µm: ideal actuators end within it.
+    // One elbow half-step moves the wrist L2 / 661.8 = 269 µm (a shoulder one 158 µm):
+    // ideal actuators end within a half-step of the fixed point.
     for k in ["x", "y"] {
         let e = j["error_um"][k].as_f64().unwrap();
-        assert!(e.abs() < 158.0, "{k}: {e} µm");
+        assert!(e.abs() < 177.8e3 / 661.8, "{k}: {e} µm");
     }
     let (code, _, err) = coincide(&["init", "--backlash", "3"]);
     assert_eq!(code, 2);

@@ -50,3 +50,62 @@ fn help_and_version_exit_0() {
         assert!(!o.stdout.is_empty());
     }
 }
+
+#[test]
+fn shard_slurm_reads_the_array_task_from_the_environment() {
+    let dir = std::env::temp_dir().join(format!("coincide-slurm-env-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let run = |id: &str, min: Option<&str>, count: &str| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_coincide"));
+        c.args(["study", "repeatability", "--sensor", "ideal", "--runs", "6"])
+            .args(["--shard", "slurm", "--quiet", "--out"])
+            .arg(&dir)
+            .env("SLURM_ARRAY_TASK_ID", id)
+            .env("SLURM_ARRAY_TASK_COUNT", count)
+            .env_remove("SLURM_ARRAY_TASK_MIN");
+        if let Some(m) = min {
+            c.env("SLURM_ARRAY_TASK_MIN", m);
+        }
+        c.output()
+            .unwrap_or_else(|e| panic!("cannot run coincide: {e}"))
+    };
+    // An array numbered 5-7: task 6 is shard 1 of 3.
+    let o = run("6", Some("5"), "3");
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let file = dir.join("repeatability-shard-1-of-3.jsonl");
+    let text = std::fs::read_to_string(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    // The header and runs 2 and 3.
+    assert_eq!(text.lines().count(), 3, "{text}");
+    assert!(
+        text.lines()
+            .nth(1)
+            .is_some_and(|l| l.starts_with("{\"index\":2,")),
+        "{text}"
+    );
+    // Outside an array job, or a task beyond the count: exit 2 with the reason.
+    let o = Command::new(env!("CARGO_BIN_EXE_coincide"))
+        .args([
+            "study",
+            "repeatability",
+            "--sensor",
+            "ideal",
+            "--shard",
+            "slurm",
+            "--out",
+        ])
+        .arg(&dir)
+        .env_remove("SLURM_ARRAY_TASK_ID")
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run coincide: {e}"));
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("SLURM_ARRAY_TASK_ID is not set"));
+    let o = run("3", None, "3");
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard = 3/3"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

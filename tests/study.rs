@@ -250,7 +250,7 @@ fn merge_refuses_mismatched_missing_and_repeated_shards() {
         "--sensor",
         "ideal",
         "--shard",
-        "3/3",
+        "0/3",
     ]);
     assert_eq!(code, 2);
     assert!(err.contains("--shard needs --out"), "{err}");

@@ -359,3 +359,51 @@ fn repeated_edge_readings_on_the_command_line() {
         "{err}"
     );
 }
+
+#[test]
+fn a_simulated_true_start_apart_from_the_estimate_is_found_and_scored_by_the_truth() {
+    // The operator's estimate is the default start; the arm is really 0.5° and 2° off.
+    let j = coincide_tests::coincide_json(&[
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--true-start",
+        "shoulder=38.5,elbow=279",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(j["start"]["elbow_deg"], 277.0, "the engine's estimate");
+    assert_eq!(j["true_start"]["elbow_deg"], 279.0);
+    assert_eq!(j["true_start"]["shoulder_deg"], 38.5);
+    // The procedure does not depend on where the arm started: within an elbow
+    // half-step (269 µm) of the fixed point, by the simulation's truth.
+    for k in ["x", "y"] {
+        let e = j["error_um"][k].as_f64().unwrap();
+        assert!(e.abs() < 177.8e3 / 661.8, "{k}: {e} µm");
+    }
+    // The offsets carry the truth the registers never saw: 2° of elbow apart from the
+    // run from the estimate itself.
+    let exact = coincide_tests::coincide_json(&[
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ]);
+    let d = j["offsets"]["half_steps"]["elbow"].as_i64().unwrap()
+        - exact["offsets"]["half_steps"]["elbow"].as_i64().unwrap();
+    assert!(
+        (d - 23).abs() <= 3,
+        "elbow offsets differ by {d} half-steps"
+    );
+    assert!(exact.get("true_start").is_none());
+    let (code, _, err) = coincide(&[
+        "init",
+        "--rig",
+        "live",
+        "--port",
+        "/dev/null",
+        "--true-start",
+        "waist=1",
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--true-start is for a simulated rig"), "{err}");
+}

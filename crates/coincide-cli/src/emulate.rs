@@ -11,9 +11,14 @@ use crate::{parse_start, CliError, SimArgs};
 
 #[derive(Debug, Args)]
 pub struct EmulateArgs {
-    /// The arm's true pose at power-on (deg): where its registers read 0.
-    #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
-    pub start: Option<String>,
+    /// The arm's true pose at power-on (deg, any of waist=,shoulder=,elbow=; the rest
+    /// the default start's): where its registers read 0. `init --rig live` is not told.
+    #[arg(
+        long,
+        visible_alias = "start",
+        value_name = "waist=DEG,shoulder=DEG,elbow=DEG"
+    )]
+    pub true_start: Option<String>,
     #[command(flatten)]
     pub sim: SimArgs,
     /// The signs, sensor bit and polarity the emulated controller uses (TOML, as for
@@ -58,7 +63,7 @@ pub fn run(
     }
     let spec = args
         .sim
-        .spec(parse_start("--start", args.start.as_deref())?)?;
+        .spec(parse_start("--true-start", args.true_start.as_deref())?)?;
     coincide_run::check(&spec)?;
     let config = match &args.live_settings {
         Some(p) => LiveConfig::from_toml_file(p)?,

@@ -23,6 +23,11 @@ pub struct InitArgs {
     /// above white paper, beyond line B, on the free side of line A).
     #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
     pub start: Option<String>,
+    /// With --rig sim or analytic: where the simulated arm really starts (deg, any of
+    /// waist=,shoulder=,elbow=; omitted joints keep the --start estimate's). The engine
+    /// is told only --start; the truth scores the run.
+    #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
+    pub true_start: Option<String>,
     /// Simulate a target misplaced by this offset of line A from the waist axis (mm):
     /// the rig's target has it, the engine still assumes the descriptor's e.
     #[arg(
@@ -58,9 +63,12 @@ pub struct InitArgs {
 impl InitArgs {
     /// The run these options describe.
     pub fn spec(&self) -> Result<RunSpec, CliError> {
-        let mut spec = self
-            .sim
-            .spec(parse_start("--start", self.start.as_deref())?)?;
+        let start = parse_start("--start", self.start.as_deref())?;
+        let mut spec = self.sim.spec(start)?;
+        spec.true_start_deg = match &self.true_start {
+            Some(t) => Some(crate::parse_start_over("--true-start", start, t)?),
+            None => None,
+        };
         spec.rig = self.rig;
         spec.misplace_e_mm = self.misplace_e;
         if self.rig == RigKind::Analytic {
@@ -173,10 +181,22 @@ fn write_text(out: &mut dyn Write, spec: &RunSpec, r: &RunReport) -> std::io::Re
     )?;
     writeln!(
         out,
-        "start        {}   sensor {:.2} mm above the surface",
+        "start        {}   sensor {:.2} mm above the surface{}",
         r.start,
-        s.arm.sensor_face(&spec.start()).height_mm
+        s.arm.sensor_face(&spec.start()).height_mm,
+        if r.true_start.is_some() {
+            " (the estimate the engine was given)"
+        } else {
+            ""
+        }
     )?;
+    if let Some(t) = &r.true_start {
+        writeln!(
+            out,
+            "true start   {t}   sensor {:.2} mm above the surface (known to the simulation only)",
+            s.arm.sensor_face(&spec.true_start()).height_mm
+        )?;
+    }
     for (i, y) in r.cycle_wrist_heights_mm.iter().enumerate() {
         let e = fixed
             .as_ref()

@@ -282,13 +282,13 @@ impl SimArgs {
 
 /// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.
 pub fn parse_start(option: &str, text: Option<&str>) -> Result<[f64; 3], CliError> {
-    let mut deg = DEFAULT_START_DEG;
-    for part in text
-        .unwrap_or("")
-        .split(',')
-        .map(str::trim)
-        .filter(|p| !p.is_empty())
-    {
+    parse_start_over(option, DEFAULT_START_DEG, text.unwrap_or(""))
+}
+
+/// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over `base`.
+pub fn parse_start_over(option: &str, base: [f64; 3], text: &str) -> Result<[f64; 3], CliError> {
+    let mut deg = base;
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let (key, value) = part.split_once('=').ok_or_else(|| {
             CliError::bad_input(format!(
                 "{option}: '{part}' is not KEY=DEG; use e.g. {option} waist=-8,shoulder=38,elbow=277"

@@ -56,6 +56,18 @@ pub fn check(spec: &RunSpec) -> Result<(), Error> {
             "every angle must be a finite number",
         ));
     }
+    if !spec.true_start().is_finite() {
+        return Err(Error::out_of_range(
+            "--true-start",
+            format!("{:?} deg", spec.true_start_deg),
+            "every angle must be a finite number",
+        ));
+    }
+    if spec.rig == RigKind::Live && spec.true_start_deg.is_some() {
+        return Err(Error::Conflict(
+            "--true-start is for a simulated rig: a robot's true start is unknown (give the emulator its own with `coincide emulate --true-start`)".into(),
+        ));
+    }
     check_probability("--missed-steps", spec.missed_steps)?;
     if spec.backlash_half_steps > 10_000 {
         return Err(Error::out_of_range(
@@ -106,7 +118,7 @@ pub fn build_rig(
         RigKind::Analytic => {
             let s = spec.settings.clone();
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
-            let rig = AnalyticRig::new(s.arm.clone(), rig_target(spec)?, ideal, spec.start());
+            let rig = AnalyticRig::new(s.arm.clone(), rig_target(spec)?, ideal, spec.true_start());
             (Box::new(rig), SensorReport::ideal(&s), s)
         }
         RigKind::Sim => {
@@ -304,6 +316,7 @@ pub fn execute(
         wall_time_s,
         seed: spec.seed,
         start: (&start).into(),
+        true_start: spec.true_start_deg.map(|_| (&spec.true_start()).into()),
         final_pose: (&truth).into(),
         wrist_mm: PlaneMm {
             x: wrist.radial_mm,
@@ -357,7 +370,7 @@ pub fn stepped_rig(
 ) -> Result<(SteppedRig, SensorReport, Settings), Error> {
     let mut s = spec.settings.clone();
     let target = rig_target(spec)?;
-    let start = spec.start();
+    let start = spec.true_start();
     let b = i64::from(spec.backlash_half_steps);
     let actuators = Actuators {
         backlash_half_steps: [b, b, b],

@@ -75,6 +75,9 @@ pub struct RunReport {
     pub seed: u64,
     /// The operator's start estimate.
     pub start: PoseDeg,
+    /// A simulated arm's true start, where it differs from the estimate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub true_start: Option<PoseDeg>,
     /// The rig's true final pose (the engine's estimate where the rig cannot know it).
     pub final_pose: PoseDeg,
     /// W at the final pose.

@@ -124,8 +124,12 @@ pub struct RunSpec {
     pub rig: RigKind,
     pub sensor: SensorKind,
     pub backend: Backend,
-    /// The operator's start estimate, and the simulated rig's true start (deg).
+    /// The operator's start estimate (deg): what the engine is told.
     pub start_deg: [f64; 3],
+    /// Where a simulated arm really starts (deg); `None`: at the estimate (a perfect
+    /// operator). Only the simulation knows it, and only to score the run.
+    #[serde(default)]
+    pub true_start_deg: Option<[f64; 3]>,
     /// The rig's target has line A this far from the waist axis beyond the descriptor's
     /// e (mm); the engine assumes the descriptor.
     pub misplace_e_mm: f64,
@@ -179,6 +183,7 @@ impl Default for RunSpec {
             sensor: SensorKind::Physical,
             backend: Backend::Auto,
             start_deg: DEFAULT_START_DEG,
+            true_start_deg: None,
             misplace_e_mm: 0.0,
             backlash_half_steps: DEFAULT_BACKLASH_HALF_STEPS,
             missed_steps: 0.0,
@@ -199,6 +204,12 @@ impl RunSpec {
     /// The start estimate as joints.
     pub fn start(&self) -> Joints {
         let s = self.start_deg;
+        Joints::from_deg(s[0], s[1], s[2])
+    }
+
+    /// Where a simulated rig starts: the true start, or the estimate.
+    pub fn true_start(&self) -> Joints {
+        let s = self.true_start_deg.unwrap_or(self.start_deg);
         Joints::from_deg(s[0], s[1], s[2])
     }
 

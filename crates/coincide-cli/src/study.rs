@@ -317,40 +317,6 @@ fn repeatability_text(s: &RepeatabilitySummary) -> String {
     text
 }
 
-/// A histogram of `v` in 20 bins, as a figure: the staircase outline of the bars.
-fn histogram(id: &'static str, title: String, x_label: &'static str, v: &[f64]) -> Figure {
-    let bins = 20usize;
-    let min = v.iter().copied().fold(f64::INFINITY, f64::min);
-    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let width = ((max - min) / bins as f64).max(1e-9);
-    let mut counts = vec![0u32; bins];
-    for x in v {
-        let i = (((x - min) / width) as usize).min(bins - 1);
-        counts[i] += 1;
-    }
-    Figure {
-        id,
-        title,
-        x_label,
-        y_label: "runs",
-        series: vec![Series {
-            name: format!("runs per bin ({width:.3} wide)"),
-            points: std::iter::once((min, Some(0.0)))
-                .chain(counts.iter().enumerate().flat_map(|(i, c)| {
-                    let c = Some(f64::from(*c));
-                    [
-                        (min + width * i as f64, c),
-                        (min + width * (i + 1) as f64, c),
-                    ]
-                }))
-                .chain(std::iter::once((min + width * bins as f64, Some(0.0))))
-                .collect(),
-        }],
-        reference_lines: vec![],
-        caption: String::new(),
-    }
-}
-
 fn repeatability_figures(runs: &StudyRuns, n: usize) -> Vec<Figure> {
     if n == 0 {
         return Vec::new();
@@ -358,17 +324,19 @@ fn repeatability_figures(runs: &StudyRuns, n: usize) -> Vec<Figure> {
     let e: Vec<[f64; 2]> = runs.rows.iter().filter_map(|r| r.error_um()).collect();
     let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
     vec![
-        histogram(
+        Figure::histogram(
             "repeatability-x",
             format!("Final wrist error x, {n} runs"),
             "x error (µm)",
             &col(0),
+            20,
         ),
-        histogram(
+        Figure::histogram(
             "repeatability-y",
             format!("Final wrist error y, {n} runs"),
             "y error (µm)",
             &col(1),
+            20,
         ),
     ]
 }

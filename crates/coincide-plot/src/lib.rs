@@ -32,6 +32,44 @@ pub struct Figure {
 }
 
 impl Figure {
+    /// A histogram of `values` in `bins` equal bins between their min and max, as the
+    /// staircase outline of the bars (y = runs per bin).
+    pub fn histogram(
+        id: &'static str,
+        title: String,
+        x_label: &'static str,
+        values: &[f64],
+        bins: usize,
+    ) -> Self {
+        let bins = bins.max(1);
+        let min = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let max = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let width = ((max - min) / bins as f64).max(1e-9);
+        let mut counts = vec![0u32; bins];
+        for x in values {
+            counts[(((x - min) / width) as usize).min(bins - 1)] += 1;
+        }
+        let edge = |i: usize| min + width * i as f64;
+        let mut points = vec![(min, Some(0.0))];
+        for (i, c) in counts.iter().enumerate() {
+            let c = Some(f64::from(*c));
+            points.extend([(edge(i), c), (edge(i + 1), c)]);
+        }
+        points.push((edge(bins), Some(0.0)));
+        Self {
+            id,
+            title,
+            x_label,
+            y_label: "runs",
+            series: vec![Series {
+                name: format!("runs per bin ({width:.3} wide)"),
+                points,
+            }],
+            reference_lines: vec![],
+            caption: String::new(),
+        }
+    }
+
     /// The figure as CSV: one `x` column and one column per series (empty = gap).
     /// All series share the x grid.
     pub fn to_csv(&self) -> String {
@@ -67,6 +105,22 @@ fn csv_field(s: &str) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_histogram_counts_every_value_once() {
+        let v = [0.0, 0.1, 0.2, 0.9, 1.0, 1.0];
+        let f = super::Figure::histogram("h", String::new(), "x", &v, 4);
+        let p = &f.series[0].points;
+        // Outline: a start, two points a bar, an end.
+        assert_eq!(p.len(), 2 + 2 * 4);
+        let bars: Vec<f64> = p[1..p.len() - 1]
+            .iter()
+            .step_by(2)
+            .filter_map(|q| q.1)
+            .collect();
+        assert_eq!(bars, [3.0, 0.0, 0.0, 3.0]);
+        assert_eq!((p[0].0, p[p.len() - 1].0), (0.0, 1.0));
+    }
+
     use super::*;
 
     #[test]

@@ -21,6 +21,7 @@ mod sensor;
 mod settings;
 mod spec;
 pub mod study;
+mod text;
 
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
@@ -38,3 +39,4 @@ pub use spec::{
     ArtworkFile, Backend, LiveSpec, RigKind, RunSpec, SensorKind, DEFAULT_BACKLASH_HALF_STEPS,
     DEFAULT_START_DEG, RUN_SPEC_VERSION,
 };
+pub use text::RunText;

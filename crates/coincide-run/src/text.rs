@@ -1,0 +1,113 @@
+//! The text rendering of a run's report (what `coincide init` prints).
+
+use coincide_engine::Geometry;
+
+use crate::{RigKind, RunReport, RunSpec, SensorReport};
+
+/// A run's report as text lines, with the specification it came from (the rig, the
+/// start estimate and the truth, the arm).
+#[derive(Debug, Clone, Copy)]
+pub struct RunText<'a> {
+    pub spec: &'a RunSpec,
+    pub report: &'a RunReport,
+}
+
+impl std::fmt::Display for RunText<'_> {
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (spec, r) = (self.spec, self.report);
+        let s = &spec.settings;
+        let h = r.engine.trigger_height_mm;
+        let d = s.arm.l3_mm + h;
+        let fixed = Geometry::new(&s.arm, r.line_b_radial_mm, d)
+            .fixed_point(r.engine.back_rotation_elbow_deg.to_radians());
+        let sensor_text = match &r.sensor {
+        SensorReport::Physical(p) => format!(
+            "physical sensor over the artwork ({} dpi, {} on paper ρ {}), calibrated to fire at h = {h} mm, {} backend",
+            p.artwork_dpi, p.ink, p.paper_reflectance, p.backend.name
+        ),
+        SensorReport::Live { readout, .. } => format!("the robot's sensor ({readout}), h = {h} mm"),
+        SensorReport::Ideal { .. } => format!("ideal sensor (fires at h = {h} mm, D = L3 + h = {d} mm)"),
+    };
+        writeln!(
+            out,
+            "coincide init: {}, {sensor_text}, target {}",
+            spec.rig.describe(),
+            r.target
+        )?;
+        writeln!(
+            out,
+            "start        {}   sensor {:.2} mm above the surface{}",
+            r.start,
+            s.arm.sensor_face(&spec.start()).height_mm,
+            if r.true_start.is_some() {
+                " (the estimate the engine was given)"
+            } else {
+                ""
+            }
+        )?;
+        if let Some(t) = &r.true_start {
+            writeln!(
+            out,
+            "true start   {t}   sensor {:.2} mm above the surface (known to the simulation only)",
+            s.arm.sensor_face(&spec.true_start()).height_mm
+        )?;
+        }
+        for (i, y) in r.cycle_wrist_heights_mm.iter().enumerate() {
+            let e = fixed
+                .as_ref()
+                .map(|f| format!("{:+12.4} µm from Y∞", 1000.0 * (y - f.y_g_mm)))
+                .unwrap_or_default();
+            writeln!(
+                out,
+                "  cycle {i}    step 2 ends on line B with W at Y = {y:.6} mm  {e}"
+            )?;
+        }
+        writeln!(out, "final pose   {}", r.final_pose)?;
+        writeln!(
+            out,
+            "wrist W      X = {:.4} mm   Y = {:.4} mm",
+            r.wrist_mm.x, r.wrist_mm.y
+        )?;
+        writeln!(
+        out,
+        "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B at K / cos δ = {:.4} mm; the estimate the engine reports)",
+        r.fixed_point.wrist_mm.x, r.fixed_point.wrist_mm.y, r.line_b_radial_mm
+    )?;
+        match r.error_um {
+        Some(e) => writeln!(
+            out,
+            "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − fixed point, after {} cycles)",
+            e.x, e.y, r.cycles
+        )?,
+        None => writeln!(
+            out,
+            "residual     unknown: a robot does not know its true pose (the final pose above is the engine's estimate)"
+        )?,
+    }
+        writeln!(out, "offsets      {}   (registers + offsets = work-space angles; the registers count from power-on)", r.offsets.pose)?;
+        let o = r.offsets.half_steps;
+        writeln!(
+            out,
+            "             half-steps: waist {:+}  shoulder {:+}  elbow {:+}",
+            o.waist, o.shoulder, o.elbow
+        )?;
+        writeln!(
+            out,
+            "engine       {} requests, {} seeks",
+            r.requests, r.seeks
+        )?;
+        if let (Some(evaluations), Some(dispatches)) = (r.sensor_evaluations, r.sensor_dispatches) {
+            let (what, batches) = if spec.rig == RigKind::Live {
+                ("sensor reads", "serial round trips")
+            } else {
+                ("sensor evaluations", "batches")
+            };
+            writeln!(
+            out,
+            "rig          {} half-steps moved, {evaluations} {what} in {dispatches} {batches}, {:.3} s",
+            r.half_steps_moved, r.wall_time_s
+        )?;
+        }
+        Ok(())
+    }
+}

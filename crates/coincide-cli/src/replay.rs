@@ -5,9 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Args, ValueEnum};
 use coincide_record::Recording;
-use coincide_run::{
-    replay_recorded, resimulate, Backend, Replay, ReplayDetail, ReplayStatus, ResimulationTolerance,
-};
+use coincide_run::{replay_recorded, resimulate, Backend, ReplayStatus, ResimulationTolerance};
 
 use crate::output::{write_json, Ui};
 use crate::{CliError, Format};
@@ -68,7 +66,7 @@ pub fn run(
     let (ok, text) = match args.rig {
         ReplayRig::Recorded => {
             let r = replay_recorded(&rec, args.tolerance)?;
-            let text = replay_text(&r, &name, args.tolerance);
+            let text = r.to_string();
             if args.format == Format::Json {
                 write_json(out, &r)?;
             }
@@ -109,84 +107,5 @@ pub fn run(
         (false, ReplayRig::Sim) => Err(CliError::failed(format!(
             "{name} does not re-simulate as recorded"
         ))),
-    }
-}
-
-fn replay_text(r: &Replay, name: &str, tolerance: f64) -> String {
-    let incomplete = if r.complete {
-        ""
-    } else {
-        " (the recording is incomplete: its writer stopped before the run ended)"
-    };
-    let request = |p: &Option<coincide_run::RequestAt>| {
-        p.as_ref().map_or("nothing".into(), |p| p.to_string())
-    };
-    let ok = r.status == ReplayStatus::Matches;
-    match &r.detail {
-        ReplayDetail::Diverged {
-            index,
-            why,
-            recorded,
-            new,
-            estimate,
-        } => format!(
-            "{name}: diverges at request {index}: {why}\n  recorded: {}\n  engine:   {}\n  engine estimate: {}",
-            request(recorded),
-            request(new),
-            estimate.map_or("none yet".into(), |e| e.to_string())
-        ),
-        ReplayDetail::RecordingEnded {
-            next,
-            recorded_error,
-        } => match recorded_error {
-            _ if !r.complete => format!(
-                "matches: {} requests{incomplete}; the engine's next request would be {next}",
-                r.matched
-            ),
-            Some(e) => format!(
-                "matches: {} requests; the recorded run stopped there with an error of the rig ({e}) while answering {next}",
-                r.matched
-            ),
-            None => format!(
-                "{name}: diverges at request {}: the recording ends, marked complete, but the engine goes on with {next}",
-                r.matched
-            ),
-        },
-        ReplayDetail::Stopped {
-            error,
-            recorded_error,
-        } => {
-            if ok {
-                format!(
-                    "matches: {} requests; the engine stops as recorded: {error}{incomplete}",
-                    r.matched
-                )
-            } else {
-                format!(
-                    "{name}: the requests match ({}) but the engine now stops with: {error}\n  recorded: {}",
-                    r.matched,
-                    recorded_error.as_deref().unwrap_or("")
-                )
-            }
-        }
-        ReplayDetail::Finished {
-            differences,
-            recorded_error,
-            ..
-        } => match recorded_error {
-            _ if ok => format!(
-                "matches: {} requests; the result agrees (pose and offsets within {tolerance}°){incomplete}",
-                r.matched
-            ),
-            Some(e) => format!(
-                "{name}: the requests match ({}) but the engine now finishes; the recorded run stopped with: {e}",
-                r.matched
-            ),
-            None => format!(
-                "{name}: the requests match ({}) but the result differs: {}",
-                r.matched,
-                differences.join("; ")
-            ),
-        },
     }
 }

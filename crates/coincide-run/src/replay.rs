@@ -99,6 +99,8 @@ pub struct Replay {
     pub recorded_requests: usize,
     pub matched: usize,
     pub status: ReplayStatus,
+    /// The tolerance on rotations the requests were compared with (deg).
+    pub tolerance_deg: f64,
     #[serde(flatten)]
     pub detail: ReplayDetail,
 }
@@ -185,6 +187,7 @@ pub fn replay_recorded(rec: &Recording, tolerance_deg: f64) -> Result<Replay, Er
         complete: rec.complete,
         recorded_requests: rep.recorded,
         matched: rep.matched,
+        tolerance_deg,
         status: if ok {
             ReplayStatus::Matches
         } else {
@@ -403,4 +406,89 @@ pub fn resimulate(
         recorded: recorded_json,
         new,
     })
+}
+
+impl std::fmt::Display for Replay {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (r, tolerance) = (self, self.tolerance_deg);
+        let name = self.file.display();
+        let text = {
+            let incomplete = if r.complete {
+                ""
+            } else {
+                " (the recording is incomplete: its writer stopped before the run ended)"
+            };
+            let request =
+                |p: &Option<RequestAt>| p.as_ref().map_or("nothing".into(), |p| p.to_string());
+            let ok = r.status == ReplayStatus::Matches;
+            match &r.detail {
+        ReplayDetail::Diverged {
+            index,
+            why,
+            recorded,
+            new,
+            estimate,
+        } => format!(
+            "{name}: diverges at request {index}: {why}\n  recorded: {}\n  engine:   {}\n  engine estimate: {}",
+            request(recorded),
+            request(new),
+            estimate.map_or("none yet".into(), |e| e.to_string())
+        ),
+        ReplayDetail::RecordingEnded {
+            next,
+            recorded_error,
+        } => match recorded_error {
+            _ if !r.complete => format!(
+                "matches: {} requests{incomplete}; the engine's next request would be {next}",
+                r.matched
+            ),
+            Some(e) => format!(
+                "matches: {} requests; the recorded run stopped there with an error of the rig ({e}) while answering {next}",
+                r.matched
+            ),
+            None => format!(
+                "{name}: diverges at request {}: the recording ends, marked complete, but the engine goes on with {next}",
+                r.matched
+            ),
+        },
+        ReplayDetail::Stopped {
+            error,
+            recorded_error,
+        } => {
+            if ok {
+                format!(
+                    "matches: {} requests; the engine stops as recorded: {error}{incomplete}",
+                    r.matched
+                )
+            } else {
+                format!(
+                    "{name}: the requests match ({}) but the engine now stops with: {error}\n  recorded: {}",
+                    r.matched,
+                    recorded_error.as_deref().unwrap_or("")
+                )
+            }
+        }
+        ReplayDetail::Finished {
+            differences,
+            recorded_error,
+            ..
+        } => match recorded_error {
+            _ if ok => format!(
+                "matches: {} requests; the result agrees (pose and offsets within {tolerance}°){incomplete}",
+                r.matched
+            ),
+            Some(e) => format!(
+                "{name}: the requests match ({}) but the engine now finishes; the recorded run stopped with: {e}",
+                r.matched
+            ),
+            None => format!(
+                "{name}: the requests match ({}) but the result differs: {}",
+                r.matched,
+                differences.join("; ")
+            ),
+        },
+    }
+        };
+        f.write_str(&text)
+    }
 }

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
 use coincide_plot::{Figure, Series};
-use coincide_run::study::repeatability::{RepeatabilitySpec, RepeatabilitySummary};
+use coincide_run::study::repeatability::RepeatabilitySpec;
 use coincide_run::study::sweep::{SweepParam, SweepSpec, SweepSummary};
 use coincide_run::study::{
     merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec, Summary,
@@ -242,7 +242,7 @@ fn report(
             let s = coincide_run::study::repeatability::summarize(runs)?;
             let figures = repeatability_figures(runs, s.succeeded);
             (
-                repeatability_text(&s),
+                s.to_string(),
                 serde_json::to_value(&s),
                 figures,
                 "repeatability",
@@ -251,7 +251,7 @@ fn report(
         StudySpec::Sweep(_) => {
             let s = coincide_run::study::sweep::summarize(runs)?;
             (
-                sweep_text(&s),
+                s.to_string(),
                 serde_json::to_value(&s),
                 sweep_figures(&s),
                 "sweep",
@@ -276,47 +276,6 @@ fn report(
     Ok(())
 }
 
-fn stats_line(name: &str, v: Option<&Summary>, unit: &str) -> String {
-    match v {
-        Some(v) => format!(
-            "  {name:<16} mean {:>+10.1}  std {:>9.1}  median {:>+10.1}  min {:>+10.1}  max {:>+10.1}  range {:>9.1} {unit}\n",
-            v.mean, v.std, v.median, v.min, v.max, v.range
-        ),
-        None => format!("  {name:<16} no run finished\n"),
-    }
-}
-
-fn repeatability_text(s: &RepeatabilitySummary) -> String {
-    let c = &s.config.sim;
-    let mut text = format!(
-        "study repeatability: {} runs ({} failed) of `init --rig sim`, {} sensor, backlash {} half-steps, missed steps p = {}, starts within ±{}° of ({}°, {}°, {}°), travel ±{}°, seed {}; {:.1} s\n\nfinal wrist − fixed point:\n",
-        s.runs, s.failed, c.sensor.name(), c.backlash_half_steps, c.missed_step_probability,
-        c.spread_deg, c.start_deg[0], c.start_deg[1], c.start_deg[2], c.travel_deg, c.seed,
-        s.wall_time_s
-    );
-    text.push_str(&stats_line("x (radial)", s.error_um.x.as_ref(), "µm"));
-    text.push_str(&stats_line("y (height)", s.error_um.y.as_ref(), "µm"));
-    text.push_str("true joints − fixed-point pose:\n");
-    let j = &s.joint_error_half_steps;
-    for (k, v) in [
-        ("waist", &j.waist),
-        ("shoulder", &j.shoulder),
-        ("elbow", &j.elbow),
-    ] {
-        text.push_str(&stats_line(k, v.as_ref(), "half-steps"));
-    }
-    for f in s.failures.iter().take(5) {
-        text.push_str(&format!("failed: {f}\n"));
-    }
-    if s.failures.len() > 5 {
-        text.push_str(&format!(
-            "… and {} more failures (see --format json)\n",
-            s.failures.len() - 5
-        ));
-    }
-    text
-}
-
 fn repeatability_figures(runs: &StudyRuns, n: usize) -> Vec<Figure> {
     if n == 0 {
         return Vec::new();
@@ -339,40 +298,6 @@ fn repeatability_figures(runs: &StudyRuns, n: usize) -> Vec<Figure> {
             20,
         ),
     ]
-}
-
-fn sweep_text(s: &SweepSummary) -> String {
-    let c = &s.config;
-    let mut text = format!(
-        "study sweep of {}: {} runs a value ({} sensor, backlash {}), beside the ideal model (analytic rig)\n\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
-        s.param, c.runs_per_value, c.sim.sensor.name(), c.sim.backlash_half_steps, "value", "runs", "failed", "x error (µm) mean ± sd", "y error (µm) mean ± sd", "model x (µm)", "model y (µm)"
-    );
-    for p in &s.points {
-        let ms = |v: &Option<Summary>| {
-            v.map_or("—".into(), |v| {
-                format!("{:+10.1} ± {:<9.1}", v.mean, v.std)
-            })
-        };
-        let model = |f: fn(&coincide_run::study::sweep::ModelError) -> f64| {
-            p.model_error_um
-                .as_ref()
-                .map_or("—".into(), |m| format!("{:+.4}", f(m)))
-        };
-        text.push_str(&format!(
-            "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
-            p.value,
-            p.runs,
-            p.failed,
-            ms(&p.error_um.x),
-            ms(&p.error_um.y),
-            model(|m| m.x),
-            model(|m| m.y)
-        ));
-        if let Some(f) = p.failures.first() {
-            text.push_str(&format!("{:>12}  first failure: {f}\n", ""));
-        }
-    }
-    text
 }
 
 fn sweep_figures(s: &SweepSummary) -> Vec<Figure> {

@@ -131,3 +131,48 @@ pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
         sensor: runs.sensor.clone(),
     })
 }
+
+impl std::fmt::Display for RepeatabilitySummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = self;
+        let text = {
+            let c = &s.config.sim;
+            let mut text = format!(
+        "study repeatability: {} runs ({} failed) of `init --rig sim`, {} sensor, backlash {} half-steps, missed steps p = {}, starts within ±{}° of ({}°, {}°, {}°), travel ±{}°, seed {}; {:.1} s\n\nfinal wrist − fixed point:\n",
+        s.runs, s.failed, c.sensor.name(), c.backlash_half_steps, c.missed_step_probability,
+        c.spread_deg, c.start_deg[0], c.start_deg[1], c.start_deg[2], c.travel_deg, c.seed,
+        s.wall_time_s
+    );
+            text.push_str(&super::stats::stats_line(
+                "x (radial)",
+                s.error_um.x.as_ref(),
+                "µm",
+            ));
+            text.push_str(&super::stats::stats_line(
+                "y (height)",
+                s.error_um.y.as_ref(),
+                "µm",
+            ));
+            text.push_str("true joints − fixed-point pose:\n");
+            let j = &s.joint_error_half_steps;
+            for (k, v) in [
+                ("waist", &j.waist),
+                ("shoulder", &j.shoulder),
+                ("elbow", &j.elbow),
+            ] {
+                text.push_str(&super::stats::stats_line(k, v.as_ref(), "half-steps"));
+            }
+            for f in s.failures.iter().take(5) {
+                text.push_str(&format!("failed: {f}\n"));
+            }
+            if s.failures.len() > 5 {
+                text.push_str(&format!(
+                    "… and {} more failures (see --format json)\n",
+                    s.failures.len() - 5
+                ));
+            }
+            text
+        };
+        f.write_str(&text)
+    }
+}

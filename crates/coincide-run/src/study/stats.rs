@@ -50,6 +50,16 @@ impl Summary {
     }
 }
 
+pub(crate) fn stats_line(name: &str, v: Option<&Summary>, unit: &str) -> String {
+    match v {
+        Some(v) => format!(
+            "  {name:<16} mean {:>+10.1}  std {:>9.1}  median {:>+10.1}  min {:>+10.1}  max {:>+10.1}  range {:>9.1} {unit}\n",
+            v.mean, v.std, v.median, v.min, v.max, v.range
+        ),
+        None => format!("  {name:<16} no run finished\n"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::Summary;

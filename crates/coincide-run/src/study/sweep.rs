@@ -287,3 +287,43 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
         sensor: runs.sensor.clone(),
     })
 }
+
+impl std::fmt::Display for SweepSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let s = self;
+        let text = {
+            let c = &s.config;
+            let mut text = format!(
+        "study sweep of {}: {} runs a value ({} sensor, backlash {}), beside the ideal model (analytic rig)\n\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
+        s.param, c.runs_per_value, c.sim.sensor.name(), c.sim.backlash_half_steps, "value", "runs", "failed", "x error (µm) mean ± sd", "y error (µm) mean ± sd", "model x (µm)", "model y (µm)"
+    );
+            for p in &s.points {
+                let ms = |v: &Option<Summary>| {
+                    v.map_or("—".into(), |v| {
+                        format!("{:+10.1} ± {:<9.1}", v.mean, v.std)
+                    })
+                };
+                let model = |f: fn(&ModelError) -> f64| {
+                    p.model_error_um
+                        .as_ref()
+                        .map_or("—".into(), |m| format!("{:+.4}", f(m)))
+                };
+                text.push_str(&format!(
+                    "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
+                    p.value,
+                    p.runs,
+                    p.failed,
+                    ms(&p.error_um.x),
+                    ms(&p.error_um.y),
+                    model(|m| m.x),
+                    model(|m| m.y)
+                ));
+                if let Some(f) = p.failures.first() {
+                    text.push_str(&format!("{:>12}  first failure: {f}\n", ""));
+                }
+            }
+            text
+        };
+        f.write_str(&text)
+    }
+}

@@ -40,7 +40,12 @@ pub struct EmulateArgs {
     pub disconnect_after: Option<u64>,
 }
 
-pub fn run(args: &EmulateArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub fn run(
+    args: &EmulateArgs,
+    ui: Ui,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     for (name, p) in [
         ("--drop-bytes", args.drop_bytes),
         ("--garble-bytes", args.garble_bytes),
@@ -51,7 +56,9 @@ pub fn run(args: &EmulateArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write)
             )));
         }
     }
-    let spec = args.sim.spec(parse_start("--start", args.start.as_deref())?)?;
+    let spec = args
+        .sim
+        .spec(parse_start("--start", args.start.as_deref())?)?;
     coincide_run::check(&spec)?;
     let config = match &args.live_settings {
         Some(p) => LiveConfig::from_toml_file(p)?,

@@ -58,7 +58,9 @@ pub struct InitArgs {
 impl InitArgs {
     /// The run these options describe.
     pub fn spec(&self) -> Result<RunSpec, CliError> {
-        let mut spec = self.sim.spec(parse_start("--start", self.start.as_deref())?)?;
+        let mut spec = self
+            .sim
+            .spec(parse_start("--start", self.start.as_deref())?)?;
         spec.rig = self.rig;
         spec.misplace_e_mm = self.misplace_e;
         if self.rig == RigKind::Analytic {
@@ -87,7 +89,12 @@ impl InitArgs {
     }
 }
 
-pub fn run(args: &InitArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub fn run(
+    args: &InitArgs,
+    ui: Ui,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     if args.format == Format::Csv {
         return Err(CliError::bad_input(
             "--format csv is not available for init; use text or json",
@@ -123,8 +130,13 @@ pub fn run(args: &InitArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) ->
                 Format::Text | Format::Csv => {
                     write_text(out, &spec, &report).map_err(CliError::io("standard output"))?;
                     if let Some(p) = &args.record {
-                        writeln!(out, "recorded     {} events to {}", report.requests, p.display())
-                            .map_err(CliError::io("standard output"))?;
+                        writeln!(
+                            out,
+                            "recorded     {} events to {}",
+                            report.requests,
+                            p.display()
+                        )
+                        .map_err(CliError::io("standard output"))?;
                     }
                 }
             }
@@ -204,7 +216,11 @@ fn write_text(out: &mut dyn Write, spec: &RunSpec, r: &RunReport) -> std::io::Re
         "             half-steps: waist {:+}  shoulder {:+}  elbow {:+}",
         o.waist, o.shoulder, o.elbow
     )?;
-    writeln!(out, "engine       {} requests, {} seeks", r.requests, r.seeks)?;
+    writeln!(
+        out,
+        "engine       {} requests, {} seeks",
+        r.requests, r.seeks
+    )?;
     if let (Some(evaluations), Some(dispatches)) = (r.sensor_evaluations, r.sensor_dispatches) {
         let (what, batches) = if spec.rig == RigKind::Live {
             ("sensor reads", "serial round trips")

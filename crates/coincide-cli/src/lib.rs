@@ -263,7 +263,9 @@ impl SimArgs {
             sensor: self.sensor.unwrap_or(SensorKind::Physical),
             backend: self.backend,
             start_deg,
-            backlash_half_steps: self.backlash.unwrap_or(coincide_run::DEFAULT_BACKLASH_HALF_STEPS),
+            backlash_half_steps: self
+                .backlash
+                .unwrap_or(coincide_run::DEFAULT_BACKLASH_HALF_STEPS),
             missed_steps: self.missed_steps,
             seed: self.seed,
             dpi: self.dpi,

@@ -120,7 +120,10 @@ impl std::io::Write for &Shared<'_> {
 }
 
 /// Writes `value` as pretty JSON and a newline.
-pub fn write_json(out: &mut dyn std::io::Write, value: &impl serde::Serialize) -> Result<(), CliError> {
+pub fn write_json(
+    out: &mut dyn std::io::Write,
+    value: &impl serde::Serialize,
+) -> Result<(), CliError> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| CliError::failed(format!("cannot render the result as JSON: {e}")))?;
     writeln!(out, "{text}").map_err(CliError::io("standard output"))

@@ -6,8 +6,7 @@ use std::path::PathBuf;
 use clap::{Args, ValueEnum};
 use coincide_record::Recording;
 use coincide_run::{
-    replay_recorded, resimulate, Backend, Replay, ReplayDetail, ReplayStatus,
-    ResimulationTolerance,
+    replay_recorded, resimulate, Backend, Replay, ReplayDetail, ReplayStatus, ResimulationTolerance,
 };
 
 use crate::output::{write_json, Ui};
@@ -47,7 +46,12 @@ pub struct ReplayArgs {
     pub format: Format,
 }
 
-pub fn run(args: &ReplayArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub fn run(
+    args: &ReplayArgs,
+    ui: Ui,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     if !(args.tolerance.is_finite() && args.tolerance >= 0.0) {
         return Err(CliError::bad_input(format!(
             "--tolerance = {}: a non-negative angle in degrees",

@@ -355,12 +355,7 @@ pub fn run(
     }
 }
 
-fn curve(
-    a: &CurveArgs,
-    ui: Ui,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Result<(), CliError> {
+fn curve(a: &CurveArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     let rho = reflectance("--reflectance", a.reflectance)?;
     let heights = parse_range("--heights", &a.heights)?;
     if heights[0] <= 0.0 {
@@ -435,12 +430,7 @@ fn curve(
     )
 }
 
-fn edge(
-    a: &EdgeArgs,
-    ui: Ui,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Result<(), CliError> {
+fn edge(a: &EdgeArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     let dark = reflectance("--dark", a.dark)?;
     let light = reflectance("--light", a.light)?;
     if !(a.height.is_finite() && a.height > 0.0) {
@@ -707,12 +697,7 @@ fn trigger_height(
     )
 }
 
-fn scan(
-    a: &ScanArgs,
-    ui: Ui,
-    out: &mut dyn Write,
-    err: &mut dyn Write,
-) -> Result<(), CliError> {
+fn scan(a: &ScanArgs, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
     use coincide_artwork::{ArtworkSurface, Inks, Raster};
     let inks = match &a.inks {
         Some(p) => Inks::with_file(p).map_err(CliError::bad_input)?,

@@ -100,7 +100,12 @@ pub struct MergeArgs {
     pub out: Option<PathBuf>,
 }
 
-pub fn run(cmd: &StudyCommand, ui: Ui, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+pub fn run(
+    cmd: &StudyCommand,
+    ui: Ui,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
     let (spec, a) = match cmd {
         StudyCommand::Merge(m) => {
             let runs = merge(&m.shards)?;
@@ -155,7 +160,8 @@ pub fn run(cmd: &StudyCommand, ui: Ui, out: &mut dyn Write, err: &mut dyn Write)
         _ => {
             if let Some(dir) = &a.out {
                 let file = write_shard_file(&runs, dir)?;
-                writeln!(err, "wrote {}", file.display()).map_err(CliError::io("standard error"))?;
+                writeln!(err, "wrote {}", file.display())
+                    .map_err(CliError::io("standard error"))?;
             }
             report(&runs, a.format, a.out.as_deref(), out, err)
         }
@@ -244,7 +250,12 @@ fn report(
         }
         StudySpec::Sweep(_) => {
             let s = coincide_run::study::sweep::summarize(runs)?;
-            (sweep_text(&s), serde_json::to_value(&s), sweep_figures(&s), "sweep")
+            (
+                sweep_text(&s),
+                serde_json::to_value(&s),
+                sweep_figures(&s),
+                "sweep",
+            )
         }
     };
     let json = json.map_err(|e| CliError::failed(format!("cannot render the summary: {e}")))?;
@@ -287,14 +298,21 @@ fn repeatability_text(s: &RepeatabilitySummary) -> String {
     text.push_str(&stats_line("y (height)", s.error_um.y.as_ref(), "µm"));
     text.push_str("true joints − fixed-point pose:\n");
     let j = &s.joint_error_half_steps;
-    for (k, v) in [("waist", &j.waist), ("shoulder", &j.shoulder), ("elbow", &j.elbow)] {
+    for (k, v) in [
+        ("waist", &j.waist),
+        ("shoulder", &j.shoulder),
+        ("elbow", &j.elbow),
+    ] {
         text.push_str(&stats_line(k, v.as_ref(), "half-steps"));
     }
     for f in s.failures.iter().take(5) {
         text.push_str(&format!("failed: {f}\n"));
     }
     if s.failures.len() > 5 {
-        text.push_str(&format!("… and {} more failures (see --format json)\n", s.failures.len() - 5));
+        text.push_str(&format!(
+            "… and {} more failures (see --format json)\n",
+            s.failures.len() - 5
+        ));
     }
     text
 }
@@ -363,10 +381,14 @@ fn sweep_text(s: &SweepSummary) -> String {
     );
     for p in &s.points {
         let ms = |v: &Option<Summary>| {
-            v.map_or("—".into(), |v| format!("{:+10.1} ± {:<9.1}", v.mean, v.std))
+            v.map_or("—".into(), |v| {
+                format!("{:+10.1} ± {:<9.1}", v.mean, v.std)
+            })
         };
         let model = |f: fn(&coincide_run::study::sweep::ModelError) -> f64| {
-            p.model_error_um.as_ref().map_or("—".into(), |m| format!("{:+.4}", f(m)))
+            p.model_error_um
+                .as_ref()
+                .map_or("—".into(), |m| format!("{:+.4}", f(m)))
         };
         text.push_str(&format!(
             "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",

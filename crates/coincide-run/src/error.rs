@@ -33,7 +33,9 @@ pub enum Error {
     #[error(transparent)]
     Render(#[from] RenderError),
     /// The physical sensor never fires over the paper it was given.
-    #[error("the sensor never fires over the paper (ρ = {paper_reflectance}): check --sensor-file")]
+    #[error(
+        "the sensor never fires over the paper (ρ = {paper_reflectance}): check --sensor-file"
+    )]
     SensorBlind { paper_reflectance: f64 },
     /// The engine refused the settings or the start before any motion.
     #[error("{0}")]

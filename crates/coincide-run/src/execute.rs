@@ -145,15 +145,16 @@ fn live_rig(
         what: "--port",
         message: e.to_string(),
     })?;
-    let readout = match &live.sensor_port {
-        Some(p) => Readout::Board(SensorBoard::open(p, live.config.clone()).map_err(|e| {
-            Error::Port {
-                what: "--sensor-port",
-                message: e.to_string(),
-            }
-        })?),
-        None => Readout::InputBit,
-    };
+    let readout =
+        match &live.sensor_port {
+            Some(p) => Readout::Board(SensorBoard::open(p, live.config.clone()).map_err(|e| {
+                Error::Port {
+                    what: "--sensor-port",
+                    message: e.to_string(),
+                }
+            })?),
+            None => Readout::InputBit,
+        };
     let report = SensorReport::Live {
         trigger_height_mm: s.engine.trigger_height_mm,
         d_mm: s.arm.l3_mm + s.engine.trigger_height_mm,
@@ -173,11 +174,18 @@ fn live_rig(
         },
         live: live.config.clone(),
     };
-    let rig = LiveRig::connect(s.arm.clone(), live.config.clone(), robot, readout, start, stop)
-        .map_err(|e| Error::Connect {
-            port: live.port.clone(),
-            message: e.to_string(),
-        })?;
+    let rig = LiveRig::connect(
+        s.arm.clone(),
+        live.config.clone(),
+        robot,
+        readout,
+        start,
+        stop,
+    )
+    .map_err(|e| Error::Connect {
+        port: live.port.clone(),
+        message: e.to_string(),
+    })?;
     Ok((rig, report))
 }
 

@@ -25,8 +25,8 @@ pub mod study;
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
 pub use replay::{
-    replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay,
-    ReplayDetail, ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
+    replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay, ReplayDetail,
+    ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
 };
 pub use report::{FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport};
 pub use sensor::{
@@ -36,6 +36,5 @@ pub use sensor::{
 pub use settings::{ConfigPaths, Settings};
 pub use spec::{
     ArtworkFile, Backend, LiveSpec, RigKind, RunSpec, SensorKind, DEFAULT_BACKLASH_HALF_STEPS,
-    DEFAULT_START_DEG,
-    RUN_SPEC_VERSION,
+    DEFAULT_START_DEG, RUN_SPEC_VERSION,
 };

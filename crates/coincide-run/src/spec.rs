@@ -228,7 +228,10 @@ struct Placement {
 
 impl ArtworkFile {
     /// `png` placed by `placement`, or by `FILE.placement.toml` beside it.
-    pub fn load(png: &std::path::Path, placement: Option<&std::path::Path>) -> Result<Self, crate::Error> {
+    pub fn load(
+        png: &std::path::Path,
+        placement: Option<&std::path::Path>,
+    ) -> Result<Self, crate::Error> {
         let path = placement.map_or_else(|| png.with_extension("placement.toml"), PathBuf::from);
         let p: Placement = coincide_arm::ConfigError::load_toml(&path, "artwork placement")?;
         if !(p.dpi.is_finite() && p.dpi > 0.0) || p.top_left_mm.iter().any(|v| !v.is_finite()) {

@@ -164,7 +164,11 @@ impl Runner {
     pub(crate) fn run(&mut self, sim: &SimStudy, index: u64, draw: Draw) -> RunRow {
         let s = &self.settings;
         let Some(mut sensor) = self.sensor.take() else {
-            return row(index, draw, Err("the study's sensor was lost by an earlier run".into()));
+            return row(
+                index,
+                draw,
+                Err("the study's sensor was lost by an earlier run".into()),
+            );
         };
         sensor.reseed(draw.seed);
         let start = draw.start();

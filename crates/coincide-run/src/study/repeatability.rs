@@ -96,8 +96,13 @@ pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
             runs.spec.name()
         )));
     };
-    let ok: Vec<&RunRow> = runs.rows.iter().filter(|r| r.error_um().is_some()).collect();
-    let col = |f: &dyn Fn(&RunRow) -> Option<f64>| ok.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
+    let ok: Vec<&RunRow> = runs
+        .rows
+        .iter()
+        .filter(|r| r.error_um().is_some())
+        .collect();
+    let col =
+        |f: &dyn Fn(&RunRow) -> Option<f64>| ok.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
     let joint = |k: usize| {
         Summary::of(&col(&|r| match r.result {
             super::RunResult::Ok {

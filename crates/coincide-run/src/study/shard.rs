@@ -134,8 +134,13 @@ pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> 
 pub fn read_shard_file(path: &Path) -> Result<StudyRuns, Error> {
     let bad = |why: String| Error::Shards(format!("{}: {why}", path.display()));
     let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-    let (_, first) = lines.next().ok_or_else(|| bad("the file is empty".into()))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let (_, first) = lines
+        .next()
+        .ok_or_else(|| bad("the file is empty".into()))?;
     let header: ShardHeader = serde_json::from_str(first)
         .map_err(|e| bad(format!("line 1 is not a study shard header: {e}")))?;
     if header.format != FORMAT || header.version != VERSION {

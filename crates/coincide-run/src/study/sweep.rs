@@ -139,7 +139,15 @@ impl SweepSpec {
                 }
                 current = Some((vi, built));
             }
-            let draw = |start| Draw::new(self.sim.seed, r, start, self.sim.spread_deg, self.sim.travel_deg);
+            let draw = |start| {
+                Draw::new(
+                    self.sim.seed,
+                    r,
+                    start,
+                    self.sim.spread_deg,
+                    self.sim.travel_deg,
+                )
+            };
             let mut row = match current.as_mut().map(|(_, b)| b) {
                 Some(Ok((runner, start))) => {
                     let d = draw(*start);
@@ -241,8 +249,16 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
         .enumerate()
         .map(|(vi, v)| {
             let rows = runs.rows.get(vi * per..(vi + 1) * per).unwrap_or_default();
-            let ex: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[0]).collect();
-            let ey: Vec<f64> = rows.iter().filter_map(|r| r.error_um()).map(|e| e[1]).collect();
+            let ex: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.error_um())
+                .map(|e| e[0])
+                .collect();
+            let ey: Vec<f64> = rows
+                .iter()
+                .filter_map(|r| r.error_um())
+                .map(|e| e[1])
+                .collect();
             SweepPoint {
                 value: *v,
                 runs: ex.len(),

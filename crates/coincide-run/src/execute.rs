@@ -316,7 +316,7 @@ pub fn execute(
                 y: outcome.wrist.height_mm,
             },
         },
-        error_um: truth_known.then(|| PlaneMm {
+        error_um: truth_known.then_some(PlaneMm {
             x: 1000.0 * (wrist.radial_mm - outcome.wrist.radial_mm),
             y: 1000.0 * (wrist.height_mm - outcome.wrist.height_mm),
         }),

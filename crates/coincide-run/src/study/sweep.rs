@@ -58,6 +58,9 @@ pub struct SweepSpec {
     pub runs_per_value: u32,
 }
 
+/// A value's runner and nominal start, or why it has none.
+type Built = Result<(Runner, coincide_arm::Joints), String>;
+
 /// A value's settings, sensor and nominal start.
 struct Point {
     settings: Settings,
@@ -124,7 +127,7 @@ impl SweepSpec {
         let mut rows = Vec::with_capacity(n as usize);
         let mut sensor = None;
         // (value index, its runner or why it has none)
-        let mut current: Option<(u64, Result<(Runner, coincide_arm::Joints), String>)> = None;
+        let mut current: Option<(u64, Built)> = None;
         for (k, g) in indices.enumerate() {
             let (vi, r) = (g / per, g % per);
             let v = self.values[vi as usize];

@@ -9,6 +9,8 @@
 //! - [`study`]: Monte Carlo studies (repeatability, sweeps) whose every run is seeded
 //!   from (study seed, run index), so that shards computed anywhere merge into the
 //!   study an unsharded run gives.
+//! - [`sensor_study`]: the physical sensor on its own (curve, edge, trigger height,
+//!   scan over artwork), typed, on either flux backend.
 //! - [`Error`]: one error type; [`Error::is_bad_input`] tells the caller's input from a
 //!   run that failed.
 #![warn(unreachable_pub)]
@@ -18,6 +20,7 @@ mod execute;
 mod replay;
 mod report;
 mod sensor;
+pub mod sensor_study;
 mod settings;
 mod spec;
 pub mod study;

@@ -135,7 +135,7 @@ pub fn write_outputs(
     stem: &str,
     figures: &[Figure],
     csv: &str,
-    json: &serde_json::Value,
+    json: &impl serde::Serialize,
 ) -> Result<Vec<PathBuf>, CliError> {
     create_dir(dir)?;
     let text = serde_json::to_string_pretty(json)

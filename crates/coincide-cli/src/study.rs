@@ -8,6 +8,7 @@ use clap::{Args, Subcommand};
 use coincide_plot::{Figure, Series};
 use coincide_run::study::repeatability::RepeatabilitySpec;
 use coincide_run::study::sweep::{SweepParam, SweepSpec, SweepSummary};
+use coincide_run::study::tolerance::{RegionDim, Spread, StartRegion, ToleranceSpec};
 use coincide_run::study::{
     merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec, Summary,
 };
@@ -25,6 +26,11 @@ pub enum StudyCommand {
     /// the ideal model's (the analytic rig): the report's Figures 7 to 10 redone with a
     /// physical sensor and quantized actuators.
     Sweep(SweepArgs),
+    /// Initializations from true starts over the start region (a person's hand set by
+    /// eye), the engine told only the nominal start: success rate, failures with their
+    /// true start, contacts with the surface, the lowest face height, and (--grid) a map
+    /// of success over two of the region's dimensions.
+    Tolerance(ToleranceArgs),
     /// Merge the shard files of one study (from `--shard`) into the summary, CSV, JSON
     /// and plots the unsharded study gives; refuses shards of different studies, and
     /// missing or repeated shards (exit 2).
@@ -88,6 +94,30 @@ pub struct SweepArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct ToleranceArgs {
+    /// True starts drawn uniformly over the region.
+    #[arg(long, value_name = "N", default_value_t = 100, conflicts_with = "grid")]
+    pub runs: u32,
+    /// Instead, an N × N grid over two dimensions of the region (--grid-x, --grid-y),
+    /// the third at its middle; with --out, tolerance-map.png.
+    #[arg(long, value_name = "N")]
+    pub grid: Option<u32>,
+    /// The grid's horizontal dimension.
+    #[arg(long, value_enum, default_value = "beyond")]
+    pub grid_x: RegionDim,
+    /// The grid's vertical dimension.
+    #[arg(long, value_enum, default_value = "height")]
+    pub grid_y: RegionDim,
+    /// The start region (TOML: waist_off_line_a_deg = [lo, hi], face_height_mm = [lo,
+    /// hi], beyond_line_b_mm = [lo, hi], forearm_from_vertical_deg; keys left out keep
+    /// the defaults: 2-10°, 10-50 mm, 5-40 mm, 10°).
+    #[arg(long, value_name = "FILE")]
+    pub region: Option<PathBuf>,
+    #[command(flatten)]
+    pub study: StudyRunArgs,
+}
+
+#[derive(Debug, Args)]
 pub struct MergeArgs {
     /// Shard files, or folders holding them (*.jsonl).
     #[arg(value_name = "DIR|FILE", required = true)]
@@ -117,6 +147,24 @@ pub fn run(
                 runs: r.runs,
             }),
             &r.study,
+        ),
+        StudyCommand::Tolerance(t) => (
+            StudySpec::Tolerance(ToleranceSpec {
+                sim: sim_study(&t.study, 0.0)?,
+                region: match &t.region {
+                    Some(p) => coincide_arm::load_validated(p, "start region", |_: &StartRegion| Ok(()))?,
+                    None => StartRegion::default(),
+                },
+                spread: match t.grid {
+                    Some(n) => Spread::Grid {
+                        x: t.grid_x,
+                        y: t.grid_y,
+                        n,
+                    },
+                    None => Spread::Uniform { runs: t.runs },
+                },
+            }),
+            &t.study,
         ),
         StudyCommand::Sweep(s) => (
             StudySpec::Sweep(SweepSpec {
@@ -246,6 +294,16 @@ fn report(
                 serde_json::to_value(&s),
                 figures,
                 "repeatability",
+            )
+        }
+        StudySpec::Tolerance(_) => {
+            let s = coincide_run::study::tolerance::summarize(runs)?;
+            let map = coincide_run::study::tolerance::success_map(runs);
+            (
+                s.to_string(),
+                serde_json::to_value(&s),
+                map.into_iter().collect(),
+                "tolerance",
             )
         }
         StudySpec::Sweep(_) => {

@@ -9,7 +9,8 @@ mod png;
 #[cfg(feature = "png")]
 pub use png::{write_png, PlotError};
 
-/// One curve: points `(x, y)`; a `None` y is a gap where the model has no answer.
+/// One curve: points `(x, y)`; a `None` y is a gap where the model has no answer. A point
+/// alone between gaps is drawn as a marker, so a scatter is points separated by gaps.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Series {
     pub name: String,

@@ -92,11 +92,17 @@ pub fn write_png(figure: &Figure, path: &Path) -> Result<(), PlotError> {
             if run.is_empty() {
                 continue;
             }
-            let line = LineSeries::new(
-                run.iter().filter_map(|p| p.1.map(|y| (p.0, y))),
-                colour.stroke_width(2),
-            );
-            let drawn = chart.draw_series(line).map_err(|e| err(&e))?;
+            let points: Vec<(f64, f64)> = run.iter().filter_map(|p| p.1.map(|y| (p.0, y))).collect();
+            // A point alone between gaps is a marker (a scatter series is points and gaps).
+            let drawn = if let [p] = points[..] {
+                chart
+                    .draw_series(std::iter::once(Circle::new(p, 4, colour.filled())))
+                    .map_err(|e| err(&e))?
+            } else {
+                chart
+                    .draw_series(LineSeries::new(points, colour.stroke_width(2)))
+                    .map_err(|e| err(&e))?
+            };
             if first {
                 drawn.label(series.name.clone()).legend(move |(x, y)| {
                     PathElement::new([(x, y), (x + 20, y)], colour.stroke_width(2))

@@ -160,14 +160,23 @@ impl Runner {
     }
 
     /// Runs the initialization of `draw` on the stepped rig: the rig starts `travel`
-    /// before the start pose and moves there, then the engine runs from the start.
-    pub(crate) fn run(&mut self, sim: &SimStudy, index: u64, draw: Draw) -> RunRow {
+    /// before the start pose and moves there, then the engine runs from `estimate`
+    /// (`None`: the true start, a perfect operator). The row keeps the lowest face height
+    /// the arm reached and whether it touched the surface.
+    pub(crate) fn run(
+        &mut self,
+        sim: &SimStudy,
+        index: u64,
+        draw: Draw,
+        estimate: Option<Joints>,
+    ) -> RunRow {
         let s = &self.settings;
         let Some(mut sensor) = self.sensor.take() else {
             return row(
                 index,
                 draw,
-                Err("the study's sensor was lost by an earlier run".into()),
+                Err(RunResult::failed("the study's sensor was lost by an earlier run")),
+                None,
             );
         };
         sensor.reseed(draw.seed);
@@ -184,25 +193,47 @@ impl Runner {
         };
         let mut rig = match SteppedRig::with_sensor(s.arm.clone(), sensor, actuators, before) {
             Ok(r) => r,
-            Err(e) => return row(index, draw, Err(e.to_string())),
+            Err(e) => return row(index, draw, Err(RunResult::failed(e)), None),
         };
+        let mut lowest = s.arm.sensor_face(&before).height_mm;
         let mut pre = Ok(());
         for (k, joint) in JOINTS.iter().enumerate() {
             if pre.is_ok() {
+                let from = rig.truth_pose();
+                let delta = draw.travel_deg[k].to_radians();
                 pre = rig
                     .execute(&Request::Move {
                         joint: *joint,
-                        delta_rad: draw.travel_deg[k].to_radians(),
+                        delta_rad: delta,
                     })
                     .map(|_| ());
+                lowest = lowest.min(s.arm.lowest_face_mm(&from, *joint, delta));
             }
         }
+        let arm = s.arm.clone();
+        let mut previous = rig.truth_pose();
+        let mut track = |ev: &coincide_engine::Event| {
+            if let Some(t) = ev.truth {
+                for joint in JOINTS {
+                    let d = t.get(joint) - previous.get(joint);
+                    if d != 0.0 {
+                        lowest = lowest.min(arm.lowest_face_mm(&previous, joint, d));
+                    }
+                }
+                previous = t;
+            }
+        };
         let outcome = match pre {
-            Err(e) => Err(format!("travel to the start: {e}")),
-            Ok(()) => Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start)
-                .map_err(|e| e.to_string())
+            Err(e) => Err(RunResult::from_rig(&e, "travel to the start: ")),
+            Ok(()) => Engine::new(s.arm.clone(), &s.target, s.engine.clone(), estimate.unwrap_or(start))
+                .map_err(RunResult::failed)
                 .and_then(|mut engine| {
-                    run_engine(&mut engine, &mut rig, |_| {}).map_err(|e| e.to_string())
+                    run_engine(&mut engine, &mut rig, &mut track).map_err(|e| match &e {
+                        coincide_engine::RunError::Rig { phase, source } => {
+                            RunResult::from_rig(source, &format!("{phase}: "))
+                        }
+                        _ => RunResult::failed(e),
+                    })
                 }),
         };
         let truth = rig.truth_pose();
@@ -216,15 +247,21 @@ impl Runner {
             }
         });
         self.sensor = Some(rig.into_sensor());
-        row(index, draw, result)
+        row(index, draw, result, Some(lowest))
     }
 }
 
-fn row(index: u64, draw: Draw, result: Result<RunResult, String>) -> RunRow {
+fn row(
+    index: u64,
+    draw: Draw,
+    result: Result<RunResult, RunResult>,
+    lowest_face_mm: Option<f64>,
+) -> RunRow {
     RunRow {
         index,
         draw,
         value: None,
-        result: result.unwrap_or_else(|error| RunResult::Failed { error }),
+        lowest_face_mm,
+        result: result.unwrap_or_else(|failed| failed),
     }
 }

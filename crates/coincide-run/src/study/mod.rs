@@ -14,6 +14,7 @@ pub mod repeatability;
 mod shard;
 mod stats;
 pub mod sweep;
+pub mod tolerance;
 
 pub use draws::{run_rng, Draw, SimStudy};
 pub use shard::{merge, read_shard_file, shard_file_name, write_shard_file, Shard, StudyRuns};
@@ -27,6 +28,7 @@ use serde::{Deserialize, Serialize};
 pub enum StudySpec {
     Repeatability(repeatability::RepeatabilitySpec),
     Sweep(sweep::SweepSpec),
+    Tolerance(tolerance::ToleranceSpec),
 }
 
 impl StudySpec {
@@ -35,6 +37,7 @@ impl StudySpec {
         match self {
             StudySpec::Repeatability(_) => "repeatability",
             StudySpec::Sweep(_) => "sweep",
+            StudySpec::Tolerance(_) => "tolerance",
         }
     }
 
@@ -43,6 +46,7 @@ impl StudySpec {
         match self {
             StudySpec::Repeatability(r) => u64::from(r.runs),
             StudySpec::Sweep(s) => s.values.len() as u64 * u64::from(s.runs_per_value),
+            StudySpec::Tolerance(t) => t.total_runs(),
         }
     }
 
@@ -51,6 +55,7 @@ impl StudySpec {
         match self {
             StudySpec::Repeatability(r) => r.validate(),
             StudySpec::Sweep(s) => s.validate(),
+            StudySpec::Tolerance(t) => t.validate(),
         }
     }
 
@@ -68,6 +73,7 @@ impl StudySpec {
         let (rows, sensor) = match self {
             StudySpec::Repeatability(r) => r.run_rows(shard, verbose, notes, progress)?,
             StudySpec::Sweep(s) => s.run_rows(shard, verbose, notes, progress)?,
+            StudySpec::Tolerance(t) => t.run_rows(shard, verbose, notes, progress)?,
         };
         Ok(StudyRuns {
             spec: self.clone(),
@@ -90,8 +96,36 @@ pub enum RunResult {
         error_y_um: f64,
         joint_error_half_steps: [i64; 3],
     },
-    /// It stopped: why.
-    Failed { error: String },
+    /// It stopped: why, and whether the sensor face touched the work surface (the
+    /// simulated rig stops a motion at the surface and says so).
+    Failed {
+        error: String,
+        #[serde(default)]
+        contact: bool,
+    },
+}
+
+impl RunResult {
+    /// A run that stopped for `why`, without touching the surface.
+    pub fn failed(why: impl std::fmt::Display) -> Self {
+        RunResult::Failed {
+            error: why.to_string(),
+            contact: false,
+        }
+    }
+
+    /// A run stopped by its rig: a collision is a contact.
+    pub fn from_rig(e: &coincide_engine::RigError, context: &str) -> Self {
+        RunResult::Failed {
+            error: format!("{context}{e}"),
+            contact: matches!(e, coincide_engine::RigError::Collision { .. }),
+        }
+    }
+
+    /// Whether the run touched the surface.
+    pub fn contact(&self) -> bool {
+        matches!(self, RunResult::Failed { contact: true, .. })
+    }
 }
 
 /// One run of a study: its inputs and its result.
@@ -105,6 +139,9 @@ pub struct RunRow {
     /// For a sweep: the swept value.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub value: Option<f64>,
+    /// The lowest height the sensor face reached in the run, by the simulation's truth
+    /// (mm; `None` where the run never started).
+    pub lowest_face_mm: Option<f64>,
     #[serde(flatten)]
     pub result: RunResult,
 }
@@ -137,7 +174,7 @@ pub struct Failure {
 impl Failure {
     fn of(row: &RunRow) -> Option<Self> {
         match &row.result {
-            RunResult::Failed { error } => Some(Self {
+            RunResult::Failed { error, .. } => Some(Self {
                 index: row.index,
                 draw: row.draw.clone(),
                 value: row.value,
@@ -173,13 +210,13 @@ impl std::fmt::Display for Failure {
 /// Every run as a CSV table: inputs, status, results, error message.
 pub fn runs_csv(rows: &[RunRow]) -> String {
     let mut c = String::from(
-        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,error\n",
+        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,lowest_face_mm,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,contact,error\n",
     );
     for r in rows {
         let d = &r.draw;
         let value = r.value.map_or(String::new(), |v| v.to_string());
         let head = format!(
-            "{},{value},{},{},{},{},{},{},{}",
+            "{},{value},{},{},{},{},{},{},{},{}",
             r.index,
             d.seed,
             d.start_deg[0],
@@ -187,7 +224,8 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
             d.start_deg[2],
             d.travel_deg[0],
             d.travel_deg[1],
-            d.travel_deg[2]
+            d.travel_deg[2],
+            r.lowest_face_mm.map_or(String::new(), |h| h.to_string())
         );
         match &r.result {
             RunResult::Ok {
@@ -195,10 +233,10 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
                 error_y_um,
                 joint_error_half_steps: [w, s, e],
             } => c.push_str(&format!(
-                "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},\n"
+                "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},false,\n"
             )),
-            RunResult::Failed { error } => c.push_str(&format!(
-                "{head},failed,,,,,,\"{}\"\n",
+            RunResult::Failed { error, contact } => c.push_str(&format!(
+                "{head},failed,,,,,,{contact},\"{}\"\n",
                 error.replace('"', "\"\"").replace('\n', " ")
             )),
         }

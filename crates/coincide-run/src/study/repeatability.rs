@@ -46,7 +46,7 @@ impl RepeatabilitySpec {
         let mut rows = Vec::with_capacity(n as usize);
         for (k, i) in indices.enumerate() {
             let draw = Draw::new(sim.seed, i, sim.start(), sim.spread_deg, sim.travel_deg);
-            rows.push(runner.run(sim, i, draw));
+            rows.push(runner.run(sim, i, draw, None));
             progress(k as u64 + 1, n);
         }
         Ok((rows, Some(runner.report)))

@@ -154,13 +154,14 @@ impl SweepSpec {
             let mut row = match current.as_mut().map(|(_, b)| b) {
                 Some(Ok((runner, start))) => {
                     let d = draw(*start);
-                    runner.run(&self.sim, g, d)
+                    runner.run(&self.sim, g, d, None)
                 }
                 Some(Err(why)) => RunRow {
                     index: g,
                     draw: draw(self.sim.start()),
                     value: None,
-                    result: RunResult::Failed { error: why.clone() },
+                    lowest_face_mm: None,
+                    result: RunResult::failed(why),
                 },
                 None => unreachable_row(g),
             };
@@ -178,13 +179,12 @@ fn unreachable_row(index: u64) -> RunRow {
         index,
         draw: Draw {
             seed: 0,
-            start_deg: [f64::NAN; 3],
+            start_deg: [0.0; 3],
             travel_deg: [0.0; 3],
         },
         value: None,
-        result: RunResult::Failed {
-            error: "internal: the sweep value was not set up".into(),
-        },
+        lowest_face_mm: None,
+        result: RunResult::failed("internal: the sweep value was not set up"),
     }
 }
 

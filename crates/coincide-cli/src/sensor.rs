@@ -1,16 +1,13 @@
-//! `coincide sensor`: the physical sensor's configuration and studies, computed by
-//! [`coincide_run::sensor_study`]; here are their options and their text, CSV, JSON
-//! and plots.
+//! `coincide sensor`: the physical sensor's configuration and studies, computed and
+//! rendered (text, CSV, figures) by [`coincide_run::sensor_study`]; here are their
+//! options and the writing of their output.
 
 use std::io::Write;
 use std::path::PathBuf;
 
 use clap::{Args, Subcommand};
-use coincide_plot::{Figure, Series};
-use coincide_run::sensor_study::{
-    self, CurveSpec, CurveStudy, EdgeSpec, EdgeStudy, ScanSpec, ScanStudy, TriggerHeightSpec,
-    TriggerHeightStudy,
-};
+use coincide_plot::Figure;
+use coincide_run::sensor_study::{self, CurveSpec, EdgeSpec, ScanSpec, TriggerHeightSpec};
 use coincide_run::{ArtworkFile, Backend};
 use coincide_sensor::SensorConfig;
 
@@ -188,36 +185,6 @@ pub fn parse_range(option: &str, text: &str) -> Result<Vec<f64>, CliError> {
     Ok((0..n).map(|i| from + step * i as f64).collect())
 }
 
-/// `yes` or `no`.
-fn yes(b: bool) -> &'static str {
-    ["no", "yes"][usize::from(b)]
-}
-
-/// A signal-vs-something plot with the trigger thresholds drawn in.
-fn signal_figure(
-    id: &'static str,
-    title: String,
-    x_label: &'static str,
-    points: Vec<(f64, Option<f64>)>,
-    (v_on, v_off): (f64, f64),
-) -> Figure {
-    Figure {
-        id,
-        title,
-        x_label,
-        y_label: "signal (V)",
-        series: vec![Series {
-            name: "signal".into(),
-            points,
-        }],
-        reference_lines: vec![
-            (format!("V_on = {v_on:.3} V"), v_on),
-            (format!("V_off = {v_off:.3} V"), v_off),
-        ],
-        caption: String::new(),
-    }
-}
-
 /// Runs a study with a progress bar for `what`.
 fn with_progress<T>(
     ui: Ui,
@@ -228,30 +195,24 @@ fn with_progress<T>(
     Ok(run(&mut |done, of| progress.set(done, of))?)
 }
 
-/// A study's text, CSV and figures, besides its JSON (the study itself).
-struct Rendered {
-    text: String,
-    csv: String,
-    figures: Vec<Figure>,
-}
-
 /// Prints `study` in the chosen format; with `--out`, writes its files as `stem`.
 fn emit(
     a: &StudyArgs,
     out: &mut dyn Write,
     err: &mut dyn Write,
     stem: &str,
-    study: &impl serde::Serialize,
-    r: Rendered,
+    study: &(impl serde::Serialize + std::fmt::Display),
+    csv: String,
+    figures: Vec<Figure>,
 ) -> Result<(), CliError> {
     let stdout = CliError::io("standard output");
     match a.format {
-        Format::Text => out.write_all(r.text.as_bytes()).map_err(stdout)?,
-        Format::Csv => out.write_all(r.csv.as_bytes()).map_err(stdout)?,
+        Format::Text => write!(out, "{study}").map_err(stdout)?,
+        Format::Csv => out.write_all(csv.as_bytes()).map_err(stdout)?,
         Format::Json => write_json(out, study)?,
     }
     if let Some(dir) = &a.out {
-        for p in write_outputs(dir, stem, &r.figures, &r.csv, study)? {
+        for p in write_outputs(dir, stem, &figures, &csv, study)? {
             writeln!(err, "wrote {}", p.display()).map_err(CliError::io("standard error"))?;
         }
     }
@@ -288,7 +249,15 @@ pub fn run(
                 backend: a.study.backend,
             };
             let c = with_progress(ui, "sensor curve", |p| spec.run(ui.verbose, err, p))?;
-            emit(&a.study, out, err, "sensor-curve", &c, curve(&c))
+            emit(
+                &a.study,
+                out,
+                err,
+                "sensor-curve",
+                &c,
+                c.to_csv(),
+                c.figures(),
+            )
         }
         SensorCommand::Edge(a) => {
             let spec = EdgeSpec {
@@ -301,14 +270,22 @@ pub fn run(
                 backend: a.study.backend,
             };
             let e = with_progress(ui, "sensor edge", |p| spec.run(ui.verbose, err, p))?;
-            emit(&a.study, out, err, "sensor-edge", &e, edge(&e))
+            emit(
+                &a.study,
+                out,
+                err,
+                "sensor-edge",
+                &e,
+                e.to_csv(),
+                e.figures(),
+            )
         }
         SensorCommand::TriggerHeight(a) => {
             let spec = TriggerHeightSpec::standard(a.file.config()?, a.backend);
             let t = with_progress(ui, "sensor trigger-height", |p| {
                 spec.run(ui.verbose, err, p)
             })?;
-            emit(a, out, err, "trigger-height", &t, trigger_height(&t))
+            emit(a, out, err, "trigger-height", &t, t.to_csv(), t.figures())
         }
         SensorCommand::Scan(a) => {
             let spec = ScanSpec {
@@ -338,182 +315,15 @@ pub fn run(
                 backend: a.study.backend,
             };
             let s = with_progress(ui, "sensor scan", |p| spec.run(ui.verbose, err, p))?;
-            emit(&a.study, out, err, "sensor-scan", &s, scan(&s))
+            emit(
+                &a.study,
+                out,
+                err,
+                "sensor-scan",
+                &s,
+                s.to_csv(),
+                s.figures(),
+            )
         }
-    }
-}
-
-fn curve(c: &CurveStudy) -> Rendered {
-    let rho = c.reflectance;
-    let mut csv = String::from("height_mm,flux_w,signal_v,fired\n");
-    let mut text = format!("sensor curve over a uniform surface, ρ = {rho}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above; noiseless signal; {} backend)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", c.v_on, c.v_off, c.backend.name);
-    for p in &c.points {
-        let (h, f, v) = (p.height_mm, p.flux_w, p.signal_v);
-        csv.push_str(&format!("{h},{f},{v},{}\n", p.fired));
-        text.push_str(&format!(
-            "  {h:>11.3} {:>13.2} {v:>12.5}  {}\n",
-            f * 1e9,
-            yes(p.fired)
-        ));
-    }
-    text.push_str(&match c.window_mm {
-        Some([n, f]) => format!("\ndetection window: {n:.3} mm to {f:.3} mm (the sensor fires at {f:.3} mm coming down; below {n:.3} mm this surface reads dark)\n"),
-        None => "\ndetection window: none (this surface never fires the sensor)\n".to_string(),
-    });
-    let fig = signal_figure(
-        "sensor-curve",
-        format!("Sensor signal vs height, uniform ρ = {rho}"),
-        "sensor face height (mm)",
-        c.points
-            .iter()
-            .map(|p| (p.height_mm, Some(p.signal_v)))
-            .collect(),
-        (c.v_on, c.v_off),
-    );
-    Rendered {
-        text,
-        csv,
-        figures: vec![fig],
-    }
-}
-
-fn edge(e: &EdgeStudy) -> Rendered {
-    let (dark, light) = (e.dark, e.light);
-    let mut csv = String::from("position_mm,flux_w,signal_v,fired,fired_light_to_dark\n");
-    let mut text = format!(
-        "sensor edge at height {} mm, dark ρ = {dark}, light ρ = {light}, edge {}° from perpendicular to the baseline\n\
-         positions along the baseline, dark side negative; fired: travelling dark to light; noiseless signal\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
-        e.height_mm, e.edge_angle_deg
-    );
-    for p in &e.points {
-        let (x, f) = (p.position_mm, p.flux_w);
-        let (r, d) = (p.fired, p.fired_light_to_dark);
-        csv.push_str(&format!("{x},{f},{},{r},{d}\n", p.signal_v));
-        text.push_str(&format!(
-            "  {x:>13.3} {:>13.2}  {:<5}  {}\n",
-            f * 1e9,
-            yes(r),
-            yes(d)
-        ));
-    }
-    let (on, off) = (e.switch_mm.dark_to_light, e.switch_mm.light_to_dark);
-    let fmt = |v: Option<f64>| v.map_or("never".to_string(), |p| format!("{p:+.4} mm"));
-    text.push_str(&format!(
-        "\nswitch positions: dark to light turns on at {}; light to dark turns off at {}\n",
-        fmt(on),
-        fmt(off)
-    ));
-    if let (Some(on), Some(off)) = (on, off) {
-        text.push_str(&format!("hysteresis in position: {:.4} mm\n", on - off));
-    }
-    let fig = signal_figure(
-        "sensor-edge",
-        format!("Edge response at {} mm, ρ {dark} / {light}", e.height_mm),
-        "position along the baseline (mm, dark side negative)",
-        e.points
-            .iter()
-            .map(|p| (p.position_mm, Some(p.signal_v)))
-            .collect(),
-        (e.v_on, e.v_off),
-    );
-    Rendered {
-        text,
-        csv,
-        figures: vec![fig],
-    }
-}
-
-fn trigger_height(t: &TriggerHeightStudy) -> Rendered {
-    let (background, calibrated) = (
-        t.calibration.background_reflectance,
-        t.calibration.trigger_height_mm,
-    );
-    let cell = |h: Option<f64>| h.map_or(String::new(), |v| format!("{v}"));
-    let show = |h: Option<f64>| h.map_or("never fires".to_string(), |v| format!("{v:.3}"));
-    let mut csv = String::from("study,x,trigger_height_mm,trigger_height_across_mm\n");
-    let mut text = format!(
-        "trigger height (mm) of the sensor calibrated to fire at {calibrated} mm over ρ = {background}\n\n  background ρ   trigger height (mm)\n"
-    );
-    for r in &t.vs_reflectance {
-        let (x, h) = (r.reflectance, r.trigger_height_mm);
-        csv.push_str(&format!("reflectance,{x},{},\n", cell(h)));
-        text.push_str(&format!("  {x:>12.2}   {}\n", show(h)));
-    }
-    text.push_str(&format!(
-        "\n  tilt (deg)   about the baseline   across the baseline   (over ρ = {background})\n"
-    ));
-    for r in &t.vs_tilt {
-        let (x, a, c) = (r.tilt_deg, r.about_baseline_mm, r.across_baseline_mm);
-        csv.push_str(&format!("tilt,{x},{},{}\n", cell(a), cell(c)));
-        text.push_str(&format!(
-            "  {x:>10.1}   {:>18}   {:>19}\n",
-            show(a),
-            show(c)
-        ));
-    }
-    let figure = |id, title, x_label, series: Vec<Series>| Figure {
-        id,
-        title,
-        x_label,
-        y_label: "trigger height (mm)",
-        series,
-        reference_lines: vec![("calibrated height".into(), calibrated)],
-        caption: String::new(),
-    };
-    let tilt = |name: &str, h: fn(&sensor_study::ByTilt) -> Option<f64>| Series {
-        name: name.into(),
-        points: t.vs_tilt.iter().map(|r| (r.tilt_deg, h(r))).collect(),
-    };
-    let figures = vec![
-        figure(
-            "trigger-height-vs-reflectance",
-            "Trigger height vs background reflectance (no point: never fires)".into(),
-            "background reflectance ρ",
-            vec![Series {
-                name: "fires coming down at".into(),
-                points: (t.vs_reflectance.iter())
-                    .map(|r| (r.reflectance, r.trigger_height_mm))
-                    .collect(),
-            }],
-        ),
-        figure(
-            "trigger-height-vs-tilt",
-            format!("Trigger height vs sensor tilt, ρ = {background}"),
-            "tilt (deg)",
-            vec![
-                tilt("about the baseline", |r| r.about_baseline_mm),
-                tilt("across the baseline", |r| r.across_baseline_mm),
-            ],
-        ),
-    ];
-    Rendered { text, csv, figures }
-}
-
-fn scan(s: &ScanStudy) -> Rendered {
-    let mut csv = String::from("distance_mm,x_mm,y_mm,flux_w,signal_v,fired\n");
-    let mut text = format!("sensor scan over artwork at {} mm ({} ρ = {}, {} ρ = {}); baseline along the path\n\n  distance (mm)        x (mm)        y (mm)     flux (nW)  fired\n", s.height_mm, s.ink, s.ink_reflectance, s.paper, s.paper_reflectance);
-    for p in &s.points {
-        let (d, x, y, f) = (p.distance_mm, p.x_mm, p.y_mm, p.flux_w);
-        csv.push_str(&format!("{d},{x},{y},{f},{},{}\n", p.signal_v, p.fired));
-        text.push_str(&format!(
-            "  {d:>13.3} {x:>13.3} {y:>13.3} {:>13.2}  {}\n",
-            f * 1e9,
-            yes(p.fired)
-        ));
-    }
-    let fig = signal_figure(
-        "sensor-scan",
-        format!("Scan over artwork at {} mm", s.height_mm),
-        "distance along the path (mm)",
-        s.points
-            .iter()
-            .map(|p| (p.distance_mm, Some(p.signal_v)))
-            .collect(),
-        (s.v_on, s.v_off),
-    );
-    Rendered {
-        text,
-        csv,
-        figures: vec![fig],
     }
 }

@@ -9,11 +9,16 @@
 //! names, giving a typed study whose serialization is the command's `--format json`.
 //! `notes` takes the backend's notes; `progress(done, of)` is called as the flux is
 //! computed.
+//!
+//! Each study's `Display` is the command's text, its `to_csv` the command's CSV, and
+//! its `figures` the plots `--out` draws.
 
+use std::fmt;
 use std::io::Write;
 use std::sync::Arc;
 
 use coincide_artwork::{check_reflectance, ArtworkSurface, Inks, Raster};
+use coincide_plot::{Figure, Series};
 use coincide_render::{FluxBackend, PreparedScene, Scene};
 use coincide_sensor::{Calibration, EdgeSurface, Sensor, SensorConfig, SensorPose};
 use serde::{Deserialize, Serialize};
@@ -658,6 +663,284 @@ impl ScanSpec {
     }
 }
 
+// The studies' renderings (`coincide sensor`'s text, CSV and plots).
+
+/// `yes` or `no`.
+fn yes(b: bool) -> &'static str {
+    ["no", "yes"][usize::from(b)]
+}
+
+/// Rows as CSV: `header`, then one line per item.
+fn csv<T>(header: &str, items: &[T], row: impl Fn(&T) -> String) -> String {
+    let mut s = String::from(header);
+    for i in items {
+        s.push_str(&row(i));
+        s.push('\n');
+    }
+    s
+}
+
+/// A signal-vs-something plot with the trigger thresholds drawn in.
+fn signal_figure(
+    id: &'static str,
+    title: String,
+    x_label: &'static str,
+    points: impl Iterator<Item = (f64, f64)>,
+    (v_on, v_off): (f64, f64),
+) -> Figure {
+    Figure {
+        id,
+        title,
+        x_label,
+        y_label: "signal (V)",
+        series: vec![Series {
+            name: "signal".into(),
+            points: points.map(|(x, v)| (x, Some(v))).collect(),
+        }],
+        reference_lines: vec![
+            (format!("V_on = {v_on:.3} V"), v_on),
+            (format!("V_off = {v_off:.3} V"), v_off),
+        ],
+        caption: String::new(),
+    }
+}
+
+/// The text of `coincide sensor curve`: a row per height and the detection window.
+impl fmt::Display for CurveStudy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "sensor curve over a uniform surface, ρ = {}; V_on = {:.4} V, V_off = {:.4} V (fired: coming down from above; noiseless signal; {} backend)\n\n  height (mm)     flux (nW)   signal (V)  fired\n", self.reflectance, self.v_on, self.v_off, self.backend.name)?;
+        for p in &self.points {
+            let (h, v) = (p.height_mm, p.signal_v);
+            writeln!(
+                f,
+                "  {h:>11.3} {:>13.2} {v:>12.5}  {}",
+                p.flux_w * 1e9,
+                yes(p.fired)
+            )?;
+        }
+        match self.window_mm {
+            Some([n, far]) => writeln!(f, "\ndetection window: {n:.3} mm to {far:.3} mm (the sensor fires at {far:.3} mm coming down; below {n:.3} mm this surface reads dark)"),
+            None => writeln!(f, "\ndetection window: none (this surface never fires the sensor)"),
+        }
+    }
+}
+
+impl CurveStudy {
+    /// A row per height, with a header.
+    pub fn to_csv(&self) -> String {
+        csv("height_mm,flux_w,signal_v,fired\n", &self.points, |p| {
+            format!("{},{},{},{}", p.height_mm, p.flux_w, p.signal_v, p.fired)
+        })
+    }
+
+    /// The signal against height (`sensor-curve`).
+    pub fn figures(&self) -> Vec<Figure> {
+        vec![signal_figure(
+            "sensor-curve",
+            format!("Sensor signal vs height, uniform ρ = {}", self.reflectance),
+            "sensor face height (mm)",
+            self.points.iter().map(|p| (p.height_mm, p.signal_v)),
+            (self.v_on, self.v_off),
+        )]
+    }
+}
+
+/// The text of `coincide sensor edge`: a row per position and the switch positions.
+impl fmt::Display for EdgeStudy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "sensor edge at height {} mm, dark ρ = {}, light ρ = {}, edge {}° from perpendicular to the baseline\n\
+             positions along the baseline, dark side negative; fired: travelling dark to light; noiseless signal\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
+            self.height_mm, self.dark, self.light, self.edge_angle_deg
+        )?;
+        for p in &self.points {
+            let (r, d) = (yes(p.fired), yes(p.fired_light_to_dark));
+            writeln!(
+                f,
+                "  {:>13.3} {:>13.2}  {r:<5}  {d}",
+                p.position_mm,
+                p.flux_w * 1e9
+            )?;
+        }
+        let (on, off) = (self.switch_mm.dark_to_light, self.switch_mm.light_to_dark);
+        let at = |v: Option<f64>| v.map_or("never".to_string(), |p| format!("{p:+.4} mm"));
+        writeln!(
+            f,
+            "\nswitch positions: dark to light turns on at {}; light to dark turns off at {}",
+            at(on),
+            at(off)
+        )?;
+        match (on, off) {
+            (Some(on), Some(off)) => writeln!(f, "hysteresis in position: {:.4} mm", on - off),
+            _ => Ok(()),
+        }
+    }
+}
+
+impl EdgeStudy {
+    /// A row per position, with a header.
+    pub fn to_csv(&self) -> String {
+        let header = "position_mm,flux_w,signal_v,fired,fired_light_to_dark\n";
+        csv(header, &self.points, |p| {
+            let (r, d) = (p.fired, p.fired_light_to_dark);
+            format!("{},{},{},{r},{d}", p.position_mm, p.flux_w, p.signal_v)
+        })
+    }
+
+    /// The signal against position (`sensor-edge`).
+    pub fn figures(&self) -> Vec<Figure> {
+        vec![signal_figure(
+            "sensor-edge",
+            format!(
+                "Edge response at {} mm, ρ {} / {}",
+                self.height_mm, self.dark, self.light
+            ),
+            "position along the baseline (mm, dark side negative)",
+            self.points.iter().map(|p| (p.position_mm, p.signal_v)),
+            (self.v_on, self.v_off),
+        )]
+    }
+}
+
+/// A trigger height to 3 decimals, or `never fires`.
+fn fires_at(h: Option<f64>) -> String {
+    h.map_or("never fires".to_string(), |v| format!("{v:.3}"))
+}
+
+/// The text of `coincide sensor trigger-height`: the heights against background, then
+/// against tilt.
+impl fmt::Display for TriggerHeightStudy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let c = &self.calibration;
+        let (background, calibrated) = (c.background_reflectance, c.trigger_height_mm);
+        write!(f, "trigger height (mm) of the sensor calibrated to fire at {calibrated} mm over ρ = {background}\n\n  background ρ   trigger height (mm)\n")?;
+        for r in &self.vs_reflectance {
+            let h = fires_at(r.trigger_height_mm);
+            writeln!(f, "  {:>12.2}   {h}", r.reflectance)?;
+        }
+        writeln!(
+            f,
+            "\n  tilt (deg)   about the baseline   across the baseline   (over ρ = {background})"
+        )?;
+        for r in &self.vs_tilt {
+            let (a, c) = (
+                fires_at(r.about_baseline_mm),
+                fires_at(r.across_baseline_mm),
+            );
+            writeln!(f, "  {:>10.1}   {a:>18}   {c:>19}", r.tilt_deg)?;
+        }
+        Ok(())
+    }
+}
+
+impl TriggerHeightStudy {
+    /// A row per background (`reflectance`) and per tilt (`tilt`), with a header; an
+    /// empty cell where the sensor never fires.
+    pub fn to_csv(&self) -> String {
+        let cell = |h: Option<f64>| h.map_or(String::new(), |v| format!("{v}"));
+        let mut s = csv(
+            "study,x,trigger_height_mm,trigger_height_across_mm\n",
+            &self.vs_reflectance,
+            |r| {
+                format!(
+                    "reflectance,{},{},",
+                    r.reflectance,
+                    cell(r.trigger_height_mm)
+                )
+            },
+        );
+        for r in &self.vs_tilt {
+            let (a, c) = (cell(r.about_baseline_mm), cell(r.across_baseline_mm));
+            s.push_str(&format!("tilt,{},{a},{c}\n", r.tilt_deg));
+        }
+        s
+    }
+
+    /// The trigger height against background and against tilt (no point: never fires).
+    pub fn figures(&self) -> Vec<Figure> {
+        let c = &self.calibration;
+        let (background, calibrated) = (c.background_reflectance, c.trigger_height_mm);
+        let figure = |id, title, x_label, series: Vec<Series>| Figure {
+            id,
+            title,
+            x_label,
+            y_label: "trigger height (mm)",
+            series,
+            reference_lines: vec![("calibrated height".into(), calibrated)],
+            caption: String::new(),
+        };
+        let tilt = |name: &str, h: fn(&ByTilt) -> Option<f64>| Series {
+            name: name.into(),
+            points: self.vs_tilt.iter().map(|r| (r.tilt_deg, h(r))).collect(),
+        };
+        vec![
+            figure(
+                "trigger-height-vs-reflectance",
+                "Trigger height vs background reflectance (no point: never fires)".into(),
+                "background reflectance ρ",
+                vec![Series {
+                    name: "fires coming down at".into(),
+                    points: (self.vs_reflectance.iter())
+                        .map(|r| (r.reflectance, r.trigger_height_mm))
+                        .collect(),
+                }],
+            ),
+            figure(
+                "trigger-height-vs-tilt",
+                format!("Trigger height vs sensor tilt, ρ = {background}"),
+                "tilt (deg)",
+                vec![
+                    tilt("about the baseline", |r| r.about_baseline_mm),
+                    tilt("across the baseline", |r| r.across_baseline_mm),
+                ],
+            ),
+        ]
+    }
+}
+
+/// The text of `coincide sensor scan`: a row per sample along the path.
+impl fmt::Display for ScanStudy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "sensor scan over artwork at {} mm ({} ρ = {}, {} ρ = {}); baseline along the path\n\n  distance (mm)        x (mm)        y (mm)     flux (nW)  fired\n", self.height_mm, self.ink, self.ink_reflectance, self.paper, self.paper_reflectance)?;
+        for p in &self.points {
+            let (d, x, y) = (p.distance_mm, p.x_mm, p.y_mm);
+            let fired = yes(p.fired);
+            writeln!(
+                f,
+                "  {d:>13.3} {x:>13.3} {y:>13.3} {:>13.2}  {fired}",
+                p.flux_w * 1e9
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl ScanStudy {
+    /// A row per sample, with a header.
+    pub fn to_csv(&self) -> String {
+        csv(
+            "distance_mm,x_mm,y_mm,flux_w,signal_v,fired\n",
+            &self.points,
+            |p| {
+                let (d, x, y, f) = (p.distance_mm, p.x_mm, p.y_mm, p.flux_w);
+                format!("{d},{x},{y},{f},{},{}", p.signal_v, p.fired)
+            },
+        )
+    }
+
+    /// The signal along the path (`sensor-scan`).
+    pub fn figures(&self) -> Vec<Figure> {
+        vec![signal_figure(
+            "sensor-scan",
+            format!("Scan over artwork at {} mm", self.height_mm),
+            "distance along the path (mm)",
+            self.points.iter().map(|p| (p.distance_mm, p.signal_v)),
+            (self.v_on, self.v_off),
+        )]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -713,6 +996,10 @@ mod tests {
             }
         }
         assert!(c.points.iter().any(|p| p.fired) && c.points.iter().any(|p| !p.fired));
+        assert_eq!(c.to_csv().lines().count(), 13);
+        assert_eq!(c.to_string().lines().count(), 12 + 5);
+        assert!(c.to_string().ends_with(" mm this surface reads dark)\n"));
+        assert_eq!(c.figures()[0].series[0].points.len(), 12);
     }
 
     /// Each switch point lies within 1e-6 mm of where the direct evaluation's signal

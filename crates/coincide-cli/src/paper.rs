@@ -4,8 +4,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
-use coincide_arm::{wrap_360_deg, ArmConfig};
-use coincide_paper::{figures, printed_um, report_markdown, table, Table, TableParams};
+use coincide_arm::ArmConfig;
+use coincide_paper::{figures, report_markdown, table, Table, TableParams};
 
 use crate::output::{create_dir, write_atomically, write_figure, write_json};
 use crate::{CliError, Format};
@@ -126,64 +126,14 @@ fn write_table(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
-    let p = &t.params;
     let stdout = CliError::io("standard output");
     match format {
         Format::Json => write_json(out, t)?,
         Format::Csv => out.write_all(t.to_csv().as_bytes()).map_err(stdout)?,
-        Format::Text => write_text(t, out).map_err(stdout)?,
+        Format::Text => write!(out, "{t}").map_err(stdout)?,
     }
-    for r in t.cycles.iter().filter(|r| r.collides) {
-        writeln!(
-            err,
-            "note: cycle {}'s step 2 would drive the sensor {:.2} mm into the work surface (B_1 = {}° is {:.2}° from vertical; \
-             the tolerance B_o is {:.2}°). Computed anyway, as the report's numerical experiment; `coincide init` refuses such a start.",
-            r.cycle,
-            -r.step2_lowest_sensor_mm,
-            wrap_360_deg(p.b_initial_deg),
-            p.b_initial_from_vertical_deg(),
-            t.tolerance_deg
-        )
-        .map_err(CliError::io("standard error"))?;
-    }
-    Ok(())
-}
-
-fn write_text(t: &Table, out: &mut dyn Write) -> std::io::Result<()> {
-    let p = &t.params;
-    writeln!(
-        out,
-        "Table 2-1. Vertical initialization error vs. procedure cycles"
-    )?;
-    writeln!(
-        out,
-        "(B_1 = {}°, B_r = {}°, K = {} mm, D = {} mm; L1 = {} mm, L2 = {} mm, H = {} mm)",
-        wrap_360_deg(p.b_initial_deg),
-        p.back_rotation_deg,
-        p.k_mm,
-        p.d_mm,
-        p.l1_mm,
-        p.l2_mm,
-        p.h_mm
-    )?;
-    writeln!(out, "Y_Wg^(∞) = {:.6} mm\n", t.y_inf_mm)?;
-    writeln!(
-        out,
-        "cycle   Y_Wg (mm)        error (µm)     report (µm)   lowest sensor in step 2 (mm)"
-    )?;
-    for r in &t.cycles {
-        let report = printed_um(r.cycle)
-            .filter(|_| t.is_table_2_1())
-            .map_or_else(|| format!("{:>12}", "-"), |v| format!("{v:>12}"));
-        writeln!(
-            out,
-            "{:>5}   {:<14.9} {:>14.6e}  {report}   {:>8.3}{}",
-            r.cycle,
-            r.y_mm,
-            r.error_um,
-            r.step2_lowest_sensor_mm,
-            if r.collides { "  COLLIDES" } else { "" }
-        )?;
+    for note in t.collision_notes() {
+        writeln!(err, "{note}").map_err(CliError::io("standard error"))?;
     }
     Ok(())
 }

@@ -1,8 +1,9 @@
 //! The Markdown page of `coincide paper report`: Table 2-1 and the figures beside the
-//! report's own claims, and the table's CSV.
+//! report's own claims; the table's CSV, text and collision notes.
 
 use std::fmt::Write as _;
 
+use coincide_arm::wrap_360_deg;
 use coincide_engine::ModelError;
 
 use crate::{claims, figures, table, Table, TableParams, REPORT_TABLE_2_1_UM};
@@ -37,6 +38,67 @@ impl Table {
             );
         }
         s
+    }
+
+    /// A note for each cycle whose step 2 drives the sensor into the work surface.
+    pub fn collision_notes(&self) -> Vec<String> {
+        let p = &self.params;
+        (self.cycles.iter().filter(|r| r.collides))
+            .map(|r| {
+                format!(
+                    "note: cycle {}'s step 2 would drive the sensor {:.2} mm into the work surface (B_1 = {}° is {:.2}° from vertical; \
+                     the tolerance B_o is {:.2}°). Computed anyway, as the report's numerical experiment; `coincide init` refuses such a start.",
+                    r.cycle,
+                    -r.step2_lowest_sensor_mm,
+                    wrap_360_deg(p.b_initial_deg),
+                    p.b_initial_from_vertical_deg(),
+                    self.tolerance_deg
+                )
+            })
+            .collect()
+    }
+}
+
+/// The text of `coincide paper table`: the parameters, Y_Wg^(∞), and a row per cycle
+/// beside the printed value where these are Table 2-1's parameters.
+impl std::fmt::Display for Table {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let p = &self.params;
+        writeln!(
+            f,
+            "Table 2-1. Vertical initialization error vs. procedure cycles"
+        )?;
+        writeln!(
+            f,
+            "(B_1 = {}°, B_r = {}°, K = {} mm, D = {} mm; L1 = {} mm, L2 = {} mm, H = {} mm)",
+            wrap_360_deg(p.b_initial_deg),
+            p.back_rotation_deg,
+            p.k_mm,
+            p.d_mm,
+            p.l1_mm,
+            p.l2_mm,
+            p.h_mm
+        )?;
+        writeln!(f, "Y_Wg^(∞) = {:.6} mm\n", self.y_inf_mm)?;
+        writeln!(
+            f,
+            "cycle   Y_Wg (mm)        error (µm)     report (µm)   lowest sensor in step 2 (mm)"
+        )?;
+        for r in &self.cycles {
+            let report = printed_um(r.cycle)
+                .filter(|_| self.is_table_2_1())
+                .map_or_else(|| format!("{:>12}", "-"), |v| format!("{v:>12}"));
+            writeln!(
+                f,
+                "{:>5}   {:<14.9} {:>14.6e}  {report}   {:>8.3}{}",
+                r.cycle,
+                r.y_mm,
+                r.error_um,
+                r.step2_lowest_sensor_mm,
+                if r.collides { "  COLLIDES" } else { "" }
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -141,6 +203,10 @@ mod tests {
             page.lines().filter(|l| l.ends_with("** |")).count(),
             claims().len()
         );
+        let text = t.to_string();
+        assert_eq!(text.lines().count(), t.cycles.len() + 5);
+        assert!(text.contains("    2   116.952674790     -5.635205e0        -5.635"));
+        assert_eq!(t.collision_notes().len(), 1);
         let csv = t.to_csv();
         assert_eq!(csv.lines().count(), t.cycles.len() + 1);
         assert_eq!(printed_um(2), Some(-5.635));

@@ -5,12 +5,11 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, Subcommand};
-use coincide_plot::{Figure, Series};
 use coincide_run::study::repeatability::RepeatabilitySpec;
-use coincide_run::study::sweep::{SweepParam, SweepSpec, SweepSummary};
+use coincide_run::study::sweep::{SweepParam, SweepSpec};
 use coincide_run::study::tolerance::{RegionDim, Spread, StartRegion, ToleranceSpec};
 use coincide_run::study::{
-    merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec, Summary,
+    merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec,
 };
 
 use crate::output::{write_json, write_outputs, Ui};
@@ -152,7 +151,9 @@ pub fn run(
             StudySpec::Tolerance(ToleranceSpec {
                 sim: sim_study(&t.study, 0.0)?,
                 region: match &t.region {
-                    Some(p) => coincide_arm::load_validated(p, "start region", |_: &StartRegion| Ok(()))?,
+                    Some(p) => {
+                        coincide_arm::load_validated(p, "start region", |_: &StartRegion| Ok(()))?
+                    }
                     None => StartRegion::default(),
                 },
                 spread: match t.grid {
@@ -288,7 +289,7 @@ fn report(
     let (text, json, figures, stem) = match &runs.spec {
         StudySpec::Repeatability(_) => {
             let s = coincide_run::study::repeatability::summarize(runs)?;
-            let figures = repeatability_figures(runs, s.succeeded);
+            let figures = coincide_run::study::repeatability::figures(runs);
             (
                 s.to_string(),
                 serde_json::to_value(&s),
@@ -311,7 +312,7 @@ fn report(
             (
                 s.to_string(),
                 serde_json::to_value(&s),
-                sweep_figures(&s),
+                s.figures(),
                 "sweep",
             )
         }
@@ -332,63 +333,4 @@ fn report(
         }
     }
     Ok(())
-}
-
-fn repeatability_figures(runs: &StudyRuns, n: usize) -> Vec<Figure> {
-    if n == 0 {
-        return Vec::new();
-    }
-    let e: Vec<[f64; 2]> = runs.rows.iter().filter_map(|r| r.error_um()).collect();
-    let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
-    vec![
-        Figure::histogram(
-            "repeatability-x",
-            format!("Final wrist error x, {n} runs"),
-            "x error (µm)",
-            &col(0),
-            20,
-        ),
-        Figure::histogram(
-            "repeatability-y",
-            format!("Final wrist error y, {n} runs"),
-            "y error (µm)",
-            &col(1),
-            20,
-        ),
-    ]
-}
-
-fn sweep_figures(s: &SweepSummary) -> Vec<Figure> {
-    let sensor = s.config.sim.sensor.name();
-    let figure = |id, axis: usize| {
-        let pick = |v: &Option<Summary>| v.map(|v| v.mean);
-        let name = ["x", "y"][axis];
-        Figure {
-            id,
-            title: format!("Final wrist error {name} vs {}", s.param),
-            x_label: s.param,
-            y_label: "wrist error (µm)",
-            series: vec![
-                Series {
-                    name: format!("simulated ({sensor} sensor, half-steps), mean"),
-                    points: s
-                        .points
-                        .iter()
-                        .map(|p| (p.value, pick([&p.error_um.x, &p.error_um.y][axis])))
-                        .collect(),
-                },
-                Series {
-                    name: "ideal model (analytic rig)".into(),
-                    points: s
-                        .points
-                        .iter()
-                        .map(|p| (p.value, p.model_error_um.map(|m| [m.x, m.y][axis])))
-                        .collect(),
-                },
-            ],
-            reference_lines: vec![],
-            caption: String::new(),
-        }
-    };
-    vec![figure("sweep-x", 0), figure("sweep-y", 1)]
 }

@@ -92,7 +92,8 @@ pub fn write_png(figure: &Figure, path: &Path) -> Result<(), PlotError> {
             if run.is_empty() {
                 continue;
             }
-            let points: Vec<(f64, f64)> = run.iter().filter_map(|p| p.1.map(|y| (p.0, y))).collect();
+            let points: Vec<(f64, f64)> =
+                run.iter().filter_map(|p| p.1.map(|y| (p.0, y))).collect();
             // A point alone between gaps is a marker (a scatter series is points and gaps).
             let drawn = if let [p] = points[..] {
                 chart

@@ -175,7 +175,9 @@ impl Runner {
             return row(
                 index,
                 draw,
-                Err(RunResult::failed("the study's sensor was lost by an earlier run")),
+                Err(RunResult::failed(
+                    "the study's sensor was lost by an earlier run",
+                )),
                 None,
             );
         };
@@ -225,16 +227,21 @@ impl Runner {
         };
         let outcome = match pre {
             Err(e) => Err(RunResult::from_rig(&e, "travel to the start: ")),
-            Ok(()) => Engine::new(s.arm.clone(), &s.target, s.engine.clone(), estimate.unwrap_or(start))
-                .map_err(RunResult::failed)
-                .and_then(|mut engine| {
-                    run_engine(&mut engine, &mut rig, &mut track).map_err(|e| match &e {
-                        coincide_engine::RunError::Rig { phase, source } => {
-                            RunResult::from_rig(source, &format!("{phase}: "))
-                        }
-                        _ => RunResult::failed(e),
-                    })
-                }),
+            Ok(()) => Engine::new(
+                s.arm.clone(),
+                &s.target,
+                s.engine.clone(),
+                estimate.unwrap_or(start),
+            )
+            .map_err(RunResult::failed)
+            .and_then(|mut engine| {
+                run_engine(&mut engine, &mut rig, &mut track).map_err(|e| match &e {
+                    coincide_engine::RunError::Rig { phase, source } => {
+                        RunResult::from_rig(source, &format!("{phase}: "))
+                    }
+                    _ => RunResult::failed(e),
+                })
+            }),
         };
         let truth = rig.truth_pose();
         let result = outcome.map(|o| {

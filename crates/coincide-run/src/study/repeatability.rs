@@ -1,6 +1,7 @@
 //! `study repeatability`: N initializations from random starts, each after a random
 //! travel (so that backlash shows): the spread of the final wrist and joint errors.
 
+use coincide_plot::Figure;
 use serde::{Deserialize, Serialize};
 
 use super::draws::{Draw, Runner, SimStudy};
@@ -175,4 +176,30 @@ impl std::fmt::Display for RepeatabilitySummary {
         };
         f.write_str(&text)
     }
+}
+
+/// Histograms of the final wrist error of the runs that finished (none if none did).
+pub fn figures(runs: &StudyRuns) -> Vec<Figure> {
+    let n = runs.rows.iter().filter(|r| r.error_um().is_some()).count();
+    if n == 0 {
+        return Vec::new();
+    }
+    let e: Vec<[f64; 2]> = runs.rows.iter().filter_map(|r| r.error_um()).collect();
+    let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
+    vec![
+        Figure::histogram(
+            "repeatability-x",
+            format!("Final wrist error x, {n} runs"),
+            "x error (µm)",
+            &col(0),
+            20,
+        ),
+        Figure::histogram(
+            "repeatability-y",
+            format!("Final wrist error y, {n} runs"),
+            "y error (µm)",
+            &col(1),
+            20,
+        ),
+    ]
 }

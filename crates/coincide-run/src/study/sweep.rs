@@ -3,6 +3,7 @@
 //! redone with a physical sensor and quantized actuators.
 
 use coincide_engine::{run as run_engine, AnalyticRig, Engine, IdealSensor};
+use coincide_plot::{Figure, Series};
 use serde::{Deserialize, Serialize};
 
 use super::draws::{Draw, Runner, SimStudy};
@@ -325,5 +326,44 @@ impl std::fmt::Display for SweepSummary {
             text
         };
         f.write_str(&text)
+    }
+}
+
+impl SweepSummary {
+    /// The mean final wrist error (x and y) vs the parameter, beside the ideal model's.
+    pub fn figures(&self) -> Vec<Figure> {
+        let s = self;
+        let sensor = s.config.sim.sensor.name();
+        let figure = |id, axis: usize| {
+            let pick = |v: &Option<Summary>| v.map(|v| v.mean);
+            let name = ["x", "y"][axis];
+            Figure {
+                id,
+                title: format!("Final wrist error {name} vs {}", s.param),
+                x_label: s.param,
+                y_label: "wrist error (µm)",
+                series: vec![
+                    Series {
+                        name: format!("simulated ({sensor} sensor, half-steps), mean"),
+                        points: s
+                            .points
+                            .iter()
+                            .map(|p| (p.value, pick([&p.error_um.x, &p.error_um.y][axis])))
+                            .collect(),
+                    },
+                    Series {
+                        name: "ideal model (analytic rig)".into(),
+                        points: s
+                            .points
+                            .iter()
+                            .map(|p| (p.value, p.model_error_um.map(|m| [m.x, m.y][axis])))
+                            .collect(),
+                    },
+                ],
+                reference_lines: vec![],
+                caption: String::new(),
+            }
+        };
+        vec![figure("sweep-x", 0), figure("sweep-y", 1)]
     }
 }

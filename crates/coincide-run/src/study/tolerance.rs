@@ -115,7 +115,12 @@ impl StartRegion {
 
     /// The pose at region point `p`, or `None` where it lies out of the arm's reach or
     /// its forearm beyond the region's angle from vertical.
-    pub fn pose(&self, arm: &ArmConfig, target: &TargetDescriptor, p: RegionPoint) -> Option<Joints> {
+    pub fn pose(
+        &self,
+        arm: &ArmConfig,
+        target: &TargetDescriptor,
+        p: RegionPoint,
+    ) -> Option<Joints> {
         let side = target.line_a.body_side.sign();
         let off = p[0].to_radians();
         let waist = target.line_a.azimuth_deg.to_radians() - side * off;
@@ -208,10 +213,11 @@ impl ToleranceSpec {
     pub fn point(&self, index: u64) -> Option<(RegionPoint, Joints)> {
         let s = &self.sim.settings;
         match self.spread {
-            Spread::Uniform { .. } => {
-                self.region
-                    .draw(&s.arm, &s.target, &mut run_rng(self.sim.seed ^ 0x7015_7a2c, index))
-            }
+            Spread::Uniform { .. } => self.region.draw(
+                &s.arm,
+                &s.target,
+                &mut run_rng(self.sim.seed ^ 0x7015_7a2c, index),
+            ),
             Spread::Grid { x, y, n } => {
                 let r = self.region.ranges();
                 let mut p = r.map(|[lo, hi]| 0.5 * (lo + hi));
@@ -244,7 +250,7 @@ impl ToleranceSpec {
                     draw.start_deg = [
                         start.waist_rad.to_degrees(),
                         start.shoulder_rad.to_degrees(),
-                        start.elbow_rad.to_degrees(),
+                        coincide_arm::wrap_360_deg(start.elbow_rad.to_degrees()),
                     ];
                     runner.run(sim, i, draw, Some(nominal))
                 }
@@ -297,8 +303,18 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
             runs.spec.name()
         )));
     };
-    let ex: Vec<f64> = runs.rows.iter().filter_map(|r| r.error_um()).map(|e| e[0]).collect();
-    let ey: Vec<f64> = runs.rows.iter().filter_map(|r| r.error_um()).map(|e| e[1]).collect();
+    let ex: Vec<f64> = runs
+        .rows
+        .iter()
+        .filter_map(|r| r.error_um())
+        .map(|e| e[0])
+        .collect();
+    let ey: Vec<f64> = runs
+        .rows
+        .iter()
+        .filter_map(|r| r.error_um())
+        .map(|e| e[1])
+        .collect();
     let min_face = runs
         .rows
         .iter()
@@ -309,7 +325,11 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
         succeeded: ex.len(),
         failed: runs.rows.len() - ex.len(),
         contacts: runs.rows.iter().filter(|r| r.result.contact()).count(),
-        outside_region: runs.rows.iter().filter(|r| r.lowest_face_mm.is_none()).count(),
+        outside_region: runs
+            .rows
+            .iter()
+            .filter(|r| r.lowest_face_mm.is_none())
+            .count(),
         min_face_height_mm: min_face,
         region: spec.region,
         nominal_start_deg: spec.sim.start_deg,
@@ -348,17 +368,36 @@ impl std::fmt::Display for ToleranceSummary {
             "failed       {} ({} with no pose of the region at their point)",
             self.failed, self.outside_region
         )?;
-        writeln!(f, "contacts     {} (runs whose sensor face reached the surface)", self.contacts)?;
+        writeln!(
+            f,
+            "contacts     {} (runs whose sensor face reached the surface)",
+            self.contacts
+        )?;
         if let Some(h) = self.min_face_height_mm {
-            writeln!(f, "lowest face  {h:.3} mm above the surface, over every run")?;
+            writeln!(
+                f,
+                "lowest face  {h:.3} mm above the surface, over every run"
+            )?;
         }
-        f.write_str(&super::stats::stats_line("x error", self.error_um.x.as_ref(), "µm"))?;
-        f.write_str(&super::stats::stats_line("y error", self.error_um.y.as_ref(), "µm"))?;
+        f.write_str(&super::stats::stats_line(
+            "x error",
+            self.error_um.x.as_ref(),
+            "µm",
+        ))?;
+        f.write_str(&super::stats::stats_line(
+            "y error",
+            self.error_um.y.as_ref(),
+            "µm",
+        ))?;
         for x in self.failures.iter().take(5) {
             writeln!(f, "failed: {x}")?;
         }
         if self.failures.len() > 5 {
-            writeln!(f, "… and {} more failures (see --format json)", self.failures.len() - 5)?;
+            writeln!(
+                f,
+                "… and {} more failures (see --format json)",
+                self.failures.len() - 5
+            )?;
         }
         Ok(())
     }

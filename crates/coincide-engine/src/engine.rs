@@ -10,7 +10,7 @@
 //! is checked against that estimate before it is sent: joint limits, and the lowest
 //! height the sensor face would reach.
 
-use coincide_arm::{wrap_pi, ArmConfig, ConfigError, Joint, Joints};
+use coincide_arm::{lowest_sin, wrap_pi, ArmConfig, ConfigError, Joint, Joints};
 use coincide_target::{Side, TargetDescriptor};
 use serde::{Deserialize, Serialize};
 
@@ -63,6 +63,16 @@ pub struct EngineConfig {
     /// How far the joint backs off from an edge before it reads it again; more than the
     /// sensor's hysteresis, so that it reads the near side again.
     pub edge_retreat_deg: f64,
+    /// How far the true start may lie from the start estimate, per joint (waist,
+    /// shoulder, elbow; deg). 0 (the default): the estimate is exact. Otherwise every
+    /// check holds for every pose still consistent with what the sensor has said (a box
+    /// around the estimate, narrowed at each fix), and step 1 descends in seeks each safe
+    /// for the lowest such pose, until the sensor fires.
+    pub start_uncertainty_deg: [f64; 3],
+    /// How far below the trigger height a working sensor may still not have fired, and
+    /// how far above it may fire (mm): what "not fired" and "fired" tell the engine
+    /// about the face's height, with an uncertain start.
+    pub trigger_margin_mm: f64,
 }
 
 impl Default for EngineConfig {
@@ -84,6 +94,8 @@ impl Default for EngineConfig {
             edge_tolerance_deg: 0.2,
             edge_retries: 3,
             edge_retreat_deg: 1.0,
+            start_uncertainty_deg: [0.0; 3],
+            trigger_margin_mm: 0.3,
         }
     }
 }
@@ -91,7 +103,31 @@ impl Default for EngineConfig {
 impl EngineConfig {
     /// Checks every value; the error names the parameter, its value and the valid range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 15] = [
+        let ranges: [(&str, f64, f64, f64); 19] = [
+            (
+                "engine.start_uncertainty_deg[0]",
+                self.start_uncertainty_deg[0],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.start_uncertainty_deg[1]",
+                self.start_uncertainty_deg[1],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.start_uncertainty_deg[2]",
+                self.start_uncertainty_deg[2],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.trigger_margin_mm",
+                self.trigger_margin_mm,
+                0.0,
+                self.trigger_height_mm,
+            ),
             (
                 "engine.edge_samples",
                 f64::from(self.edge_samples),
@@ -423,6 +459,12 @@ pub enum EngineError {
     },
     #[error("{phase}: the model has no answer: {source}")]
     Model { phase: Phase, source: ModelError },
+    /// What the sensor said contradicts every pose the start allows.
+    #[error("{phase}: {why}; the arm is left where it is")]
+    Contradiction { phase: Phase, why: String },
+    /// No motion is safe for every pose the start allows.
+    #[error("start pose: {why}")]
+    StartRegion { why: String },
     #[error("protocol error: {0}")]
     Protocol(&'static str),
 }
@@ -440,6 +482,7 @@ impl EngineError {
                 | EngineError::StartWrongSide { .. }
                 | EngineError::StartInsideLineB { .. }
                 | EngineError::StartUnreachable(_)
+                | EngineError::StartRegion { .. }
         )
     }
 }
@@ -481,6 +524,14 @@ pub struct Engine {
     /// The accepted reading (mean register, rad) of the edge just read, for its fix.
     edge_register: Option<(Joint, f64)>,
     edges: Vec<EdgeReport>,
+    /// Half-widths of the box of work-space poses still consistent with the
+    /// observations, around the estimate (rad; 0: the estimate is exact).
+    spread: Joints,
+    /// Step-1 seeks sent in the current descent (an uncertain start descends in several).
+    descents: u32,
+    /// Since the last step 1 fired, with an uncertain start: the face's height there
+    /// (its lowest, mm), which ties the shoulder to the elbow until the shoulder moves.
+    fired_face_mm: Option<f64>,
 }
 
 /// What an answer to an edge seek leads to.
@@ -566,6 +617,9 @@ impl Engine {
             edge: None,
             edge_register: None,
             edges: Vec::new(),
+            spread: Joints::default(),
+            descents: 0,
+            fired_face_mm: None,
         })
     }
 
@@ -685,6 +739,19 @@ impl Engine {
     }
 
     fn after(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        // With an uncertain start, a step 1 that ran out without firing narrowed the
+        // poses the start allows (the face is still above the trigger height): descend on.
+        let descent = matches!(
+            phase,
+            Phase::PreciseShoulderDown | Phase::WaistShoulderDown | Phase::Step1(_)
+        );
+        if descent && self.uncertain() && self.last()?.seek == Some(SeekOutcome::Exhausted) {
+            self.not_fired(phase)?;
+            return self.step1(phase);
+        }
+        if descent {
+            self.descents = 0;
+        }
         // An edge seek's answer goes through the edge readings first.
         let phase = match self.read_edge(phase)? {
             EdgeStep::Request(action) => return Ok(action),
@@ -693,6 +760,8 @@ impl Engine {
         match phase {
             Phase::ReadStart => {
                 self.offset = self.start_estimate - self.last()?.registers;
+                let u = self.config.start_uncertainty_deg;
+                self.spread = Joints::from_deg(u[0], u[1], u[2]);
                 self.check_start()?;
                 if self.config.precise_waist {
                     self.step1(Phase::PreciseShoulderDown)
@@ -730,6 +799,7 @@ impl Engine {
                     .line_a_azimuth_at_radius(radius)
                     .unwrap_or(self.line_a_azimuth_rad);
                 self.fix(Joint::Waist, azimuth)?;
+                self.spread.waist_rad = 0.0;
                 let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
             }
@@ -944,6 +1014,165 @@ impl Engine {
                 line_b_mm: g.k_mm,
             });
         }
+        if self.uncertain() || self.spread.waist_rad > 0.0 {
+            self.check_start_region(&pose, &g, waist)?;
+        }
+        Ok(())
+    }
+
+    /// The start checks for every pose the start's uncertainty allows (the estimate's
+    /// own passed): limits, the side of line A, the forearm's tolerance; and what the
+    /// sensor says at the start. Each refusal names the dimension and its largest safe
+    /// value.
+    fn check_start_region(&self, pose: &Joints, g: &Geometry, waist: f64) -> Result<(), EngineError> {
+        let u = self.config.start_uncertainty_deg;
+        for corner in self.corners(pose) {
+            if let Err(limit) = self.arm.check_limits(&corner) {
+                return Err(EngineError::StartRegion {
+                    why: format!("with the start uncertainty (±{}°, ±{}°, ±{}°) the arm may be beyond a joint stop: {limit}; reduce engine.start_uncertainty_deg", u[0], u[1], u[2]),
+                });
+            }
+        }
+        let search = self.config.waist_search_deg.to_radians();
+        if -waist - self.spread.waist_rad <= 0.0 || -waist + self.spread.waist_rad > search {
+            return Err(EngineError::StartRegion {
+                why: format!(
+                    "the waist may be ±{}° off its estimate, {:.2}° from line A: it could start on the target body's side of line A, or beyond the {}° search; the largest safe waist uncertainty here is {:.2}°",
+                    u[0],
+                    (-waist).to_degrees(),
+                    self.config.waist_search_deg,
+                    (-waist).min(search + waist).to_degrees().max(0.0)
+                ),
+            });
+        }
+        let tolerance = self.tolerance_rad();
+        for b in [pose.elbow_rad - self.spread.elbow_rad, pose.elbow_rad + self.spread.elbow_rad] {
+            let lowest = g
+                .cycle(b)
+                .map(|c| c.step2_lowest_wrist_mm - self.arm.l3_mm)
+                .unwrap_or(f64::NEG_INFINITY);
+            if lowest < self.step2_floor_mm() {
+                let margin = tolerance - from_vertical_rad(pose.elbow_rad).abs();
+                return Err(EngineError::StartRegion {
+                    why: format!(
+                        "the elbow may be ±{}° off its estimate ({:.2}° from vertical): at {:.2}° from vertical step 2 would take the sensor face to {lowest:.2} mm (minimum {:.2} mm); the tolerance B_o is {:.2}°, so the largest safe elbow uncertainty here is {:.2}°",
+                        u[2],
+                        from_vertical_rad(pose.elbow_rad).to_degrees(),
+                        from_vertical_rad(b).to_degrees(),
+                        self.step2_floor_mm(),
+                        tolerance.to_degrees(),
+                        margin.to_degrees().max(0.0)
+                    ),
+                });
+            }
+        }
+        let h = self.config.trigger_height_mm;
+        if self.last()?.fired && self.box_lowest_face_mm(pose, Joint::Waist, 0.0) > h + self.config.trigger_margin_mm {
+            return Err(EngineError::Contradiction {
+                phase: Phase::ReadStart,
+                why: format!(
+                    "the sensor fired at the start, though every pose the start allows has its face more than {} mm above the surface: a start far lower than estimated, a sensor fired by something else, or its polarity reversed",
+                    h + self.config.trigger_margin_mm
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether the start is uncertain in the joints that move the face's height.
+    fn uncertain(&self) -> bool {
+        self.spread.shoulder_rad > 0.0 || self.spread.elbow_rad > 0.0
+    }
+
+    /// The 8 corners of the box of consistent poses around `pose`.
+    fn corners(&self, pose: &Joints) -> Vec<Joints> {
+        let s = self.spread;
+        let mut out = Vec::with_capacity(8);
+        for w in [-1.0, 1.0] {
+            for a in [-1.0, 1.0] {
+                for b in [-1.0, 1.0] {
+                    out.push(Joints::new(
+                        pose.waist_rad + w * s.waist_rad,
+                        pose.shoulder_rad + a * s.shoulder_rad,
+                        pose.elbow_rad + b * s.elbow_rad,
+                    ));
+                }
+            }
+        }
+        out
+    }
+
+    /// The range of `joint` over the box around `pose`, swept by a motion of
+    /// `moving` by `delta_rad`.
+    fn swept(&self, pose: &Joints, joint: Joint, moving: Joint, delta_rad: f64) -> (f64, f64) {
+        let (c, w) = (pose.get(joint), self.spread.get(joint));
+        let (lo, hi) = (c - w, c + w);
+        if joint == moving {
+            (lo.min(lo + delta_rad), hi.max(hi + delta_rad))
+        } else {
+            (lo, hi)
+        }
+    }
+
+    /// The lowest face height over every consistent pose along a motion of `joint` by
+    /// `delta_rad` (the height is L1 sin A + L2 sin B + H − L3: separable, so the box's
+    /// lowest is the sum of the two lowest terms).
+    fn box_lowest_face_mm(&self, pose: &Joints, joint: Joint, delta_rad: f64) -> f64 {
+        let (a0, a1) = self.swept(pose, Joint::Shoulder, joint, delta_rad);
+        let (b0, b1) = self.swept(pose, Joint::Elbow, joint, delta_rad);
+        self.arm.h_mm + self.arm.l1_mm * lowest_sin(a0, a1) + self.arm.l2_mm * lowest_sin(b0, b1)
+            - self.arm.l3_mm
+    }
+
+    /// The lowest face height along a motion of `joint` by `delta_rad`, over every pose
+    /// still consistent with the observations: the estimate's own where the start is
+    /// certain; after a step 1 fired, an elbow motion from each consistent elbow angle
+    /// with the shoulder tied to it by the height where it fired; else the box's.
+    fn lowest_face_over_consistent_mm(&self, pose: &Joints, joint: Joint, delta_rad: f64) -> f64 {
+        if !self.uncertain() {
+            return self.arm.lowest_face_mm(pose, joint, delta_rad);
+        }
+        match (joint, self.fired_face_mm) {
+            (Joint::Elbow, Some(fired)) => {
+                let (b0, b1) = (
+                    pose.elbow_rad - self.spread.elbow_rad,
+                    pose.elbow_rad + self.spread.elbow_rad,
+                );
+                (0..=32)
+                    .map(|i| b0 + (b1 - b0) * f64::from(i) / 32.0)
+                    .map(|b| {
+                        fired + self.arm.l2_mm * (lowest_sin(b, b + delta_rad) - b.sin())
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            }
+            _ => self.box_lowest_face_mm(pose, joint, delta_rad),
+        }
+    }
+
+    /// The sensor did not fire along a step-1 descent: every consistent pose has its face
+    /// above the trigger height less the margin, which raises the box's lowest shoulder.
+    fn not_fired(&mut self, phase: Phase) -> Result<(), EngineError> {
+        let pose = self.pose()?;
+        let (b0, b1) = self.swept(&pose, Joint::Elbow, Joint::Elbow, 0.0);
+        let highest_sin_b = -lowest_sin(b0 + std::f64::consts::PI, b1 + std::f64::consts::PI);
+        let h = self.config.trigger_height_mm - self.config.trigger_margin_mm;
+        let c = (h + self.arm.l3_mm - self.arm.h_mm - self.arm.l2_mm * highest_sin_b) / self.arm.l1_mm;
+        let (lo, hi) = (
+            pose.shoulder_rad - self.spread.shoulder_rad,
+            pose.shoulder_rad + self.spread.shoulder_rad,
+        );
+        let a_min = if c <= -1.0 { f64::NEG_INFINITY } else { c.min(1.0).asin() };
+        if a_min > hi + 1e-12 || self.descents > 200 {
+            return Err(EngineError::Contradiction {
+                phase,
+                why: format!(
+                    "the sensor has not fired, though every pose the start allows now has its face below {h:.2} mm: a dead or unplugged sensor, or a start outside the stated region"
+                ),
+            });
+        }
+        let lo = lo.max(a_min);
+        self.offset.shoulder_rad += 0.5 * (lo + hi) - pose.shoulder_rad;
+        self.spread.shoulder_rad = 0.5 * (hi - lo);
         Ok(())
     }
 
@@ -955,6 +1184,10 @@ impl Engine {
         delta_rad: f64,
     ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
+        if joint == Joint::Shoulder {
+            // The shoulder moves: the height where step 1 fired no longer ties it.
+            self.fired_face_mm = None;
+        }
         Ok(self.request(Request::Move { joint, delta_rad }, phase))
     }
 
@@ -966,6 +1199,9 @@ impl Engine {
         until: Until,
     ) -> Result<Action, EngineError> {
         self.check_path(phase, joint, delta_rad)?;
+        if joint == Joint::Shoulder {
+            self.fired_face_mm = None;
+        }
         let seek = Seek {
             joint,
             delta_rad,
@@ -984,10 +1220,15 @@ impl Engine {
         self.arm
             .check_limits(&end)
             .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
+        for corner in self.corners(&end) {
+            self.arm
+                .check_limits(&corner)
+                .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
+        }
         if joint == Joint::Waist {
             return Ok(());
         }
-        let lowest_face = self.arm.lowest_face_mm(&pose, joint, delta_rad);
+        let lowest_face = self.lowest_face_over_consistent_mm(&pose, joint, delta_rad);
         if lowest_face < self.config.min_clearance_mm {
             return Err(EngineError::WouldCollide {
                 phase,
@@ -1032,6 +1273,9 @@ impl Engine {
             return Err(EngineError::AlreadyFired { phase });
         }
         let pose = self.pose()?;
+        if self.uncertain() {
+            return self.descend(phase, &pose);
+        }
         let floor = Geometry {
             // A micrometre above the clearance, so that rounding never puts it below.
             d_mm: self.arm.l3_mm + self.config.min_clearance_mm + 1e-3,
@@ -1047,13 +1291,58 @@ impl Engine {
         self.seek(phase, Joint::Shoulder, travel, Until::Fired)
     }
 
+    /// A step-1 seek with an uncertain start: down until the sensor fires, at most until
+    /// the lowest consistent pose reaches the clearance (the next seek goes on from
+    /// there, the box narrowed by the sensor's silence).
+    fn descend(&mut self, phase: Phase, pose: &Joints) -> Result<Action, EngineError> {
+        let (b0, b1) = self.swept(pose, Joint::Elbow, Joint::Elbow, 0.0);
+        let c = (self.config.min_clearance_mm + 1e-3 + self.arm.l3_mm
+            - self.arm.h_mm
+            - self.arm.l2_mm * lowest_sin(b0, b1))
+            / self.arm.l1_mm;
+        let a_lo = pose.shoulder_rad - self.spread.shoulder_rad;
+        let shoulder_min = self.arm.limits.shoulder_deg[0].to_radians() + 1e-9;
+        let a_clear = if c <= -1.0 { shoulder_min } else { c.min(1.0).asin().max(shoulder_min) };
+        let travel = (a_clear - a_lo).min(0.0);
+        if travel > -1e-6 {
+            return Err(EngineError::Contradiction {
+                phase,
+                why: "no shoulder motion down is safe for every pose the start allows (the lowest is at the clearance already)".into(),
+            });
+        }
+        self.descents += 1;
+        self.seek(phase, Joint::Shoulder, travel, Until::Fired)
+    }
+
     fn after_step1(&mut self, phase: Phase) -> Result<(), EngineError> {
         self.found(phase)?;
         let pose = self.pose()?;
-        let a = self
-            .geometry_at(&pose)
+        let g = self.geometry_at(&pose);
+        let a = g
             .step1(pose.elbow_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
+        if self.uncertain() {
+            // W at D ± the margin, the elbow anywhere in its range: the shoulder's range.
+            let (b0, b1) = self.swept(&pose, Joint::Elbow, Joint::Elbow, 0.0);
+            let m = self.config.trigger_margin_mm;
+            let mut spread: f64 = 0.0;
+            let mut bs = vec![b0, b1];
+            let down = 1.5 * std::f64::consts::PI;
+            if (b0..=b1).contains(&down) {
+                bs.push(down);
+            }
+            for b in bs {
+                for d in [g.d_mm - m, g.d_mm + m] {
+                    let at = Geometry { d_mm: d, ..g };
+                    if let Ok(x) = at.step1(b) {
+                        spread = spread.max((x - a).abs());
+                    }
+                }
+            }
+            self.spread.shoulder_rad = spread;
+            // The face fired within the margin of the trigger height, whatever the elbow.
+            self.fired_face_mm = Some(self.config.trigger_height_mm - m);
+        }
         self.fix(Joint::Shoulder, a)
     }
 
@@ -1066,17 +1355,27 @@ impl Engine {
             k_mm: g.k_mm - self.config.line_b_overshoot_mm,
             ..g
         };
-        let b_end = overshoot
+        let mut b_end = overshoot
             .step2(pose.shoulder_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
+        if self.uncertain() {
+            // Far enough to find line B from every consistent shoulder angle.
+            for a in [
+                pose.shoulder_rad - self.spread.shoulder_rad,
+                pose.shoulder_rad + self.spread.shoulder_rad,
+            ] {
+                if let Ok(b) = overshoot.step2(a) {
+                    b_end = b_end.min(b - self.spread.elbow_rad);
+                }
+            }
+        }
         // Up to the expected line B the sensor must keep seeing white.
         if self.config.sensing_floor_mm > 0.0 {
             let b_line = g
                 .step2(pose.shoulder_rad)
                 .map_err(|source| EngineError::Model { phase, source })?;
-            let lowest_face = self
-                .arm
-                .lowest_face_mm(&pose, Joint::Elbow, b_line - pose.elbow_rad);
+            let lowest_face =
+                self.lowest_face_over_consistent_mm(&pose, Joint::Elbow, b_line - pose.elbow_rad);
             if lowest_face < self.config.sensing_floor_mm {
                 return Err(EngineError::WouldLoseSight {
                     phase,
@@ -1102,6 +1401,20 @@ impl Engine {
         let b = g
             .step2(pose.shoulder_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
+        if self.uncertain() {
+            // Line B's crossing from every consistent shoulder angle, and 2 mm of the
+            // sensor's edge offset along the arm's plane.
+            let mut spread: f64 = 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1));
+            for a in [
+                pose.shoulder_rad - self.spread.shoulder_rad,
+                pose.shoulder_rad + self.spread.shoulder_rad,
+            ] {
+                if let Ok(x) = g.step2(a) {
+                    spread = spread.max((x - b).abs() + 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1)));
+                }
+            }
+            self.spread.elbow_rad = spread;
+        }
         self.fix(Joint::Elbow, b)
     }
 

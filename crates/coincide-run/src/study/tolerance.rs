@@ -140,6 +140,39 @@ impl StartRegion {
             .then(|| Joints::new(waist, shoulder, elbow))
     }
 
+    /// The box in joint space around the region's poses: its centre and half-widths
+    /// (deg), from an 11 × 11 × 11 grid over the region, widened by 0.25°. The engine of
+    /// a tolerance study starts from the centre with this uncertainty.
+    pub fn joint_box(&self, arm: &ArmConfig, target: &TargetDescriptor) -> Option<([f64; 3], [f64; 3])> {
+        let r = self.ranges();
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        let at = |k: usize, [a, b]: [f64; 2]| a + (b - a) * k as f64 / 10.0;
+        for i in 0..=10 {
+            for j in 0..=10 {
+                for k in 0..=10 {
+                    let p = [at(i, r[0]), at(j, r[1]), at(k, r[2])];
+                    if let Some(q) = self.pose(arm, target, p) {
+                        let d = [
+                            q.waist_rad.to_degrees(),
+                            q.shoulder_rad.to_degrees(),
+                            coincide_arm::wrap_360_deg(q.elbow_rad.to_degrees()),
+                        ];
+                        for n in 0..3 {
+                            lo[n] = lo[n].min(d[n]);
+                            hi[n] = hi[n].max(d[n]);
+                        }
+                    }
+                }
+            }
+        }
+        lo[0].is_finite().then(|| {
+            let centre = [0, 1, 2].map(|n| 0.5 * (lo[n] + hi[n]));
+            let half = [0, 1, 2].map(|n| 0.5 * (hi[n] - lo[n]) + 0.25);
+            (centre, half)
+        })
+    }
+
     /// A point drawn uniformly over the region (the forearm's bound by rejection, at
     /// most 1000 draws), from `rng`.
     fn draw(
@@ -237,8 +270,17 @@ impl ToleranceSpec {
         progress: &mut dyn FnMut(u64, u64),
     ) -> Result<(Vec<RunRow>, Option<SensorReport>), Error> {
         let sim = &self.sim;
-        let mut runner = Runner::new(sim, sim.settings.clone(), &sim.physical, verbose, notes)?;
+        let (centre, half) = self
+            .region
+            .joint_box(&sim.settings.arm, &sim.settings.target)
+            .ok_or_else(|| Error::Conflict("the start region holds no pose the arm can reach".into()))?;
+        // The engine knows the region, not the start: it starts from the region's centre,
+        // uncertain by its half-widths.
+        let mut settings = sim.settings.clone();
+        settings.engine.start_uncertainty_deg = half;
+        let mut runner = Runner::new(sim, settings, &sim.physical, verbose, notes)?;
         let nominal = sim.start();
+        let estimate = Joints::from_deg(centre[0], centre[1], centre[2]);
         let indices = shard.indices(self.total_runs());
         let n = indices.end - indices.start;
         let mut rows = Vec::with_capacity(n as usize);
@@ -252,7 +294,7 @@ impl ToleranceSpec {
                         start.shoulder_rad.to_degrees(),
                         coincide_arm::wrap_360_deg(start.elbow_rad.to_degrees()),
                     ];
-                    runner.run(sim, i, draw, Some(nominal))
+                    runner.run(sim, i, draw, Some(estimate))
                 }
                 None => RunRow {
                     index: i,

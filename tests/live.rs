@@ -306,3 +306,45 @@ fn recorded_fault_run(
     assert_eq!(replayed, 0, "{name}: {text}");
     (code, out, err, report, rec.result.unwrap().status)
 }
+
+#[test]
+fn live_runs_without_a_start_succeed_from_50_hidden_starts_in_the_region() {
+    // The emulated arm starts somewhere in the default start region; `init` is not told
+    // where (no --start): it starts from the region and must find the coincidence.
+    use coincide_run::study::tolerance::StartRegion;
+    let region = StartRegion::default();
+    let arm = ArmConfig::teachmover();
+    let target = coincide_target::TargetDescriptor::teachmover_t();
+    for seed in 0..50 {
+        let (point, start) = region.draw_seeded(&arm, &target, seed).unwrap();
+        let spec = RunSpec {
+            sensor: SensorKind::Ideal,
+            backend: Backend::Cpu,
+            start_deg: [
+                start.waist_rad.to_degrees(),
+                start.shoulder_rad.to_degrees(),
+                start.elbow_rad.to_degrees(),
+            ],
+            ..RunSpec::default()
+        };
+        let rig = coincide_run::stepped_rig(&spec, false, &mut std::io::sink())
+            .unwrap()
+            .0;
+        let (code, out, err, report) = against_emulator(rig, false, &["--format", "json"]);
+        assert_eq!(code, 0, "seed {seed}, region point {point:?}: {err}{out}");
+        let j = json(&out);
+        // The engine's coincidence pose is where the arm really is, within half-steps
+        // and the backlash: its wrist within 0.5 mm of the emulated arm's.
+        let truth = arm.wrist(&report.truth);
+        let (x, y) = (
+            j["fixed_point"]["wrist_mm"]["x"].as_f64().unwrap(),
+            j["fixed_point"]["wrist_mm"]["y"].as_f64().unwrap(),
+        );
+        assert!(
+            (truth.radial_mm - x).abs() < 0.5 && (truth.height_mm - y).abs() < 0.5,
+            "seed {seed}: true wrist ({}, {}) mm, engine ({x}, {y}) mm",
+            truth.radial_mm,
+            truth.height_mm
+        );
+    }
+}

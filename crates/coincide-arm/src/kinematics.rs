@@ -85,6 +85,30 @@ impl ArmConfig {
         wrap_pi(j.elbow_rad - j.shoulder_rad)
     }
 
+    /// The lowest face height along a rotation of `joint` by `delta_rad` over every pose
+    /// of the box `pose ± spread` (rad, per joint). The height is H + L1 sin A + L2 sin B
+    /// − L3, separable in the two angles, so the box's lowest is the sum of the lowest
+    /// terms over the ranges each angle sweeps.
+    pub fn lowest_face_over_box_mm(
+        &self,
+        pose: &Joints,
+        spread: &Joints,
+        joint: Joint,
+        delta_rad: f64,
+    ) -> f64 {
+        let swept = |j: Joint| {
+            let (lo, hi) = (pose.get(j) - spread.get(j), pose.get(j) + spread.get(j));
+            if j == joint {
+                (lo.min(lo + delta_rad), hi.max(hi + delta_rad))
+            } else {
+                (lo, hi)
+            }
+        };
+        let (a0, a1) = swept(Joint::Shoulder);
+        let (b0, b1) = swept(Joint::Elbow);
+        self.h_mm + self.l1_mm * lowest_sin(a0, a1) + self.l2_mm * lowest_sin(b0, b1) - self.l3_mm
+    }
+
     /// Checks a pose against the joint limits.
     pub fn check_limits(&self, j: &Joints) -> Result<(), LimitError> {
         let checks = [

@@ -17,9 +17,11 @@ pub struct InitArgs {
     /// Which rig answers the engine's requests.
     #[arg(long, value_enum, default_value = "analytic")]
     pub rig: RigKind,
-    /// Start pose in degrees, any of waist=DEG,shoulder=DEG,elbow=DEG; omitted joints
-    /// keep the default start (waist -8, shoulder 38, elbow 277: the sensor about 20 mm
-    /// above white paper, beyond line B, on the free side of line A).
+    /// Start pose estimate in degrees, any of waist=DEG,shoulder=DEG,elbow=DEG; omitted
+    /// joints keep the default start (waist -8, shoulder 38, elbow 277: the sensor about
+    /// 20 mm above white paper, beyond line B, on the free side of line A). With --rig
+    /// live and no --start: somewhere in the default start region (see the README), the
+    /// engine uncertain by its extent.
     #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
     pub start: Option<String>,
     /// With --rig sim or analytic: where the simulated arm really starts (deg, any of
@@ -70,6 +72,16 @@ impl InitArgs {
         };
         spec.rig = self.rig;
         spec.misplace_e_mm = self.misplace_e;
+        if self.rig == RigKind::Live && self.start.is_none() {
+            // A robot does not know where it is: start from the default region.
+            spec = spec
+                .in_region(&coincide_run::study::tolerance::StartRegion::default())
+                .ok_or_else(|| {
+                    CliError::bad_input(
+                        "the default start region is out of the arm's reach: give --start",
+                    )
+                })?;
+        }
         if self.rig == RigKind::Analytic {
             // The analytic rig has continuous joints and the ideal sensor only.
             spec.backlash_half_steps = self.sim.backlash.unwrap_or(0);

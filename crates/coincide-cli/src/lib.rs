@@ -148,6 +148,10 @@ pub struct EngineArgs {
     /// How far the joint backs off before reading an edge again (deg) [default: 1].
     #[arg(long, value_name = "DEG")]
     pub edge_retreat: Option<f64>,
+    /// How far the true start may be from --start, per joint (deg): every check then
+    /// holds for every such pose [default: 0, the estimate exact].
+    #[arg(long, value_name = "waist=DEG,shoulder=DEG,elbow=DEG")]
+    pub start_uncertainty: Option<String>,
     #[command(flatten)]
     pub files: ConfigFiles,
 }
@@ -181,6 +185,10 @@ impl EngineArgs {
             e.edge_retries = v;
         }
         set(&mut e.edge_retreat_deg, self.edge_retreat);
+        if let Some(t) = &self.start_uncertainty {
+            e.start_uncertainty_deg = parse_start_over("--start-uncertainty", [0.0; 3], t)
+                .map_err(|x| Error::Conflict(x.to_string()))?;
+        }
         s.validate_engine()?;
         Ok(s)
     }

@@ -657,6 +657,12 @@ impl Engine {
         self.last.map(|o| o.registers + self.offset)
     }
 
+    /// The estimate and the half-widths of the box of poses still consistent with the
+    /// observations (rad; zero where the start is certain), once there is an estimate.
+    pub fn consistent(&self) -> Option<(Joints, Joints)> {
+        self.estimate().map(|e| (e, self.spread))
+    }
+
     /// The waist offset δ (rad) of a waist angle from line A's direction.
     fn waist_from_line_a(&self, waist_rad: f64) -> f64 {
         wrap_pi(waist_rad - self.line_a_azimuth_rad)
@@ -1024,7 +1030,12 @@ impl Engine {
     /// own passed): limits, the side of line A, the forearm's tolerance; and what the
     /// sensor says at the start. Each refusal names the dimension and its largest safe
     /// value.
-    fn check_start_region(&self, pose: &Joints, g: &Geometry, waist: f64) -> Result<(), EngineError> {
+    fn check_start_region(
+        &self,
+        pose: &Joints,
+        g: &Geometry,
+        waist: f64,
+    ) -> Result<(), EngineError> {
         let u = self.config.start_uncertainty_deg;
         for corner in self.corners(pose) {
             if let Err(limit) = self.arm.check_limits(&corner) {
@@ -1046,7 +1057,10 @@ impl Engine {
             });
         }
         let tolerance = self.tolerance_rad();
-        for b in [pose.elbow_rad - self.spread.elbow_rad, pose.elbow_rad + self.spread.elbow_rad] {
+        for b in [
+            pose.elbow_rad - self.spread.elbow_rad,
+            pose.elbow_rad + self.spread.elbow_rad,
+        ] {
             let lowest = g
                 .cycle(b)
                 .map(|c| c.step2_lowest_wrist_mm - self.arm.l3_mm)
@@ -1067,7 +1081,9 @@ impl Engine {
             }
         }
         let h = self.config.trigger_height_mm;
-        if self.last()?.fired && self.box_lowest_face_mm(pose, Joint::Waist, 0.0) > h + self.config.trigger_margin_mm {
+        if self.last()?.fired
+            && self.box_lowest_face_mm(pose, Joint::Waist, 0.0) > h + self.config.trigger_margin_mm
+        {
             return Err(EngineError::Contradiction {
                 phase: Phase::ReadStart,
                 why: format!(
@@ -1114,14 +1130,10 @@ impl Engine {
         }
     }
 
-    /// The lowest face height over every consistent pose along a motion of `joint` by
-    /// `delta_rad` (the height is L1 sin A + L2 sin B + H − L3: separable, so the box's
-    /// lowest is the sum of the two lowest terms).
+    /// The lowest face height over every pose of the consistent box along a motion.
     fn box_lowest_face_mm(&self, pose: &Joints, joint: Joint, delta_rad: f64) -> f64 {
-        let (a0, a1) = self.swept(pose, Joint::Shoulder, joint, delta_rad);
-        let (b0, b1) = self.swept(pose, Joint::Elbow, joint, delta_rad);
-        self.arm.h_mm + self.arm.l1_mm * lowest_sin(a0, a1) + self.arm.l2_mm * lowest_sin(b0, b1)
-            - self.arm.l3_mm
+        self.arm
+            .lowest_face_over_box_mm(pose, &self.spread, joint, delta_rad)
     }
 
     /// The lowest face height along a motion of `joint` by `delta_rad`, over every pose
@@ -1140,9 +1152,7 @@ impl Engine {
                 );
                 (0..=32)
                     .map(|i| b0 + (b1 - b0) * f64::from(i) / 32.0)
-                    .map(|b| {
-                        fired + self.arm.l2_mm * (lowest_sin(b, b + delta_rad) - b.sin())
-                    })
+                    .map(|b| fired + self.arm.l2_mm * (lowest_sin(b, b + delta_rad) - b.sin()))
                     .fold(f64::INFINITY, f64::min)
             }
             _ => self.box_lowest_face_mm(pose, joint, delta_rad),
@@ -1156,12 +1166,17 @@ impl Engine {
         let (b0, b1) = self.swept(&pose, Joint::Elbow, Joint::Elbow, 0.0);
         let highest_sin_b = -lowest_sin(b0 + std::f64::consts::PI, b1 + std::f64::consts::PI);
         let h = self.config.trigger_height_mm - self.config.trigger_margin_mm;
-        let c = (h + self.arm.l3_mm - self.arm.h_mm - self.arm.l2_mm * highest_sin_b) / self.arm.l1_mm;
+        let c =
+            (h + self.arm.l3_mm - self.arm.h_mm - self.arm.l2_mm * highest_sin_b) / self.arm.l1_mm;
         let (lo, hi) = (
             pose.shoulder_rad - self.spread.shoulder_rad,
             pose.shoulder_rad + self.spread.shoulder_rad,
         );
-        let a_min = if c <= -1.0 { f64::NEG_INFINITY } else { c.min(1.0).asin() };
+        let a_min = if c <= -1.0 {
+            f64::NEG_INFINITY
+        } else {
+            c.min(1.0).asin()
+        };
         if a_min > hi + 1e-12 || self.descents > 200 {
             return Err(EngineError::Contradiction {
                 phase,
@@ -1302,7 +1317,11 @@ impl Engine {
             / self.arm.l1_mm;
         let a_lo = pose.shoulder_rad - self.spread.shoulder_rad;
         let shoulder_min = self.arm.limits.shoulder_deg[0].to_radians() + 1e-9;
-        let a_clear = if c <= -1.0 { shoulder_min } else { c.min(1.0).asin().max(shoulder_min) };
+        let a_clear = if c <= -1.0 {
+            shoulder_min
+        } else {
+            c.min(1.0).asin().max(shoulder_min)
+        };
         let travel = (a_clear - a_lo).min(0.0);
         if travel > -1e-6 {
             return Err(EngineError::Contradiction {
@@ -1410,7 +1429,8 @@ impl Engine {
                 pose.shoulder_rad + self.spread.shoulder_rad,
             ] {
                 if let Ok(x) = g.step2(a) {
-                    spread = spread.max((x - b).abs() + 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1)));
+                    spread =
+                        spread.max((x - b).abs() + 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1)));
                 }
             }
             self.spread.elbow_rad = spread;

@@ -46,6 +46,11 @@ pub trait Rig {
     /// Carries out one request and reports the registers and the sensor state after it.
     fn execute(&mut self, request: &Request) -> Result<Observation, RigError>;
 
+    /// What the engine now believes before its next request: its estimate and the
+    /// half-widths of the box of poses still consistent (rad). A rig that checks motions
+    /// itself (the live robot's backstop) checks them against this, never a stale start.
+    fn believe(&mut self, _estimate: Joints, _spread: Joints) {}
+
     /// The true pose in work-space angles, where the rig knows it (a simulation).
     fn truth(&self) -> Option<Joints> {
         None
@@ -109,6 +114,9 @@ pub fn run<R: Rig + ?Sized>(
         match engine.next(observation.as_ref())? {
             Action::Done(outcome) => return Ok(outcome),
             Action::Request { request, phase } => {
+                if let Some((estimate, spread)) = engine.consistent() {
+                    rig.believe(estimate, spread);
+                }
                 let obs = rig
                     .execute(&request)
                     .map_err(|source| RunError::Rig { phase, source })?;

@@ -39,6 +39,9 @@ pub struct LiveRig {
     halted: Option<String>,
     stop: Arc<AtomicBool>,
     stats: RigStats,
+    /// Half-widths of the box of poses the engine still holds possible (rad): the start
+    /// region before the first fix, then the engine's own (`believe`).
+    spread: Joints,
 }
 
 fn motor(joint: Joint) -> usize {
@@ -73,6 +76,7 @@ impl LiveRig {
             halted: None,
             stop,
             stats: RigStats::default(),
+            spread: Joints::default(),
         };
         rig.fired = rig.sense(&reading)?;
         Ok(rig)
@@ -133,15 +137,25 @@ impl LiveRig {
         self.halt(format!("the TeachMover link failed: {e}"))
     }
 
+    /// How far the true start may be from the start estimate (rad, per joint): the
+    /// backstop then holds for every such pose until the engine says more (`believe`).
+    pub fn set_start_uncertainty(&mut self, spread: Joints) {
+        self.spread = spread;
+    }
+
     /// Refuses a motion of `half_steps` of `joint` that would leave the joint limits or
-    /// take the sensor face below the hard floor, by the rig's own estimate.
+    /// take the sensor face below the hard floor, for any pose the engine still holds
+    /// possible (its latest estimate and box, or the start's before the first request).
     fn check(&self, joint: Joint, half_steps: i64) -> Result<(), RigError> {
         let now = self.start + self.registers();
         let end = now.moved(joint, self.arm.half_steps_to_angle(joint, half_steps));
         self.arm.check_limits(&end).map_err(RigError::Limit)?;
-        let h =
-            self.arm
-                .lowest_face_mm(&now, joint, self.arm.half_steps_to_angle(joint, half_steps));
+        let h = self.arm.lowest_face_over_box_mm(
+            &now,
+            &self.spread,
+            joint,
+            self.arm.half_steps_to_angle(joint, half_steps),
+        );
         if h < self.config.hard_floor_mm {
             return Err(RigError::BelowFloor {
                 joint,
@@ -197,6 +211,12 @@ impl LiveRig {
 }
 
 impl Rig for LiveRig {
+    fn believe(&mut self, estimate: Joints, spread: Joints) {
+        // The estimate is in work-space angles at the current registers.
+        self.start = estimate - self.registers();
+        self.spread = spread;
+    }
+
     fn execute(&mut self, request: &Request) -> Result<Observation, RigError> {
         if let Some(why) = &self.halted {
             return Err(RigError::Robot {

@@ -186,7 +186,7 @@ fn live_rig(
         },
         live: live.config.clone(),
     };
-    let rig = LiveRig::connect(
+    let mut rig = LiveRig::connect(
         s.arm.clone(),
         live.config.clone(),
         robot,
@@ -198,6 +198,8 @@ fn live_rig(
         port: live.port.clone(),
         message: e.to_string(),
     })?;
+    let u = s.engine.start_uncertainty_deg;
+    rig.set_start_uncertainty(Joints::from_deg(u[0], u[1], u[2]));
     Ok((rig, report))
 }
 

@@ -213,6 +213,20 @@ impl RunSpec {
         Joints::from_deg(s[0], s[1], s[2])
     }
 
+    /// The run told only that the arm starts somewhere in `region`: the estimate is the
+    /// centre of the region's box in joint space, the engine's start uncertainty its
+    /// half-widths (where no uncertainty was set). `None` where no pose of the region
+    /// is within reach.
+    pub fn in_region(mut self, region: &crate::study::tolerance::StartRegion) -> Option<Self> {
+        let (centre, half) = region.joint_box(&self.settings.arm, &self.settings.target)?;
+        self.start_deg = centre;
+        let e = &mut self.settings.engine;
+        if e.start_uncertainty_deg == [0.0; 3] {
+            e.start_uncertainty_deg = half;
+        }
+        Some(self)
+    }
+
     /// The physical sensor this run's options describe.
     pub fn physical(&self) -> crate::sensor::PhysicalSpec {
         crate::sensor::PhysicalSpec {

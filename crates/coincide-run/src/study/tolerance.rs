@@ -143,7 +143,11 @@ impl StartRegion {
     /// The box in joint space around the region's poses: its centre and half-widths
     /// (deg), from an 11 × 11 × 11 grid over the region, widened by 0.25°. The engine of
     /// a tolerance study starts from the centre with this uncertainty.
-    pub fn joint_box(&self, arm: &ArmConfig, target: &TargetDescriptor) -> Option<([f64; 3], [f64; 3])> {
+    pub fn joint_box(
+        &self,
+        arm: &ArmConfig,
+        target: &TargetDescriptor,
+    ) -> Option<([f64; 3], [f64; 3])> {
         let r = self.ranges();
         let mut lo = [f64::INFINITY; 3];
         let mut hi = [f64::NEG_INFINITY; 3];
@@ -171,6 +175,17 @@ impl StartRegion {
             let half = [0, 1, 2].map(|n| 0.5 * (hi[n] - lo[n]) + 0.25);
             (centre, half)
         })
+    }
+
+    /// A start drawn uniformly over the region from `seed` alone (an emulator's hidden
+    /// start): its region point and pose.
+    pub fn draw_seeded(
+        &self,
+        arm: &ArmConfig,
+        target: &TargetDescriptor,
+        seed: u64,
+    ) -> Option<(RegionPoint, Joints)> {
+        self.draw(arm, target, &mut run_rng(seed, 0))
     }
 
     /// A point drawn uniformly over the region (the forearm's bound by rejection, at
@@ -273,7 +288,9 @@ impl ToleranceSpec {
         let (centre, half) = self
             .region
             .joint_box(&sim.settings.arm, &sim.settings.target)
-            .ok_or_else(|| Error::Conflict("the start region holds no pose the arm can reach".into()))?;
+            .ok_or_else(|| {
+                Error::Conflict("the start region holds no pose the arm can reach".into())
+            })?;
         // The engine knows the region, not the start: it starts from the region's centre,
         // uncertain by its half-widths.
         let mut settings = sim.settings.clone();

@@ -69,7 +69,12 @@ fn ideal_rig() -> SteppedRig {
 
 #[test]
 fn a_live_initialization_on_the_emulator_ends_where_the_simulated_rig_ends() {
-    let (code, out, err, report) = against_emulator(ideal_rig(), false, &["--format", "json"]);
+    // Told the start the simulated rig starts from (the default), as `init --rig sim` is.
+    let (code, out, err, report) = against_emulator(
+        ideal_rig(),
+        false,
+        &["--start", "waist=-8", "--format", "json"],
+    );
     assert_eq!(code, 0, "{err}");
     let live = json(&out);
     let sim = coincide_json(&[
@@ -157,7 +162,9 @@ fn a_live_recording_replays_and_is_not_simulated_again() {
     assert!(out.contains("residual     unknown"), "{out}");
     let (code, out, err) = coincide(&["replay", f.to_str().unwrap()]);
     assert_eq!(code, 0, "{out}{err}");
-    assert!(out.starts_with("matches: 19 requests"), "{out}");
+    // Without --start the engine starts from the region: more step-1 seeks than the
+    // 19 requests of a known start.
+    assert!(out.starts_with("matches: 21 requests"), "{out}");
     let (code, _, err) = coincide(&["replay", f.to_str().unwrap(), "--rig", "sim"]);
     assert_eq!(code, 2);
     assert!(err.contains("cannot be simulated again"), "{err}");

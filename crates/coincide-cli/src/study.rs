@@ -112,6 +112,10 @@ pub struct ToleranceArgs {
     /// the defaults: 2-10°, 10-50 mm, 5-40 mm, 10°).
     #[arg(long, value_name = "FILE")]
     pub region: Option<PathBuf>,
+    /// Draw the true starts from this region instead (TOML as --region), the engine
+    /// still told --region's: starts outside what it was told.
+    #[arg(long, value_name = "FILE")]
+    pub true_region: Option<PathBuf>,
     #[command(flatten)]
     pub study: StudyRunArgs,
 }
@@ -151,10 +155,12 @@ pub fn run(
             StudySpec::Tolerance(ToleranceSpec {
                 sim: sim_study(&t.study, 0.0)?,
                 region: match &t.region {
-                    Some(p) => {
-                        coincide_arm::load_validated(p, "start region", |_: &StartRegion| Ok(()))?
-                    }
+                    Some(p) => coincide_arm::ConfigError::load_toml(p, "start region")?,
                     None => StartRegion::default(),
+                },
+                true_region: match &t.true_region {
+                    Some(p) => Some(coincide_arm::ConfigError::load_toml(p, "start region")?),
+                    None => None,
                 },
                 spread: match t.grid {
                     Some(n) => Spread::Grid {

@@ -105,30 +105,6 @@ impl EngineConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let ranges: [(&str, f64, f64, f64); 19] = [
             (
-                "engine.start_uncertainty_deg[0]",
-                self.start_uncertainty_deg[0],
-                0.0,
-                45.0,
-            ),
-            (
-                "engine.start_uncertainty_deg[1]",
-                self.start_uncertainty_deg[1],
-                0.0,
-                45.0,
-            ),
-            (
-                "engine.start_uncertainty_deg[2]",
-                self.start_uncertainty_deg[2],
-                0.0,
-                45.0,
-            ),
-            (
-                "engine.trigger_margin_mm",
-                self.trigger_margin_mm,
-                0.0,
-                self.trigger_height_mm,
-            ),
-            (
                 "engine.edge_samples",
                 f64::from(self.edge_samples),
                 1.0,
@@ -196,6 +172,30 @@ impl EngineConfig {
             (
                 "engine.sensing_floor_mm",
                 self.sensing_floor_mm,
+                0.0,
+                self.trigger_height_mm,
+            ),
+            (
+                "engine.start_uncertainty_deg[0]",
+                self.start_uncertainty_deg[0],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.start_uncertainty_deg[1]",
+                self.start_uncertainty_deg[1],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.start_uncertainty_deg[2]",
+                self.start_uncertainty_deg[2],
+                0.0,
+                45.0,
+            ),
+            (
+                "engine.trigger_margin_mm",
+                self.trigger_margin_mm,
                 0.0,
                 self.trigger_height_mm,
             ),

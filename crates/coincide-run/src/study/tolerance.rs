@@ -221,7 +221,13 @@ pub struct ToleranceSpec {
     /// The simulation; its `start_deg` is the nominal start the engine is told, its
     /// `spread_deg` unused.
     pub sim: SimStudy,
+    /// The region the engine is told the arm starts in.
     pub region: StartRegion,
+    /// The region the true starts are drawn from, where it is not `region` (starts just
+    /// outside what the engine was told: they must end in success or a clear error,
+    /// never a contact).
+    #[serde(default)]
+    pub true_region: Option<StartRegion>,
     pub spread: Spread,
 }
 
@@ -235,6 +241,9 @@ impl ToleranceSpec {
 
     pub fn validate(&self) -> Result<(), Error> {
         self.region.validate()?;
+        if let Some(r) = &self.true_region {
+            r.validate()?;
+        }
         match self.spread {
             Spread::Uniform { runs } if runs == 0 || runs > super::repeatability::MAX_RUNS => {
                 return Err(Error::out_of_range(
@@ -260,19 +269,20 @@ impl ToleranceSpec {
     /// Run `index`'s region point and true start (`None`: no pose of the region there).
     pub fn point(&self, index: u64) -> Option<(RegionPoint, Joints)> {
         let s = &self.sim.settings;
+        let region = self.true_region.as_ref().unwrap_or(&self.region);
         match self.spread {
-            Spread::Uniform { .. } => self.region.draw(
+            Spread::Uniform { .. } => region.draw(
                 &s.arm,
                 &s.target,
                 &mut run_rng(self.sim.seed ^ 0x7015_7a2c, index),
             ),
             Spread::Grid { x, y, n } => {
-                let r = self.region.ranges();
+                let r = region.ranges();
                 let mut p = r.map(|[lo, hi]| 0.5 * (lo + hi));
                 let at = |k: u64, [lo, hi]: [f64; 2]| lo + (hi - lo) * k as f64 / f64::from(n - 1);
                 p[x.index()] = at(index % u64::from(n), r[x.index()]);
                 p[y.index()] = at(index / u64::from(n), r[y.index()]);
-                self.region.pose(&s.arm, &s.target, p).map(|j| (p, j))
+                region.pose(&s.arm, &s.target, p).map(|j| (p, j))
             }
         }
     }

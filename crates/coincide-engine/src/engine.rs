@@ -977,7 +977,17 @@ impl Engine {
             .map_err(EngineError::StartOutsideLimits)?;
         let h = self.config.trigger_height_mm;
         let face = self.arm.sensor_face(&pose).height_mm;
-        if !(h..=self.config.max_start_height_mm).contains(&face) || self.last()?.fired {
+        let in_range = (h..=self.config.max_start_height_mm).contains(&face);
+        if in_range && self.last()?.fired && self.uncertain() {
+            return Err(EngineError::Contradiction {
+                phase: Phase::ReadStart,
+                why: format!(
+                    "the sensor fired before any motion: its face is below the trigger height ({h} mm) or over something it takes for white nearer than that; the start region allows {:.2} mm at the lowest. Lift the hand into the region (1 to 5 cm over white paper)",
+                    self.box_lowest_face_mm(&pose, Joint::Waist, 0.0).max(0.0)
+                ),
+            });
+        }
+        if !in_range || self.last()?.fired {
             return Err(EngineError::StartHeight {
                 height_mm: face,
                 min_mm: h,

@@ -197,21 +197,20 @@ impl Runner {
             Ok(r) => r,
             Err(e) => return row(index, draw, Err(RunResult::failed(e)), None),
         };
-        let mut lowest = s.arm.sensor_face(&before).height_mm;
+        // The positioning before the run (a person's, not the procedure's): its lowest
+        // face and any contact are not the run's.
         let mut pre = Ok(());
         for (k, joint) in JOINTS.iter().enumerate() {
             if pre.is_ok() {
-                let from = rig.truth_pose();
-                let delta = draw.travel_deg[k].to_radians();
                 pre = rig
                     .execute(&Request::Move {
                         joint: *joint,
-                        delta_rad: delta,
+                        delta_rad: draw.travel_deg[k].to_radians(),
                     })
                     .map(|_| ());
-                lowest = lowest.min(s.arm.lowest_face_mm(&from, *joint, delta));
             }
         }
+        let mut lowest = s.arm.sensor_face(&rig.truth_pose()).height_mm;
         let arm = s.arm.clone();
         let mut previous = rig.truth_pose();
         let mut track = |ev: &coincide_engine::Event| {
@@ -226,7 +225,9 @@ impl Runner {
             }
         };
         let outcome = match pre {
-            Err(e) => Err(RunResult::from_rig(&e, "travel to the start: ")),
+            Err(e) => Err(RunResult::failed(format!(
+                "positioning the arm before the run (not the procedure): {e}"
+            ))),
             Ok(()) => Engine::new(
                 s.arm.clone(),
                 &s.target,

@@ -267,3 +267,103 @@ fn merge_refuses_mismatched_missing_and_repeated_shards() {
     assert_eq!(code, 2);
     assert!(err.contains("--shard = 3/3"), "{err}");
 }
+
+#[test]
+fn the_start_region_maps_to_poses_that_forward_kinematics_puts_back() {
+    use coincide_run::study::tolerance::StartRegion;
+    let arm = coincide_arm::ArmConfig::teachmover();
+    let target = coincide_target::TargetDescriptor::teachmover_t();
+    let region = StartRegion::default();
+    let mut found = 0;
+    for waist in [2.0, 6.0, 10.0] {
+        for height in [10.0, 30.0, 50.0] {
+            for beyond in [5.0, 20.0, 40.0] {
+                let Some(j) = region.pose(&arm, &target, [waist, height, beyond]) else {
+                    continue;
+                };
+                found += 1;
+                let face = arm.sensor_face(&j);
+                let line_b = target.line_b.k_mm / f64::to_radians(waist).cos();
+                assert!((face.height_mm - height).abs() < 1e-9, "{j:?}");
+                assert!((face.radial_mm - line_b - beyond).abs() < 1e-9, "{j:?}");
+                // On the free side of line A (the default target's body is on +).
+                assert!((j.waist_rad.to_degrees() + waist).abs() < 1e-9);
+                let from_vertical =
+                    (coincide_arm::wrap_360_deg(j.elbow_rad.to_degrees()) - 270.0).abs();
+                assert!(from_vertical <= region.forearm_from_vertical_deg + 1e-9);
+            }
+        }
+    }
+    // The forearm's 10° binds: high and far starts have it further from vertical (at
+    // 50 mm up and 40 mm beyond line B, 20°), so the region is a triangle of the
+    // height × distance box (README, "The start region").
+    assert!(region.pose(&arm, &target, [6.0, 50.0, 40.0]).is_none());
+    assert!(region.pose(&arm, &target, [6.0, 50.0, 5.0]).is_none()); // 11.1°
+    assert!(region.pose(&arm, &target, [6.0, 30.0, 20.0]).is_some()); // 9.4°
+    assert!(region.pose(&arm, &target, [6.0, 10.0, 5.0]).is_some()); // 0°
+    assert_eq!(found, 12, "grid points of the region");
+}
+
+#[test]
+fn the_tolerance_study_succeeds_from_the_whole_region_without_a_contact() {
+    let dir = scratch_dir("tolerance");
+    let j = coincide_json(&[
+        "study",
+        "tolerance",
+        "--sensor",
+        "ideal",
+        "--runs",
+        "300",
+        "--missed-steps",
+        "0.001",
+        "--format",
+        "json",
+    ]);
+    assert_eq!(j["runs"], 300);
+    assert_eq!(j["succeeded"], 300, "{}", j["failures"]);
+    assert_eq!(j["contacts"], 0);
+    assert!(j["min_face_height_mm"].as_f64().unwrap() > 1.0);
+    assert!(j["region"]["face_height_mm"].is_array());
+    // Starts just outside what the engine is told: success or a clear error, no contact.
+    let near = dir.join("near.toml");
+    std::fs::write(
+        &near,
+        "waist_off_line_a_deg = [1.6, 10.4]\nface_height_mm = [8.0, 52.0]\nbeyond_line_b_mm = [3.0, 42.0]\nforearm_from_vertical_deg = 11.0\n",
+    )
+    .unwrap();
+    let j = coincide_json(&[
+        "study",
+        "tolerance",
+        "--sensor",
+        "ideal",
+        "--runs",
+        "300",
+        "--true-region",
+        near.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert_eq!(j["contacts"], 0);
+    for f in j["failures"].as_array().unwrap() {
+        let e = f["error"].as_str().unwrap();
+        assert!(
+            e.contains("the sensor fired before any motion") || e.contains("has not fired"),
+            "{e}"
+        );
+    }
+    // A grid writes the success map.
+    let out = dir.join("grid");
+    let (code, _, err) = coincide(&[
+        "study",
+        "tolerance",
+        "--sensor",
+        "ideal",
+        "--grid",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.join("tolerance-map.png").is_file());
+    assert!(out.join("tolerance.csv").is_file());
+}

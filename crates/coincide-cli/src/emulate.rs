@@ -19,7 +19,7 @@ pub struct EmulateArgs {
         value_name = "waist=DEG,shoulder=DEG,elbow=DEG"
     )]
     pub true_start: Option<String>,
-    /// Instead, a true start drawn uniformly over the default start region from this
+    /// Instead, a true start drawn uniformly over the start region (engine.start_region) from this
     /// seed (kept hidden: the emulator prints it only when it stops).
     #[arg(long, value_name = "SEED", conflicts_with = "true_start")]
     pub random_start: Option<u64>,

@@ -74,13 +74,12 @@ impl InitArgs {
         spec.misplace_e_mm = self.misplace_e;
         if self.rig == RigKind::Live && self.start.is_none() {
             // A robot does not know where it is: start from the default region.
-            spec = spec
-                .in_region(&coincide_run::study::tolerance::StartRegion::default())
-                .ok_or_else(|| {
-                    CliError::bad_input(
-                        "the default start region is out of the arm's reach: give --start",
-                    )
-                })?;
+            let region = spec.settings.engine.start_region;
+            spec = spec.in_region(&region).ok_or_else(|| {
+                CliError::bad_input(
+                    "the default start region is out of the arm's reach: give --start",
+                )
+            })?;
         }
         if self.rig == RigKind::Analytic {
             // The analytic rig has continuous joints and the ideal sensor only.

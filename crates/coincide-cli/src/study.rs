@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use clap::{Args, Subcommand};
 use coincide_run::study::repeatability::RepeatabilitySpec;
 use coincide_run::study::sweep::{SweepParam, SweepSpec};
-use coincide_run::study::tolerance::{RegionDim, Spread, StartRegion, ToleranceSpec};
+use coincide_run::study::tolerance::{RegionDim, Spread, ToleranceSpec};
 use coincide_run::study::{
     merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec,
 };
@@ -109,7 +109,8 @@ pub struct ToleranceArgs {
     pub grid_y: RegionDim,
     /// The start region (TOML: waist_off_line_a_deg = [lo, hi], face_height_mm = [lo,
     /// hi], beyond_line_b_mm = [lo, hi], forearm_from_vertical_deg; keys left out keep
-    /// the defaults: 2-10°, 10-50 mm, 5-40 mm, 10°).
+    /// the defaults: 2-10°, 10-50 mm, 5-40 mm, 10°) [default: the engine settings'
+    /// start_region].
     #[arg(long, value_name = "FILE")]
     pub region: Option<PathBuf>,
     /// Draw the true starts from this region instead (TOML as --region), the engine
@@ -151,28 +152,32 @@ pub fn run(
             }),
             &r.study,
         ),
-        StudyCommand::Tolerance(t) => (
-            StudySpec::Tolerance(ToleranceSpec {
-                sim: sim_study(&t.study, 0.0)?,
-                region: match &t.region {
-                    Some(p) => coincide_arm::ConfigError::load_toml(p, "start region")?,
-                    None => StartRegion::default(),
-                },
-                true_region: match &t.true_region {
-                    Some(p) => Some(coincide_arm::ConfigError::load_toml(p, "start region")?),
-                    None => None,
-                },
-                spread: match t.grid {
-                    Some(n) => Spread::Grid {
-                        x: t.grid_x,
-                        y: t.grid_y,
-                        n,
+        StudyCommand::Tolerance(t) => {
+            let sim = sim_study(&t.study, 0.0)?;
+            let region = match &t.region {
+                Some(p) => coincide_arm::ConfigError::load_toml(p, "start region")?,
+                None => sim.settings.engine.start_region,
+            };
+            (
+                StudySpec::Tolerance(ToleranceSpec {
+                    sim,
+                    region,
+                    true_region: match &t.true_region {
+                        Some(p) => Some(coincide_arm::ConfigError::load_toml(p, "start region")?),
+                        None => None,
                     },
-                    None => Spread::Uniform { runs: t.runs },
-                },
-            }),
-            &t.study,
-        ),
+                    spread: match t.grid {
+                        Some(n) => Spread::Grid {
+                            x: t.grid_x,
+                            y: t.grid_y,
+                            n,
+                        },
+                        None => Spread::Uniform { runs: t.runs },
+                    },
+                }),
+                &t.study,
+            )
+        }
         StudyCommand::Sweep(s) => (
             StudySpec::Sweep(SweepSpec {
                 sim: sim_study(&s.study, s.spread)?,

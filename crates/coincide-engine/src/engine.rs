@@ -69,6 +69,9 @@ pub struct EngineConfig {
     /// around the estimate, narrowed at each fix), and step 1 descends in seeks each safe
     /// for the lowest such pose, until the sensor fires.
     pub start_uncertainty_deg: [f64; 3],
+    /// Where a person sets the hand by eye (`init --rig live` without `--start` starts
+    /// from it; `study tolerance` draws its true starts over it).
+    pub start_region: crate::StartRegion,
     /// How far below the trigger height a working sensor may still not have fired, and
     /// how far above it may fire (mm): what "not fired" and "fired" tell the engine
     /// about the face's height, with an uncertain start.
@@ -95,6 +98,7 @@ impl Default for EngineConfig {
             edge_retries: 3,
             edge_retreat_deg: 1.0,
             start_uncertainty_deg: [0.0; 3],
+            start_region: crate::StartRegion::default(),
             trigger_margin_mm: 0.3,
         }
     }
@@ -200,6 +204,7 @@ impl EngineConfig {
                 self.trigger_height_mm,
             ),
         ];
+        self.start_region.validate()?;
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 let why = if name == "engine.min_clearance_mm" {

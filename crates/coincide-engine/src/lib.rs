@@ -15,6 +15,7 @@
 
 mod engine;
 mod model;
+mod region;
 mod rig;
 mod stepped;
 
@@ -23,5 +24,6 @@ pub use engine::{
     Seek, SeekOutcome, Until,
 };
 pub use model::{from_vertical_rad, CycleState, Geometry, ModelError};
+pub use region::{RegionPoint, StartRegion};
 pub use rig::{run, AnalyticRig, Event, IdealSensor, Rig, RigError, RigStats, RunError};
 pub use stepped::{Actuators, FacePose, IdealPathSensor, PathSensor, SteppedRig};

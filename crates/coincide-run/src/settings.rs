@@ -82,6 +82,7 @@ impl Settings {
                 engine: &self.engine
             })
             .trim_start_matches("[engine]\n")
+            .replace("[engine.", "[")
         )
     }
 }

@@ -4,41 +4,14 @@
 //! lowest face height reached, and a map of success over two of the region's dimensions
 //! (the report's Figure 12, measured with the physical sensor and quantized joints).
 
-use coincide_arm::{ArmConfig, Joints};
-use coincide_target::TargetDescriptor;
-use rand::Rng;
+use coincide_arm::Joints;
+pub use coincide_engine::{RegionPoint, StartRegion};
 use serde::{Deserialize, Serialize};
 
 use super::draws::{run_rng, Draw, Runner, SimStudy};
 use super::{Failure, RunRow, Shard, StudyRuns, StudySpec, Summary};
 use crate::sensor::SensorReport;
 use crate::Error;
-
-/// Where a person puts the hand by eye before the procedure: the sensor face over white
-/// paper beyond line B, on the side of line A away from the target body.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct StartRegion {
-    /// The waist's angle from line A, towards the free side (deg).
-    pub waist_off_line_a_deg: [f64; 2],
-    /// The sensor face's height above the surface (mm).
-    pub face_height_mm: [f64; 2],
-    /// The hand's radial distance beyond line B (mm).
-    pub beyond_line_b_mm: [f64; 2],
-    /// The largest angle of the forearm from vertical (deg).
-    pub forearm_from_vertical_deg: f64,
-}
-
-impl Default for StartRegion {
-    fn default() -> Self {
-        Self {
-            waist_off_line_a_deg: [2.0, 10.0],
-            face_height_mm: [10.0, 50.0],
-            beyond_line_b_mm: [5.0, 40.0],
-            forearm_from_vertical_deg: 10.0,
-        }
-    }
-}
 
 /// A dimension of the region, for a grid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -68,139 +41,6 @@ impl RegionDim {
             RegionDim::Height => 1,
             RegionDim::Beyond => 2,
         }
-    }
-}
-
-/// A point of the region in its own coordinates: waist off line A (deg), face height
-/// (mm), beyond line B (mm).
-pub type RegionPoint = [f64; 3];
-
-impl StartRegion {
-    fn ranges(&self) -> [[f64; 2]; 3] {
-        [
-            self.waist_off_line_a_deg,
-            self.face_height_mm,
-            self.beyond_line_b_mm,
-        ]
-    }
-
-    /// Checks that every range is finite and ordered, the angles and heights positive.
-    pub fn validate(&self) -> Result<(), Error> {
-        for (name, [lo, hi]) in [
-            "region.waist_off_line_a_deg",
-            "region.face_height_mm",
-            "region.beyond_line_b_mm",
-        ]
-        .into_iter()
-        .zip(self.ranges())
-        {
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(Error::out_of_range(
-                    name,
-                    format!("[{lo}, {hi}]"),
-                    "a range [low, high] of finite numbers",
-                ));
-            }
-        }
-        let f = self.forearm_from_vertical_deg;
-        if !(f.is_finite() && (0.0..90.0).contains(&f)) {
-            return Err(Error::out_of_range(
-                "region.forearm_from_vertical_deg",
-                f,
-                "an angle in [0, 90) degrees",
-            ));
-        }
-        Ok(())
-    }
-
-    /// The pose at region point `p`, or `None` where it lies out of the arm's reach or
-    /// its forearm beyond the region's angle from vertical.
-    pub fn pose(
-        &self,
-        arm: &ArmConfig,
-        target: &TargetDescriptor,
-        p: RegionPoint,
-    ) -> Option<Joints> {
-        let side = target.line_a.body_side.sign();
-        let off = p[0].to_radians();
-        let waist = target.line_a.azimuth_deg.to_radians() - side * off;
-        let radial = target.line_b.k_mm / off.cos() + p[2];
-        let (dx, dy) = (radial, p[1] + arm.l3_mm - arm.h_mm);
-        let (l1, l2) = (arm.l1_mm, arm.l2_mm);
-        let cos_phi = (dx * dx + dy * dy - l1 * l1 - l2 * l2) / (2.0 * l1 * l2);
-        if !(-1.0..=1.0).contains(&cos_phi) {
-            return None;
-        }
-        // The elbow above the wrist, the forearm pointing down (the procedure's pose).
-        let phi = -cos_phi.acos();
-        let shoulder = dy.atan2(dx) - (l2 * phi.sin()).atan2(l1 + l2 * phi.cos());
-        let elbow = shoulder + phi;
-        let from_vertical = (coincide_arm::wrap_360_deg(elbow.to_degrees()) - 270.0).abs();
-        (from_vertical <= self.forearm_from_vertical_deg)
-            .then(|| Joints::new(waist, shoulder, elbow))
-    }
-
-    /// The box in joint space around the region's poses: its centre and half-widths
-    /// (deg), from an 11 × 11 × 11 grid over the region, widened by 0.25°. The engine of
-    /// a tolerance study starts from the centre with this uncertainty.
-    pub fn joint_box(
-        &self,
-        arm: &ArmConfig,
-        target: &TargetDescriptor,
-    ) -> Option<([f64; 3], [f64; 3])> {
-        let r = self.ranges();
-        let mut lo = [f64::INFINITY; 3];
-        let mut hi = [f64::NEG_INFINITY; 3];
-        let at = |k: usize, [a, b]: [f64; 2]| a + (b - a) * k as f64 / 10.0;
-        for i in 0..=10 {
-            for j in 0..=10 {
-                for k in 0..=10 {
-                    let p = [at(i, r[0]), at(j, r[1]), at(k, r[2])];
-                    if let Some(q) = self.pose(arm, target, p) {
-                        let d = [
-                            q.waist_rad.to_degrees(),
-                            q.shoulder_rad.to_degrees(),
-                            coincide_arm::wrap_360_deg(q.elbow_rad.to_degrees()),
-                        ];
-                        for n in 0..3 {
-                            lo[n] = lo[n].min(d[n]);
-                            hi[n] = hi[n].max(d[n]);
-                        }
-                    }
-                }
-            }
-        }
-        lo[0].is_finite().then(|| {
-            let centre = [0, 1, 2].map(|n| 0.5 * (lo[n] + hi[n]));
-            let half = [0, 1, 2].map(|n| 0.5 * (hi[n] - lo[n]) + 0.25);
-            (centre, half)
-        })
-    }
-
-    /// A start drawn uniformly over the region from `seed` alone (an emulator's hidden
-    /// start): its region point and pose.
-    pub fn draw_seeded(
-        &self,
-        arm: &ArmConfig,
-        target: &TargetDescriptor,
-        seed: u64,
-    ) -> Option<(RegionPoint, Joints)> {
-        self.draw(arm, target, &mut run_rng(seed, 0))
-    }
-
-    /// A point drawn uniformly over the region (the forearm's bound by rejection, at
-    /// most 1000 draws), from `rng`.
-    fn draw(
-        &self,
-        arm: &ArmConfig,
-        target: &TargetDescriptor,
-        rng: &mut impl Rng,
-    ) -> Option<(RegionPoint, Joints)> {
-        let r = self.ranges();
-        (0..1000).find_map(|_| {
-            let p = r.map(|[lo, hi]| lo + (hi - lo) * rng.random::<f64>());
-            self.pose(arm, target, p).map(|j| (p, j))
-        })
     }
 }
 
@@ -354,8 +194,10 @@ pub struct ToleranceSummary {
     /// The lowest face height any run reached (mm).
     pub min_face_height_mm: Option<f64>,
     pub region: StartRegion,
-    /// The nominal start the engine was told (deg).
-    pub nominal_start_deg: [f64; 3],
+    /// The estimate the engine started from (the centre of the region's joint box) and
+    /// its uncertainty (half-widths), deg.
+    pub estimate_deg: [f64; 3],
+    pub uncertainty_deg: [f64; 3],
     pub failures: Vec<Failure>,
     /// True final wrist − fixed point (µm), over the runs that finished.
     pub error_um: super::repeatability::XySummary,
@@ -372,6 +214,8 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
             runs.spec.name()
         )));
     };
+    let s = &spec.sim.settings;
+    let joint_box = spec.region.joint_box(&s.arm, &s.target);
     let ex: Vec<f64> = runs
         .rows
         .iter()
@@ -401,7 +245,8 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
             .count(),
         min_face_height_mm: min_face,
         region: spec.region,
-        nominal_start_deg: spec.sim.start_deg,
+        estimate_deg: joint_box.map_or([f64::NAN; 3], |b| b.0),
+        uncertainty_deg: joint_box.map_or([f64::NAN; 3], |b| b.1),
         failures: runs.rows.iter().filter_map(Failure::of).collect(),
         error_um: super::repeatability::XySummary {
             x: Summary::of(&ex),
@@ -416,14 +261,14 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
 impl std::fmt::Display for ToleranceSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let r = &self.region;
-        let n = self.nominal_start_deg;
+        let (n, u) = (self.estimate_deg, self.uncertainty_deg);
         writeln!(
             f,
-            "study tolerance: {} runs from true starts over the region (waist {}° to {}° off line A, face {} to {} mm up, hand {} to {} mm beyond line B, forearm within {}° of vertical); the engine told only the nominal start ({}°, {}°, {}°); {} sensor; {:.1} s\n",
+            "study tolerance: {} runs from true starts over the region (waist {}° to {}° off line A, face {} to {} mm up, hand {} to {} mm beyond line B, forearm within {}° of vertical); the engine told only the region: it starts from the centre of its joint box ({:.2}°, {:.2}°, {:.2}°) uncertain by (±{:.2}°, ±{:.2}°, ±{:.2}°); {} sensor; {:.1} s\n",
             self.runs, r.waist_off_line_a_deg[0], r.waist_off_line_a_deg[1], r.face_height_mm[0],
             r.face_height_mm[1], r.beyond_line_b_mm[0], r.beyond_line_b_mm[1],
-            r.forearm_from_vertical_deg, n[0], n[1], n[2], self.config.sim.sensor.name(),
-            self.wall_time_s
+            r.forearm_from_vertical_deg, n[0], n[1], n[2], u[0], u[1], u[2],
+            self.config.sim.sensor.name(), self.wall_time_s
         )?;
         writeln!(
             f,
@@ -481,21 +326,30 @@ pub fn success_map(runs: &StudyRuns) -> Option<coincide_plot::Figure> {
     let Spread::Grid { x, y, .. } = spec.spread else {
         return None;
     };
-    let mut series: [Vec<(f64, Option<f64>)>; 3] = Default::default();
-    for r in &runs.rows {
-        let Some((p, _)) = spec.point(r.index) else {
-            continue;
-        };
-        let k = if r.error_um().is_some() {
+    let Spread::Grid { n, .. } = spec.spread else {
+        return None;
+    };
+    let region = spec.true_region.as_ref().unwrap_or(&spec.region);
+    let r = region.ranges();
+    let at = |k: u64, [lo, hi]: [f64; 2]| lo + (hi - lo) * k as f64 / f64::from(n - 1);
+    let mut series: [Vec<(f64, Option<f64>)>; 4] = Default::default();
+    for row in &runs.rows {
+        let (px, py) = (
+            at(row.index % u64::from(n), r[x.index()]),
+            at(row.index / u64::from(n), r[y.index()]),
+        );
+        let k = if row.error_um().is_some() {
             0
-        } else if r.result.contact() {
+        } else if row.result.contact() {
             2
+        } else if row.lowest_face_mm.is_none() {
+            3
         } else {
             1
         };
-        series[k].extend([(p[x.index()], Some(p[y.index()])), (p[x.index()], None)]);
+        series[k].extend([(px, Some(py)), (px, None)]);
     }
-    let [ok, failed, contact] = series;
+    let [ok, failed, contact, outside] = series;
     Some(coincide_plot::Figure {
         id: "tolerance-map",
         title: format!(
@@ -516,6 +370,10 @@ pub fn success_map(runs: &StudyRuns) -> Option<coincide_plot::Figure> {
             coincide_plot::Series {
                 name: "contact".into(),
                 points: contact,
+            },
+            coincide_plot::Series {
+                name: "not in the region (forearm beyond its bound)".into(),
+                points: outside,
             },
         ],
         reference_lines: vec![],

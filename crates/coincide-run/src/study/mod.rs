@@ -85,6 +85,27 @@ impl StudySpec {
     }
 }
 
+impl StudyRuns {
+    /// The final wrist error's summaries (x, y) over the runs that finished, in index
+    /// order.
+    pub fn error_summary(&self) -> repeatability::XySummary {
+        let e: Vec<[f64; 2]> = self.rows.iter().filter_map(RunRow::error_um).collect();
+        let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
+        repeatability::XySummary {
+            x: Summary::of(&col(0)),
+            y: Summary::of(&col(1)),
+        }
+    }
+
+    /// The error for runs of another study than `wanted`.
+    pub(crate) fn not_a(&self, wanted: &str) -> crate::Error {
+        crate::Error::Shards(format!(
+            "these are runs of a {} study, not of a {wanted} study",
+            self.spec.name()
+        ))
+    }
+}
+
 /// How one run of a study ended.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "status", rename_all = "lowercase")]

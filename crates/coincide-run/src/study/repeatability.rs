@@ -92,10 +92,7 @@ pub struct RepeatabilitySummary {
 /// Summarizes a repeatability study's runs (whole or merged).
 pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
     let StudySpec::Repeatability(spec) = &runs.spec else {
-        return Err(Error::Shards(format!(
-            "these are runs of a {} study, not of a repeatability study",
-            runs.spec.name()
-        )));
+        return Err(runs.not_a("repeatability"));
     };
     let ok: Vec<&RunRow> = runs
         .rows
@@ -118,10 +115,7 @@ pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
         succeeded: ok.len(),
         failed: runs.rows.len() - ok.len(),
         failures: runs.rows.iter().filter_map(Failure::of).collect(),
-        error_um: XySummary {
-            x: Summary::of(&col(&|r| r.error_um().map(|e| e[0]))),
-            y: Summary::of(&col(&|r| r.error_um().map(|e| e[1]))),
-        },
+        error_um: runs.error_summary(),
         joint_error_half_steps: JointSummary {
             waist: joint(0),
             shoulder: joint(1),

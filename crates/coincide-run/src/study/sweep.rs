@@ -241,10 +241,7 @@ pub struct SweepSummary {
 /// Summarizes a sweep's runs (whole or merged).
 pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
     let StudySpec::Sweep(spec) = &runs.spec else {
-        return Err(Error::Shards(format!(
-            "these are runs of a {} study, not of a sweep",
-            runs.spec.name()
-        )));
+        return Err(runs.not_a("sweep"));
     };
     let per = spec.runs_per_value as usize;
     let points = spec

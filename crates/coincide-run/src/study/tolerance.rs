@@ -9,7 +9,7 @@ pub use coincide_engine::{RegionPoint, StartRegion};
 use serde::{Deserialize, Serialize};
 
 use super::draws::{run_rng, Draw, Runner, SimStudy};
-use super::{Failure, RunRow, Shard, StudyRuns, StudySpec, Summary};
+use super::{Failure, RunRow, Shard, StudyRuns, StudySpec};
 use crate::sensor::SensorReport;
 use crate::Error;
 
@@ -209,25 +209,11 @@ pub struct ToleranceSummary {
 /// Summarizes a tolerance study's runs (whole or merged).
 pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
     let StudySpec::Tolerance(spec) = &runs.spec else {
-        return Err(Error::Shards(format!(
-            "these are runs of a {} study, not of a tolerance study",
-            runs.spec.name()
-        )));
+        return Err(runs.not_a("tolerance"));
     };
     let s = &spec.sim.settings;
     let joint_box = spec.region.joint_box(&s.arm, &s.target);
-    let ex: Vec<f64> = runs
-        .rows
-        .iter()
-        .filter_map(|r| r.error_um())
-        .map(|e| e[0])
-        .collect();
-    let ey: Vec<f64> = runs
-        .rows
-        .iter()
-        .filter_map(|r| r.error_um())
-        .map(|e| e[1])
-        .collect();
+    let succeeded = runs.rows.iter().filter(|r| r.error_um().is_some()).count();
     let min_face = runs
         .rows
         .iter()
@@ -235,8 +221,8 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
         .fold(None, |m: Option<f64>, h| Some(m.map_or(h, |m| m.min(h))));
     Ok(ToleranceSummary {
         runs: runs.rows.len(),
-        succeeded: ex.len(),
-        failed: runs.rows.len() - ex.len(),
+        succeeded,
+        failed: runs.rows.len() - succeeded,
         contacts: runs.rows.iter().filter(|r| r.result.contact()).count(),
         outside_region: runs
             .rows
@@ -248,10 +234,7 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
         estimate_deg: joint_box.map_or([f64::NAN; 3], |b| b.0),
         uncertainty_deg: joint_box.map_or([f64::NAN; 3], |b| b.1),
         failures: runs.rows.iter().filter_map(Failure::of).collect(),
-        error_um: super::repeatability::XySummary {
-            x: Summary::of(&ex),
-            y: Summary::of(&ey),
-        },
+        error_um: runs.error_summary(),
         wall_time_s: runs.wall_time_s,
         config: spec.clone(),
         sensor: runs.sensor.clone(),

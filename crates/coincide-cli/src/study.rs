@@ -26,7 +26,7 @@ pub enum StudyCommand {
     /// physical sensor and quantized actuators.
     Sweep(SweepArgs),
     /// Initializations from true starts over the start region (a person's hand set by
-    /// eye), the engine told only the nominal start: success rate, failures with their
+    /// eye), the engine told only the region (engine.start_region): success rate, failures with their
     /// true start, contacts with the surface, the lowest face height, and (--grid) a map
     /// of success over two of the region's dimensions.
     Tolerance(ToleranceArgs),

@@ -1,5 +1,5 @@
 //! `study tolerance`: initializations from true starts spread over the start region a
-//! person sets by eye, the engine told only the nominal start: the success rate, every
+//! person sets by eye, the engine told only the region (not the start): the success rate, every
 //! failure with its true start, the contacts with the surface (there must be none), the
 //! lowest face height reached, and a map of success over two of the region's dimensions
 //! (the report's Figure 12, measured with the physical sensor and quantized joints).
@@ -58,8 +58,8 @@ pub enum Spread {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ToleranceSpec {
-    /// The simulation; its `start_deg` is the nominal start the engine is told, its
-    /// `spread_deg` unused.
+    /// The simulation; its `start_deg` and `spread_deg` are unused (the engine starts
+    /// from the region's centre), its `travel_deg` takes up the backlash as elsewhere.
     pub sim: SimStudy,
     /// The region the engine is told the arm starts in.
     pub region: StartRegion,

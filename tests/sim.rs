@@ -313,3 +313,46 @@ fn sampled_seeks_end_exactly_where_dense_seeks_do() {
         "{sampled_evals} vs {dense_evals}"
     );
 }
+
+#[test]
+fn a_dead_sensor_from_the_lowest_start_of_the_region_stops_above_the_surface() {
+    // The engine told the start region's box (its centre, uncertain by its half-widths);
+    // the arm really at the region's lowest start (6° off line A, 10 mm up, 5 mm beyond
+    // line B); the sensor dead. The trigger bit alone would read its silence as "still
+    // high" and descend into the surface; the signal, which does not rise, stops it.
+    let common = [
+        "init",
+        "--rig",
+        "sim",
+        "--start",
+        "waist=-6,shoulder=41.72,elbow=274.89",
+        "--start-uncertainty",
+        "waist=4.25,shoulder=8.08,elbow=5.36",
+        "--true-start",
+        "waist=-6,shoulder=34.93,elbow=270",
+        "--format",
+        "json",
+    ];
+    let mut dead = common.to_vec();
+    dead.push("--dead-sensor");
+    let (code, out, err) = coincide(&dead);
+    assert_eq!(code, 1, "{out}{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(
+        j["error"].as_str().unwrap().contains("signal did not rise"),
+        "{j}"
+    );
+    let p = &j["pose"];
+    let pose = coincide_arm::Joints::from_deg(
+        p["waist_deg"].as_f64().unwrap(),
+        p["shoulder_deg"].as_f64().unwrap(),
+        p["elbow_deg"].as_f64().unwrap(),
+    );
+    let face = coincide_arm::ArmConfig::teachmover()
+        .sensor_face(&pose)
+        .height_mm;
+    assert!(face > 1.0, "the face stopped {face} mm up");
+    // A working sensor from the same start finds the coincidence.
+    let (code, out, err) = coincide(&common);
+    assert_eq!(code, 0, "{out}{err}");
+}

@@ -248,6 +248,10 @@ pub struct SimArgs {
         allow_negative_numbers = true
     )]
     pub baseline: f64,
+    /// Fault, for drills: the physical sensor sees no light (dead or unplugged); with an
+    /// uncertain start the engine stops when the signal does not rise.
+    #[arg(long)]
+    pub dead_sensor: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -282,6 +286,7 @@ impl SimArgs {
             sensor_config,
             artwork,
             inks,
+            dead_sensor: self.dead_sensor,
             settings: self.engine.settings()?,
             ..RunSpec::default()
         })

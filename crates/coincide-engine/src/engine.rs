@@ -294,6 +294,10 @@ pub struct Observation {
     pub fired: bool,
     /// For a seek: how it ended.
     pub seek: Option<SeekOutcome>,
+    /// The sensor's analog signal (V), where the rig reads one (a simulation, the
+    /// sensor board).
+    #[serde(default)]
+    pub signal_v: Option<f64>,
 }
 
 /// Which part of the procedure a request belongs to.
@@ -537,6 +541,9 @@ pub struct Engine {
     /// Since the last step 1 fired, with an uncertain start: the face's height there
     /// (its lowest, mm), which ties the shoulder to the elbow until the shoulder moves.
     fired_face_mm: Option<f64>,
+    /// At the start of an uncertain descent: the signal (V) and the estimate's face
+    /// height (mm), to tell a silent sensor from a high start.
+    descent_start: Option<(f64, f64)>,
 }
 
 /// What an answer to an edge seek leads to.
@@ -625,6 +632,7 @@ impl Engine {
             spread: Joints::default(),
             descents: 0,
             fired_face_mm: None,
+            descent_start: None,
         })
     }
 
@@ -757,11 +765,13 @@ impl Engine {
             Phase::PreciseShoulderDown | Phase::WaistShoulderDown | Phase::Step1(_)
         );
         if descent && self.uncertain() && self.last()?.seek == Some(SeekOutcome::Exhausted) {
+            self.check_signal_rose(phase)?;
             self.not_fired(phase)?;
             return self.step1(phase);
         }
         if descent {
             self.descents = 0;
+            self.descent_start = None;
         }
         // An edge seek's answer goes through the edge readings first.
         let phase = match self.read_edge(phase)? {
@@ -1344,8 +1354,38 @@ impl Engine {
                 why: "no shoulder motion down is safe for every pose the start allows (the lowest is at the clearance already)".into(),
             });
         }
+        if self.descents == 0 {
+            let signal = self.last()?.signal_v;
+            let face = self.arm.sensor_face(pose).height_mm;
+            self.descent_start = signal.map(|v| (v, face));
+        }
         self.descents += 1;
         self.seek(phase, Joint::Shoulder, travel, Until::Fired)
+    }
+
+    /// A sensor that stays silent as the face comes down could be a high start or a dead
+    /// sensor: the trigger bit cannot tell, the analog signal can. Over any surface the
+    /// reflected light grows as the face approaches (until the detection window), so
+    /// once the face has come down 2 mm by the estimate the signal must have risen by 5 %
+    /// and 1 mV; if not, the descent stops here, before a seek whose safety assumes the
+    /// silence means "still above the trigger height".
+    fn check_signal_rose(&self, phase: Phase) -> Result<(), EngineError> {
+        let (Some((v0, f0)), Some(v1)) = (self.descent_start, self.last()?.signal_v) else {
+            return Ok(());
+        };
+        let f1 = self.arm.sensor_face(&self.pose()?).height_mm;
+        if f0 - f1 >= 2.0 && !(v1 >= 1.05 * v0 && v1 - v0 >= 1e-3) {
+            return Err(EngineError::Contradiction {
+                phase,
+                why: format!(
+                    "the sensor's signal did not rise ({:.4} V to {:.4} V) while the face came down {:.1} mm: a dead or unplugged sensor, or its light blocked",
+                    v0,
+                    v1,
+                    f0 - f1
+                ),
+            });
+        }
+        Ok(())
     }
 
     fn after_step1(&mut self, phase: Phase) -> Result<(), EngineError> {

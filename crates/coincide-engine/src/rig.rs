@@ -223,6 +223,7 @@ impl AnalyticRig {
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
         Observation {
+            signal_v: None,
             registers: self.pose - self.register_zero,
             fired: self.fired,
             seek,

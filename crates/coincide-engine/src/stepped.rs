@@ -208,6 +208,7 @@ impl SteppedRig {
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
         Observation {
+            signal_v: self.sensor.signal_v(),
             registers: self.arm.from_half_steps(&self.registers),
             fired: self.fired,
             seek,

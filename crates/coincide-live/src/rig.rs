@@ -203,6 +203,7 @@ impl LiveRig {
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
         Observation {
+            signal_v: self.signal_v,
             registers: self.registers(),
             fired: self.fired,
             seek,

@@ -278,6 +278,7 @@ impl EventRow {
             registers,
             fired,
             seek,
+            signal_v: self.signal_v.is_finite().then_some(self.signal_v),
         })
     }
 

@@ -387,8 +387,9 @@ pub fn stepped_rig(
             (rig, report, s)
         }
         SensorKind::Physical => {
-            let built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
+            let mut built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
             s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(built.sensing_floor_mm);
+            built.sensor.set_dead(spec.dead_sensor);
             let rig =
                 SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)
                     .map_err(|e| Error::Run {

@@ -152,6 +152,9 @@ pub struct RunSpec {
     /// Infrared reflectances by name, `paper` included (`None`: the defaults).
     #[serde(default)]
     pub inks: Option<Inks>,
+    /// A fault of the simulated physical sensor: it sees no light.
+    #[serde(default)]
+    pub dead_sensor: bool,
     /// The live link, with `rig = live`.
     pub live: Option<LiveSpec>,
     pub settings: Settings,
@@ -194,6 +197,7 @@ impl Default for RunSpec {
             sensor_config: None,
             artwork: None,
             inks: None,
+            dead_sensor: false,
             live: None,
             settings: Settings::default(),
         }

@@ -140,6 +140,8 @@ pub struct PhysicalSensor {
     /// The signal (V) at the last pose the trigger was run on: where a seek stopped,
     /// or the end of a path that held its state.
     last_signal_v: Option<f64>,
+    /// The dead-sensor fault.
+    dead: bool,
 }
 
 impl PhysicalSensor {
@@ -174,6 +176,7 @@ impl PhysicalSensor {
             table_hits: 0,
             stride: DEFAULT_STRIDE,
             last_signal_v: None,
+            dead: false,
         })
     }
 
@@ -193,6 +196,10 @@ impl PhysicalSensor {
     /// The flux at each of `path`'s poses: from the table where the footprint is all
     /// paper, the rest in one backend batch.
     pub fn flux(&mut self, path: &[FacePose]) -> Result<Vec<f64>, RenderError> {
+        if self.dead {
+            // A dead or unplugged sensor: no light reaches the electronics.
+            return Ok(vec![0.0; path.len()]);
+        }
         let poses: Vec<SensorPose> = path
             .iter()
             .map(|p| SensorPose {
@@ -243,6 +250,12 @@ impl PhysicalSensor {
         let v = self.sensor.signal_v(f);
         self.last_signal_v = Some(v);
         trigger.update(v) != fired
+    }
+
+    /// A fault: the sensor sees no light (dead, unplugged, its window covered); the
+    /// signal stays at the dark level and it never fires.
+    pub fn set_dead(&mut self, dead: bool) {
+        self.dead = dead;
     }
 
     /// Evaluates seeks every `stride` half-steps first (1 = every half-step); with

@@ -178,10 +178,13 @@ impl Emulator {
 
     /// The sensor board's answer: the signal and the trigger state.
     fn board_answer(&self) -> String {
-        let v = self
-            .rig
-            .signal_v()
-            .unwrap_or(if self.fired { 5.0 } else { 0.0 });
+        // Behind the report's ideal sensor (no analog of its own) the board reports the
+        // light a real one would see: growing as 1/h² as the face comes down (1 V at
+        // 8 mm), so that a descent's signal rises as with the physical sensor.
+        let v = self.rig.signal_v().unwrap_or_else(|| {
+            let h = self.arm.sensor_face(&self.truth()).height_mm.max(0.5);
+            (8.0 / h).powi(2).min(5.0)
+        });
         format!("{v:.6},{}\r", u8::from(self.fired))
     }
 

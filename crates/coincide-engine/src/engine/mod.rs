@@ -615,12 +615,17 @@ impl Engine {
     fn check_path(&self, phase: Phase, joint: Joint, delta_rad: f64) -> Result<(), EngineError> {
         let pose = self.pose()?;
         let end = pose.moved(joint, delta_rad);
-        self.arm
-            .check_limits(&end)
-            .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
-        for corner in self.corners(&end) {
+        // The end itself, then (with an uncertain start) every corner of the box around
+        // it: the limits are linear in the angles, so the corners bound the box.
+        let uncertain = self.uncertain() || self.spread.waist_rad > 0.0;
+        let corners = if uncertain {
+            self.corners(&end)
+        } else {
+            Vec::new()
+        };
+        for at in std::iter::once(end).chain(corners) {
             self.arm
-                .check_limits(&corner)
+                .check_limits(&at)
                 .map_err(|limit| EngineError::WouldExceedLimits { phase, limit })?;
         }
         if joint == Joint::Waist {
@@ -779,17 +784,15 @@ impl Engine {
         if self.uncertain() {
             // Line B's crossing from every consistent shoulder angle, and 2 mm of the
             // sensor's edge offset along the arm's plane.
-            let mut spread: f64 = 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1));
-            for a in [
+            let edge = 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1));
+            let crossing = [
                 pose.shoulder_rad - self.spread.shoulder_rad,
                 pose.shoulder_rad + self.spread.shoulder_rad,
-            ] {
-                if let Ok(x) = g.step2(a) {
-                    spread =
-                        spread.max((x - b).abs() + 2.0 / (self.arm.l2_mm * b.sin().abs().max(0.1)));
-                }
-            }
-            self.spread.elbow_rad = spread;
+            ]
+            .into_iter()
+            .filter_map(|a| g.step2(a).ok())
+            .fold(0.0_f64, |m, x| m.max((x - b).abs()));
+            self.spread.elbow_rad = crossing + edge;
         }
         self.fix(Joint::Elbow, b)
     }

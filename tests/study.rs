@@ -367,3 +367,55 @@ fn the_tolerance_study_succeeds_from_the_whole_region_without_a_contact() {
     assert!(out.join("tolerance-map.png").is_file());
     assert!(out.join("tolerance.csv").is_file());
 }
+
+/// Starts far below the region (the `--true-region` of README's table): runs whose
+/// positioning could not reach their start are "not started" and carry no lowest face;
+/// a run stopped at the surface counts as a contact and its lowest face is at or below
+/// the surface, so `min_face_height_mm` never hides a contact.
+#[test]
+fn far_outside_starts_count_contacts_and_unreached_starts_apart() {
+    let dir = scratch_dir("tolerance-far");
+    let far = dir.join("far.toml");
+    std::fs::write(
+        &far,
+        "waist_off_line_a_deg = [0.5, 14.0]\nface_height_mm = [4.0, 65.0]\nbeyond_line_b_mm = [-5.0, 55.0]\nforearm_from_vertical_deg = 16.0\n",
+    )
+    .unwrap();
+    let j = coincide_json(&[
+        "study",
+        "tolerance",
+        "--sensor",
+        "ideal",
+        "--runs",
+        "500",
+        "--seed",
+        "1",
+        "--true-region",
+        far.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    let contacts = j["contacts"].as_u64().unwrap();
+    let not_started = j["not_started"].as_u64().unwrap();
+    assert!(not_started > 0, "this draw holds unreachable starts");
+    assert!(
+        contacts > 0,
+        "this draw holds starts over ink below the region"
+    );
+    assert!(
+        j["min_face_height_mm"].as_f64().unwrap() <= 0.0,
+        "a contact's lowest face is at the surface"
+    );
+    let positioning = j["failures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| {
+            f["error"]
+                .as_str()
+                .unwrap()
+                .starts_with("positioning the arm before the run")
+        })
+        .count() as u64;
+    assert_eq!(positioning, not_started);
+}

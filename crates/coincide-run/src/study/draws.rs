@@ -224,10 +224,20 @@ impl Runner {
                 previous = t;
             }
         };
+        let mut contact_mm = None;
         let outcome = match pre {
-            Err(e) => Err(RunResult::failed(format!(
-                "positioning the arm before the run (not the procedure): {e}"
-            ))),
+            Err(e) => {
+                // Not the run's: neither its lowest face nor a contact.
+                self.sensor = Some(rig.into_sensor());
+                return row(
+                    index,
+                    draw,
+                    Err(RunResult::not_started(format!(
+                        "positioning the arm before the run (not the procedure): {e}"
+                    ))),
+                    None,
+                );
+            }
             Ok(()) => Engine::new(
                 s.arm.clone(),
                 &s.target,
@@ -238,6 +248,10 @@ impl Runner {
             .and_then(|mut engine| {
                 run_engine(&mut engine, &mut rig, &mut track).map_err(|e| match &e {
                     coincide_engine::RunError::Rig { phase, source } => {
+                        // A motion stopped at the surface: how far it would have gone.
+                        if let coincide_engine::RigError::Collision { height_mm, .. } = source {
+                            contact_mm = Some(*height_mm);
+                        }
                         RunResult::from_rig(source, &format!("{phase}: "))
                     }
                     _ => RunResult::failed(e),
@@ -245,6 +259,7 @@ impl Runner {
             }),
         };
         let truth = rig.truth_pose();
+        let lowest = contact_mm.map_or(lowest, |h| lowest.min(h));
         let result = outcome.map(|o| {
             let w = s.arm.wrist(&truth);
             let d = s.arm.to_half_steps(&truth) - s.arm.to_half_steps(&o.pose);

@@ -123,6 +123,11 @@ pub enum RunResult {
         error: String,
         #[serde(default)]
         contact: bool,
+        /// It never started: the simulated person's positioning before the run (not the
+        /// procedure) could not reach its start (a start drawn so low that the approach
+        /// to it would pass through the surface).
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        not_started: bool,
     },
 }
 
@@ -132,7 +137,28 @@ impl RunResult {
         RunResult::Failed {
             error: why.to_string(),
             contact: false,
+            not_started: false,
         }
+    }
+
+    /// A run whose start could not be reached by the positioning before it.
+    pub fn not_started(why: impl std::fmt::Display) -> Self {
+        RunResult::Failed {
+            error: why.to_string(),
+            contact: false,
+            not_started: true,
+        }
+    }
+
+    /// Whether the run never started (its positioning failed).
+    pub fn is_not_started(&self) -> bool {
+        matches!(
+            self,
+            RunResult::Failed {
+                not_started: true,
+                ..
+            }
+        )
     }
 
     /// A run stopped by its rig: a collision is a contact.
@@ -140,6 +166,7 @@ impl RunResult {
         RunResult::Failed {
             error: format!("{context}{e}"),
             contact: matches!(e, coincide_engine::RigError::Collision { .. }),
+            not_started: false,
         }
     }
 
@@ -256,7 +283,7 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
             } => c.push_str(&format!(
                 "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},false,\n"
             )),
-            RunResult::Failed { error, contact } => c.push_str(&format!(
+            RunResult::Failed { error, contact, .. } => c.push_str(&format!(
                 "{head},failed,,,,,,{contact},\"{}\"\n",
                 error.replace('"', "\"\"").replace('\n', " ")
             )),

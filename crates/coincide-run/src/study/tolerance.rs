@@ -191,6 +191,10 @@ pub struct ToleranceSummary {
     /// Runs with no pose of the region at their point (grid corners out of reach, or
     /// the forearm's bound); counted in `failed`.
     pub outside_region: usize,
+    /// Runs that never started: the positioning before the run (a person's, not the
+    /// procedure's) could not reach the drawn start without touching the surface (only
+    /// for starts drawn below the region, `--true-region`); counted in `failed`.
+    pub not_started: usize,
     /// The lowest face height any run reached (mm).
     pub min_face_height_mm: Option<f64>,
     pub region: StartRegion,
@@ -227,7 +231,12 @@ pub fn summarize(runs: &StudyRuns) -> Result<ToleranceSummary, Error> {
         outside_region: runs
             .rows
             .iter()
-            .filter(|r| r.lowest_face_mm.is_none())
+            .filter(|r| r.lowest_face_mm.is_none() && !r.result.is_not_started())
+            .count(),
+        not_started: runs
+            .rows
+            .iter()
+            .filter(|r| r.result.is_not_started())
             .count(),
         min_face_height_mm: min_face,
         region: spec.region,
@@ -265,16 +274,29 @@ impl std::fmt::Display for ToleranceSummary {
             "failed       {} ({} with no pose of the region at their point)",
             self.failed, self.outside_region
         )?;
+        if self.not_started > 0 {
+            writeln!(
+                f,
+                "not started  {} (the positioning before the run could not reach the start without touching the surface; not the procedure's)",
+                self.not_started
+            )?;
+        }
         writeln!(
             f,
             "contacts     {} (runs whose sensor face reached the surface)",
             self.contacts
         )?;
-        if let Some(h) = self.min_face_height_mm {
-            writeln!(
+        match self.min_face_height_mm {
+            Some(h) if h > 0.0 => writeln!(
                 f,
                 "lowest face  {h:.3} mm above the surface, over every run"
-            )?;
+            )?,
+            Some(h) => writeln!(
+                f,
+                "lowest face  {:.3} mm into the surface (a contact: the simulated rig stops there)",
+                -h
+            )?,
+            None => {}
         }
         f.write_str(&super::stats::stats_line(
             "x error",
@@ -325,7 +347,7 @@ pub fn success_map(runs: &StudyRuns) -> Option<coincide_plot::Figure> {
             0
         } else if row.result.contact() {
             2
-        } else if row.lowest_face_mm.is_none() {
+        } else if row.lowest_face_mm.is_none() && !row.result.is_not_started() {
             3
         } else {
             1

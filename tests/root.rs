@@ -4,6 +4,7 @@
 
 mod cli;
 mod gpu;
+mod hostile;
 mod live;
 mod record;
 mod report;

@@ -40,7 +40,7 @@ impl ConfigError {
     ) -> Self {
         ConfigError::OutOfRange {
             parameter: parameter.into(),
-            value: format!("{value}"),
+            value: display_number(value),
             valid: valid.into(),
         }
     }
@@ -50,15 +50,78 @@ impl ConfigError {
         path: &Path,
         what: &'static str,
     ) -> Result<T, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let bytes =
+            read_input_file(path, MAX_SETTINGS_BYTES).map_err(|source| ConfigError::Read {
+                path: path.display().to_string(),
+                source,
+            })?;
+        let text = String::from_utf8(bytes).map_err(|e| ConfigError::Parse {
             path: path.display().to_string(),
-            source,
+            what,
+            message: format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
         })?;
         toml::from_str(&text).map_err(|e| ConfigError::Parse {
             path: path.display().to_string(),
             what,
             message: e.to_string().trim_end().replace('\n', "\n  "),
         })
+    }
+}
+
+/// The largest settings file read (bytes): a TOML file of settings is a few kB.
+pub const MAX_SETTINGS_BYTES: u64 = 1 << 20;
+
+/// Reads an input file of at most `max_bytes`, refusing what is not a regular file
+/// before opening it (opening a FIFO blocks until a writer comes; a device or a
+/// directory is never settings), and a file larger than `max_bytes`.
+pub fn read_input_file(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    check_input_file(path, max_bytes)?;
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)?
+        .take(max_bytes + 1)
+        .read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(too_large(max_bytes));
+    }
+    Ok(bytes)
+}
+
+/// Checks, without opening it, that `path` is a regular file of at most `max_bytes`.
+pub fn check_input_file(path: &Path, max_bytes: u64) -> std::io::Result<()> {
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        let kind = if meta.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file (a FIFO, socket or device)"
+        };
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("it is {kind}; give the path of a file"),
+        ));
+    }
+    if meta.len() > max_bytes {
+        return Err(too_large(max_bytes));
+    }
+    Ok(())
+}
+
+fn too_large(max_bytes: u64) -> std::io::Error {
+    std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("it is larger than {max_bytes} bytes, more than such a file holds"),
+    )
+}
+
+/// A number for a message: plain where that is short, else in scientific notation
+/// (`1e308`, not 309 digits).
+pub fn display_number(value: f64) -> String {
+    let a = value.abs();
+    if value.is_finite() && a != 0.0 && !(1e-4..1e9).contains(&a) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
     }
 }
 
@@ -147,6 +210,14 @@ impl Default for ArmConfig {
     }
 }
 
+/// The range of `half_steps_per_rad` accepted: from 10 (5.7° a half-step) to 100,000
+/// (0.01 mrad), a hundred times the TeachMover's resolution at most; the simulated rig
+/// plans every half-step of a motion, so the bound keeps a seek within a few MB.
+pub const HALF_STEPS_PER_RAD_RANGE: (f64, f64) = (10.0, 1e5);
+
+/// The longest link or height accepted (mm).
+pub const MAX_LENGTH_MM: f64 = 10_000.0;
+
 impl ArmConfig {
     /// The MICROBOT TeachMover with the report's end effector.
     pub fn teachmover() -> Self {
@@ -184,12 +255,33 @@ impl ArmConfig {
         check_positive("arm.l2_mm", self.l2_mm, "mm")?;
         check_positive("arm.h_mm", self.h_mm, "mm")?;
         check_positive("arm.l3_mm", self.l3_mm, "mm")?;
+        for (name, v) in [
+            ("arm.l1_mm", self.l1_mm),
+            ("arm.l2_mm", self.l2_mm),
+            ("arm.h_mm", self.h_mm),
+            ("arm.l3_mm", self.l3_mm),
+        ] {
+            if v > MAX_LENGTH_MM {
+                return Err(ConfigError::out_of_range(
+                    name,
+                    v,
+                    format!("must be at most {MAX_LENGTH_MM} mm (a bench arm)"),
+                ));
+            }
+        }
         for joint in Joint::ALL {
-            check_positive(
-                &format!("arm.half_steps_per_rad.{joint}"),
-                self.half_steps_per_rad.get(joint),
-                "half-steps per radian",
-            )?;
+            let v = self.half_steps_per_rad.get(joint);
+            if !(HALF_STEPS_PER_RAD_RANGE.0..=HALF_STEPS_PER_RAD_RANGE.1).contains(&v) {
+                return Err(ConfigError::out_of_range(
+                    format!("arm.half_steps_per_rad.{joint}"),
+                    v,
+                    format!(
+                        "must lie in [{}, {}] half-steps per radian (the TeachMover has 1125 and 661.8; the simulated rig plans every half-step of a motion)",
+                        HALF_STEPS_PER_RAD_RANGE.0,
+                        display_number(HALF_STEPS_PER_RAD_RANGE.1)
+                    ),
+                ));
+            }
         }
         let limits = [
             ("arm.limits.waist_deg", self.limits.waist_deg, 360.0),

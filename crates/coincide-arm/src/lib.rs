@@ -22,8 +22,9 @@ mod joints;
 mod kinematics;
 
 pub use config::{
-    check_positive, load_validated, to_toml_string, ArmConfig, ConfigError, HalfStepsPerRad,
-    JointLimits,
+    check_input_file, check_positive, display_number, load_validated, read_input_file,
+    to_toml_string, ArmConfig, ConfigError, HalfStepsPerRad, JointLimits, HALF_STEPS_PER_RAD_RANGE,
+    MAX_LENGTH_MM, MAX_SETTINGS_BYTES,
 };
 pub use joints::{HalfSteps, Joint, Joints};
 pub use kinematics::{lowest_sin, LimitError, PlanePoint};

@@ -140,6 +140,13 @@ impl Raster {
             )
             .into());
         }
+        // A FIFO would block the decoder for ever; a device or directory is no artwork.
+        coincide_arm::check_input_file(path, MAX_ARTWORK_FILE_BYTES).map_err(|e| {
+            ArtworkError::Read {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
+        })?;
         let img = image::open(path)
             .map_err(|e| ArtworkError::Read {
                 path: path.display().to_string(),
@@ -155,6 +162,20 @@ impl Raster {
         })
     }
 }
+
+/// The pixel size (width, height) of an image file, from its header alone.
+pub fn image_dimensions(path: &Path) -> Result<(u32, u32), ArtworkError> {
+    let read = |message: String| ArtworkError::Read {
+        path: path.display().to_string(),
+        message,
+    };
+    coincide_arm::check_input_file(path, MAX_ARTWORK_FILE_BYTES)
+        .map_err(|e| read(e.to_string()))?;
+    image::image_dimensions(path).map_err(|e| read(e.to_string()))
+}
+
+/// The largest artwork file read (bytes).
+pub const MAX_ARTWORK_FILE_BYTES: u64 = 256 << 20;
 
 /// How the sheet sits around the target: the margin of paper beyond its outline.
 pub const BACKGROUND_MARGIN_MM: f64 = 15.0;

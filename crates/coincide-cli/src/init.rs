@@ -86,6 +86,26 @@ impl InitArgs {
             spec.backlash_half_steps = self.sim.backlash.unwrap_or(0);
             spec.sensor = self.sim.sensor.unwrap_or(SensorKind::Ideal);
         }
+        if self.rig == RigKind::Live {
+            // The robot has its own sensor and motors: simulation options mean nothing.
+            for (given, option) in [
+                (self.sim.backlash.is_some(), "--backlash"),
+                (self.sim.sensor.is_some(), "--sensor"),
+                (self.sim.missed_steps > 0.0, "--missed-steps"),
+                (self.sim.dead_sensor, "--dead-sensor"),
+                (self.sim.artwork.is_some(), "--artwork"),
+            ] {
+                if given {
+                    return Err(CliError::bad_input(format!(
+                        "{option} is for a simulated rig; with --rig live the robot's own sensor and motors are used: leave it out"
+                    )));
+                }
+            }
+        } else if self.live_settings.is_some() {
+            return Err(CliError::bad_input(
+                "--live-settings is for --rig live (the serial link's settings); leave it out or add --rig live --port PATH",
+            ));
+        }
         spec.live = match (self.rig, &self.port) {
             (RigKind::Live, Some(port)) => Some(LiveSpec {
                 port: port.clone(),
@@ -119,6 +139,9 @@ pub fn run(
         ));
     }
     let spec = args.spec()?;
+    if let Some(path) = &args.record {
+        crate::output::check_output_file(path)?;
+    }
     let options = RunOptions {
         record: args.record.as_deref(),
         verbose: ui.verbose,

@@ -295,13 +295,27 @@ impl SimArgs {
 
 /// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.
 pub fn parse_start(option: &str, text: Option<&str>) -> Result<[f64; 3], CliError> {
-    parse_start_over(option, DEFAULT_START_DEG, text.unwrap_or(""))
+    match text {
+        Some(t) => parse_start_over(option, DEFAULT_START_DEG, t),
+        None => Ok(DEFAULT_START_DEG),
+    }
 }
 
 /// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over `base`.
 pub fn parse_start_over(option: &str, base: [f64; 3], text: &str) -> Result<[f64; 3], CliError> {
     let mut deg = base;
-    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+    if text.trim().is_empty() {
+        return Err(CliError::bad_input(format!(
+            "{option}: no joint given; use e.g. {option} waist=-8,shoulder=38,elbow=277 (or leave the option out)"
+        )));
+    }
+    let mut seen = [false; 3];
+    for part in text.split(',').map(str::trim) {
+        if part.is_empty() {
+            return Err(CliError::bad_input(format!(
+                "{option}: '{text}' has an empty item; use e.g. {option} waist=-8,shoulder=38,elbow=277"
+            )));
+        }
         let (key, value) = part.split_once('=').ok_or_else(|| {
             CliError::bad_input(format!(
                 "{option}: '{part}' is not KEY=DEG; use e.g. {option} waist=-8,shoulder=38,elbow=277"
@@ -325,6 +339,12 @@ pub fn parse_start_over(option: &str, base: [f64; 3], text: &str) -> Result<[f64
         if !v.is_finite() {
             return Err(CliError::bad_input(format!(
                 "{option}: {key} = {v}: must be a finite angle in degrees"
+            )));
+        }
+        if std::mem::replace(&mut seen[index], true) {
+            return Err(CliError::bad_input(format!(
+                "{option}: {} is given twice; give each joint once",
+                key.trim()
             )));
         }
         deg[index] = v;

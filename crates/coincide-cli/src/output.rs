@@ -17,21 +17,98 @@ pub fn create_dir(dir: &Path) -> Result<(), CliError> {
     })
 }
 
+/// Checks an output folder before any work: it is a folder or can be made one, and a
+/// file can be written in it. Bad input (exit 2) otherwise, so that a long study does
+/// not run only to find it cannot keep its results.
+pub fn check_output_dir(dir: &Path) -> Result<(), CliError> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(CliError::bad_input(format!(
+            "--out {}: it exists and is not a folder",
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| {
+        CliError::bad_input(format!(
+            "--out {}: cannot create the output folder: {e}",
+            dir.display()
+        ))
+    })?;
+    let probe = temporary_name(&dir.join(".coincide-write-check"));
+    std::fs::write(&probe, b"").map_err(|e| {
+        CliError::bad_input(format!(
+            "--out {}: cannot write in this folder: {e}",
+            dir.display()
+        ))
+    })?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Checks an output file before any work: missing or a regular file (never a device,
+/// a FIFO or a folder, which a rename would replace), in a folder it can be written in.
+pub fn check_output_file(path: &Path) -> Result<(), CliError> {
+    if let Ok(meta) = std::fs::symlink_metadata(path) {
+        let followed = std::fs::metadata(path).unwrap_or(meta);
+        if !followed.is_file() {
+            return Err(CliError::bad_input(format!(
+                "{}: it exists and is not a regular file (a device, FIFO or folder); refusing to replace it; give the path of a file",
+                path.display()
+            )));
+        }
+    }
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    check_output_dir(dir)
+}
+
+/// A temporary name beside `path`, unique to this process and call: two commands
+/// writing the same output never share it.
+pub fn temporary_name(path: &Path) -> PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.{}.{n}.partial", std::process::id()))
+}
+
 /// Writes `bytes` to `path` through a temporary file and a rename, so that no
-/// half-written file is left under the final name.
+/// half-written file is left under the final name; refuses a `path` that is not a
+/// regular file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<PathBuf, CliError> {
-    let tmp = path.with_extension("partial");
-    std::fs::write(&tmp, bytes).map_err(CliError::io(tmp.display()))?;
-    std::fs::rename(&tmp, path).map_err(CliError::io(path.display()))?;
+    check_output_file(path)?;
+    let tmp = temporary_name(path);
+    if let Err(e) = std::fs::write(&tmp, bytes) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CliError::io(tmp.display())(e));
+    }
+    rename(&tmp, path)?;
     Ok(path.to_path_buf())
+}
+
+/// Renames a finished temporary file over `path` (removing it on failure).
+pub fn rename(tmp: &Path, path: &Path) -> Result<(), CliError> {
+    std::fs::rename(tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        CliError::io(path.display())(e)
+    })
 }
 
 /// Draws `figure` as `dir/<id>.png`, through a temporary name.
 pub fn write_png(figure: &Figure, dir: &Path) -> Result<PathBuf, CliError> {
     let png = dir.join(format!("{}.png", figure.id));
-    let tmp = dir.join(format!("{}.partial.png", figure.id));
-    coincide_plot::write_png(figure, &tmp).map_err(CliError::failed)?;
-    std::fs::rename(&tmp, &png).map_err(CliError::io(png.display()))?;
+    check_output_file(&png)?;
+    // The PNG encoder picks the format by the extension.
+    let tmp = temporary_name(&png).with_extension("png");
+    if let Err(e) = coincide_plot::write_png(figure, &tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CliError::failed(e));
+    }
+    rename(&tmp, &png)?;
     Ok(png)
 }
 

@@ -225,6 +225,17 @@ pub fn run(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
+    // The output folder is checked before the work, not after it.
+    let study = match cmd {
+        SensorCommand::Config(_) => None,
+        SensorCommand::Curve(a) => Some(&a.study),
+        SensorCommand::Edge(a) => Some(&a.study),
+        SensorCommand::TriggerHeight(a) => Some(a),
+        SensorCommand::Scan(a) => Some(&a.study),
+    };
+    if let Some(dir) = study.and_then(|a| a.out.as_deref()) {
+        crate::output::check_output_dir(dir)?;
+    }
     match cmd {
         SensorCommand::Config(f) => {
             let s = sensor_study::sensor(f.config()?.as_ref())?;

@@ -142,6 +142,9 @@ pub fn run(
 ) -> Result<(), CliError> {
     let (spec, a) = match cmd {
         StudyCommand::Merge(m) => {
+            if let Some(dir) = &m.out {
+                crate::output::check_output_dir(dir)?;
+            }
             let runs = merge(&m.shards)?;
             return report(&runs, m.format, m.out.as_deref(), out, err);
         }
@@ -198,6 +201,9 @@ pub fn run(
         ));
     }
     spec.validate()?;
+    if let Some(dir) = &a.out {
+        crate::output::check_output_dir(dir)?;
+    }
     let progress = ui.progress(&format!("study {}", spec.name()));
     let runs = spec.run(shard.unwrap_or(Shard::ALL), ui.verbose, err, &mut |d, n| {
         progress.set(d, n)

@@ -34,17 +34,19 @@ pub fn run(cmd: &TargetCommand, out: &mut dyn Write, _err: &mut dyn Write) -> Re
         Some(p) => TargetDescriptor::from_toml_file(p)?,
         None => TargetDescriptor::teachmover_t(),
     };
-    let raster = coincide_artwork::render(&t, a.dpi).map_err(CliError::bad_input)?;
-    if let Some(dir) = a.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| CliError::failed(format!("cannot create {}: {e}", dir.display())))?;
-    }
-    let tmp = a.out.with_extension("partial.png");
-    raster.write_png(&tmp).map_err(CliError::failed)?;
-    std::fs::rename(&tmp, &a.out).map_err(CliError::io(a.out.display()))?;
     let svg = a.out.with_extension("svg");
-    std::fs::write(&svg, coincide_artwork::svg(&t)).map_err(CliError::io(svg.display()))?;
     let placement = a.out.with_extension("placement.toml");
+    for path in [&a.out, &svg, &placement] {
+        crate::output::check_output_file(path)?;
+    }
+    let raster = coincide_artwork::render(&t, a.dpi).map_err(CliError::bad_input)?;
+    let tmp = crate::output::temporary_name(&a.out).with_extension("png");
+    if let Err(e) = raster.write_png(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CliError::failed(e));
+    }
+    crate::output::rename(&tmp, &a.out)?;
+    crate::output::write_atomically(&svg, coincide_artwork::svg(&t).as_bytes())?;
     let text = format!(
         "# Where {png} lies on the work surface (world mm: waist axis at the origin, +y up in the image).\n\
          target = \"{name}\"\ntop_left_mm = [{x}, {y}]\ndpi = {dpi}\nwidth_px = {w}\nheight_px = {h}\n",
@@ -56,7 +58,7 @@ pub fn run(cmd: &TargetCommand, out: &mut dyn Write, _err: &mut dyn Write) -> Re
         w = raster.width,
         h = raster.height
     );
-    std::fs::write(&placement, text).map_err(CliError::io(placement.display()))?;
+    crate::output::write_atomically(&placement, text.as_bytes())?;
     writeln!(
         out,
         "{} ({} × {} px at {} dpi, {:.1} × {:.1} mm)\n{} (1:1, print at 100 %)\n{}",

@@ -73,6 +73,14 @@ impl TableParams {
                 return Err(ConfigError::out_of_range(name, v, "must be a finite angle"));
             }
         }
+        // An angle, not a number of turns: 1e9° is not 280° (it would wrap silently).
+        if !(180.0..=360.0).contains(&self.b_initial_deg) {
+            return Err(ConfigError::out_of_range(
+                "b-initial (deg)",
+                self.b_initial_deg,
+                "must lie in [180, 360] (270 = forearm straight down; 180 and 360 horizontal)",
+            ));
+        }
         if !(0.0..=45.0).contains(&self.back_rotation_deg) {
             return Err(ConfigError::out_of_range(
                 "back-rotation (deg)",

@@ -68,6 +68,27 @@ pub fn check(spec: &RunSpec) -> Result<(), Error> {
             "--true-start is for a simulated rig: a robot's true start is unknown (give the emulator its own with `coincide emulate --true-start`)".into(),
         ));
     }
+    if spec.rig != RigKind::Live {
+        // The simulated arm starts where a real one can be: within its joint stops.
+        if let Err(limit) = spec.settings.arm.check_limits(&spec.true_start()) {
+            return Err(Error::out_of_range(
+                if spec.true_start_deg.is_some() {
+                    "--true-start"
+                } else {
+                    "start pose"
+                },
+                format!("{:?} deg", spec.true_start_deg.unwrap_or(spec.start_deg)),
+                format!("the arm cannot be there: {limit}"),
+            ));
+        }
+    }
+    if !spec.baseline_deg.is_finite() {
+        return Err(Error::out_of_range(
+            "--baseline",
+            spec.baseline_deg,
+            "must be a finite angle in degrees",
+        ));
+    }
     check_probability("--missed-steps", spec.missed_steps)?;
     if spec.backlash_half_steps > 10_000 {
         return Err(Error::out_of_range(

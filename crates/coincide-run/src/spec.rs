@@ -248,11 +248,17 @@ impl RunSpec {
     }
 }
 
-/// The keys of a placement file (`coincide target render` writes more; they are ignored).
+/// The keys of a placement file (`coincide target render` writes `target` too; it is
+/// ignored).
 #[derive(Debug, Deserialize)]
 struct Placement {
     top_left_mm: [f64; 2],
     dpi: f64,
+    /// The PNG's size as `coincide target render` wrote it: checked against the PNG.
+    #[serde(default)]
+    width_px: Option<u32>,
+    #[serde(default)]
+    height_px: Option<u32>,
 }
 
 impl ArtworkFile {
@@ -269,6 +275,23 @@ impl ArtworkFile {
                 format!("{}, {:?}", p.dpi, p.top_left_mm),
                 "a resolution > 0 dpi and a finite position in mm",
             ));
+        }
+        if p.width_px.is_some() || p.height_px.is_some() {
+            let (w, h) = coincide_artwork::image_dimensions(png)?;
+            if p.width_px.is_some_and(|pw| pw != w) || p.height_px.is_some_and(|ph| ph != h) {
+                return Err(crate::Error::out_of_range(
+                    format!("{}: width_px, height_px", path.display()),
+                    format!(
+                        "{} × {} px",
+                        p.width_px.map_or("-".into(), |v| v.to_string()),
+                        p.height_px.map_or("-".into(), |v| v.to_string())
+                    ),
+                    format!(
+                        "{} is {w} × {h} px: this placement is for another image (render them together with `coincide target render`)",
+                        png.display()
+                    ),
+                ));
+            }
         }
         Ok(Self {
             png: png.to_path_buf(),

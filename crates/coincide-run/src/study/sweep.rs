@@ -85,7 +85,26 @@ impl SweepSpec {
                 "must lie in [1, 10000]",
             ));
         }
-        self.sim.validate()
+        self.sim.validate()?;
+        // A sweep whose every value is refused would "succeed" with nothing measured.
+        let refused: Vec<String> = self
+            .values
+            .iter()
+            .filter_map(|v| self.point(*v).err())
+            .collect();
+        if refused.len() == self.values.len() {
+            let shown: Vec<&str> = refused.iter().take(3).map(String::as_str).collect();
+            return Err(Error::out_of_range(
+                "--values",
+                format!("{} values", self.values.len()),
+                format!(
+                    "no value of the sweep is valid ({}{})",
+                    shown.join("; "),
+                    if refused.len() > 3 { "; …" } else { "" }
+                ),
+            ));
+        }
+        Ok(())
     }
 
     /// The settings, sensor and start at value `v`, checked.
@@ -102,10 +121,19 @@ impl SweepSpec {
             SweepParam::Tilt => physical.tilt_deg = Some([v, 0.0]),
             SweepParam::StartElbow => start.elbow_rad = v.to_radians(),
         }
-        settings
-            .engine
-            .validate()
+        let reflectance = match self.param {
+            SweepParam::Background => coincide_artwork::check_reflectance("paper reflectance", v),
+            SweepParam::Ink => coincide_artwork::check_reflectance("ink reflectance", v),
+            _ if !v.is_finite() => Err(coincide_arm::ConfigError::out_of_range(
+                self.param.label(),
+                v,
+                "must be a finite number",
+            )),
+            _ => Ok(()),
+        };
+        reflectance
             .map_err(|e| e.to_string())
+            .and_then(|_| settings.engine.validate().map_err(|e| e.to_string()))
             .and_then(|_| settings.target.validate().map_err(|e| e.to_string()))
             .map_err(|e| format!("{} = {v}: {e}", self.param.label()))?;
         Ok(Point {

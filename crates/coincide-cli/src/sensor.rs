@@ -68,6 +68,11 @@ pub struct ScanArgs {
     #[arg(long, value_name = "MM", default_value_t = 7.0)]
     #[arg(allow_negative_numbers = true)]
     pub height: f64,
+    /// Where the emitter is along the path: ahead of the receiver, or behind it (the
+    /// simulation's orientation for a scan inward across line B: its emitter points
+    /// radially outward).
+    #[arg(long, value_enum, default_value = "ahead")]
+    pub emitter: ScanEmitterArg,
     #[command(flatten)]
     pub study: StudyArgs,
 }
@@ -147,8 +152,8 @@ pub struct EdgeArgs {
     #[arg(long, value_name = "R", default_value_t = 0.85)]
     #[arg(allow_negative_numbers = true)]
     pub light: f64,
-    /// Package-centre positions along the emitter-to-receiver baseline (mm, dark side
-    /// negative), FROM:TO:STEP.
+    /// Package-centre positions along the baseline, from the receiver towards the
+    /// emitter (mm; the edge at 0, the dark side negative), FROM:TO:STEP.
     #[arg(long, value_name = "FROM:TO:STEP", default_value = "-8:8:0.2")]
     #[arg(allow_hyphen_values = true)]
     pub positions: String,
@@ -156,8 +161,30 @@ pub struct EdgeArgs {
     #[arg(long, value_name = "DEG", default_value_t = 0.0)]
     #[arg(allow_negative_numbers = true)]
     pub edge_angle: f64,
+    /// The side of the edge the emitter is on: light (it leads dark to light and
+    /// trails light to dark, as in the simulation's step 2 onto line B) or dark.
+    #[arg(long, value_enum, default_value = "light")]
+    pub emitter: EdgeEmitterArg,
     #[command(flatten)]
     pub study: StudyArgs,
+}
+
+/// `sensor edge --emitter`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EdgeEmitterArg {
+    /// On the light side.
+    Light,
+    /// On the dark side.
+    Dark,
+}
+
+/// `sensor scan --emitter`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ScanEmitterArg {
+    /// Ahead of the receiver along the path.
+    Ahead,
+    /// Behind it (the simulation's orientation scanning inward across line B).
+    Behind,
 }
 
 /// Parses FROM:TO:STEP into the values it names (at most 100,000).
@@ -277,6 +304,10 @@ pub fn run(
                 light: a.light,
                 positions_mm: parse_range("--positions", &a.positions)?,
                 edge_angle_deg: a.edge_angle,
+                emitter: match a.emitter {
+                    EdgeEmitterArg::Light => coincide_run::sensor_study::EdgeEmitter::Light,
+                    EdgeEmitterArg::Dark => coincide_run::sensor_study::EdgeEmitter::Dark,
+                },
                 sensor: a.study.file.config()?,
                 backend: a.study.backend,
             };
@@ -322,6 +353,10 @@ pub fn run(
                 to_mm: parse_xy("--to", &a.to)?,
                 step_mm: a.step,
                 height_mm: a.height,
+                emitter: match a.emitter {
+                    ScanEmitterArg::Ahead => coincide_run::sensor_study::ScanEmitter::Ahead,
+                    ScanEmitterArg::Behind => coincide_run::sensor_study::ScanEmitter::Behind,
+                },
                 sensor: a.study.file.config()?,
                 backend: a.study.backend,
             };

@@ -199,8 +199,37 @@ impl CurveSpec {
     }
 }
 
+/// Which side of the edge the emitter is on, as the package sits across it (the
+/// baseline perpendicular to the edge, turned by the edge angle).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EdgeEmitter {
+    /// The emitter towards the light side: it leads travelling dark to light and
+    /// trails light to dark (the simulation's step 2 onto line B: the emitter
+    /// radially outward, over the paper, as the hand moves in).
+    #[default]
+    Light,
+    /// The emitter towards the dark side (the package turned half round).
+    Dark,
+}
+
+/// Where the emitter is along a scan's path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScanEmitter {
+    /// The emitter ahead of the receiver along the path.
+    #[default]
+    Ahead,
+    /// The emitter behind (the simulation's orientation for a scan inward across line
+    /// B, where the emitter points radially outward).
+    Behind,
+}
+
 /// Flux and trigger state as the package crosses a straight dark/light edge through
-/// the origin, its centre moving along the emitter-to-receiver baseline (the x axis).
+/// the origin. The convention of every sensor study: the package's baseline runs from
+/// the receiver to the emitter (the package frame's +x); here positions are the
+/// package centre's along x, the dark side negative, so with the default
+/// [`EdgeEmitter::Light`] the emitter is on the +x (light) side.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EdgeSpec {
@@ -213,6 +242,9 @@ pub struct EdgeSpec {
     pub positions_mm: Vec<f64>,
     /// Angle of the edge from perpendicular to the baseline (deg), in (-90, 90).
     pub edge_angle_deg: f64,
+    /// Which side the emitter is on.
+    #[serde(default)]
+    pub emitter: EdgeEmitter,
     pub sensor: Option<SensorConfig>,
     pub backend: Backend,
 }
@@ -247,6 +279,7 @@ pub struct EdgeStudy {
     pub dark: f64,
     pub light: f64,
     pub edge_angle_deg: f64,
+    pub emitter: EdgeEmitter,
     pub v_on: f64,
     pub v_off: f64,
     pub points: Vec<EdgePoint>,
@@ -275,7 +308,10 @@ impl EdgeSpec {
         SensorPose {
             xy_mm: [p, 0.0],
             height_mm: self.height_mm,
-            baseline_rad: 0.0,
+            baseline_rad: match self.emitter {
+                EdgeEmitter::Light => 0.0,
+                EdgeEmitter::Dark => std::f64::consts::PI,
+            },
         }
     }
 
@@ -344,6 +380,7 @@ impl EdgeSpec {
             dark: self.dark,
             light: self.light,
             edge_angle_deg: self.edge_angle_deg,
+            emitter: self.emitter,
             v_on: s.v_on(),
             v_off: s.v_off(),
             points,
@@ -495,7 +532,8 @@ impl TriggerHeightSpec {
 }
 
 /// Flux and trigger state along a straight path over printed artwork, the sensor's
-/// baseline along the path.
+/// baseline along the path (receiver to emitter, the emitter ahead unless
+/// [`ScanEmitter::Behind`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScanSpec {
@@ -516,6 +554,9 @@ pub struct ScanSpec {
     pub step_mm: f64,
     /// Face height above the surface (mm).
     pub height_mm: f64,
+    /// Where the emitter is along the path.
+    #[serde(default)]
+    pub emitter: ScanEmitter,
     pub sensor: Option<SensorConfig>,
     pub backend: Backend,
 }
@@ -541,6 +582,7 @@ pub struct ScanStudy {
     pub ink_reflectance: f64,
     pub paper: String,
     pub paper_reflectance: f64,
+    pub emitter: ScanEmitter,
     pub backend: BackendReport,
     pub points: Vec<ScanPoint>,
     /// The calibrated thresholds (V); not in the JSON.
@@ -574,7 +616,12 @@ impl ScanSpec {
                 (d, [from[0] + d * dir[0], from[1] + d * dir[1]])
             })
             .collect();
-        (points, dir[1].atan2(dir[0]))
+        let along = dir[1].atan2(dir[0]);
+        let baseline = match self.emitter {
+            ScanEmitter::Ahead => along,
+            ScanEmitter::Behind => along + std::f64::consts::PI,
+        };
+        (points, baseline)
     }
 
     pub fn validate(&self) -> Result<(), Error> {
@@ -653,6 +700,7 @@ impl ScanSpec {
             height_mm: self.height_mm,
             ink: self.ink.clone(),
             ink_reflectance: ink,
+            emitter: self.emitter,
             paper: self.paper.clone(),
             paper_reflectance: paper,
             backend: BackendReport::of(&b),
@@ -750,9 +798,16 @@ impl fmt::Display for EdgeStudy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "sensor edge at height {} mm, dark ρ = {}, light ρ = {}, edge {}° from perpendicular to the baseline\n\
-             positions along the baseline, dark side negative; fired: travelling dark to light; noiseless signal\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
-            self.height_mm, self.dark, self.light, self.edge_angle_deg
+            "sensor edge at height {} mm, dark ρ = {}, light ρ = {}, edge {}° from perpendicular to the baseline, emitter on the {} side\n\
+             positions of the package centre along the baseline (receiver to emitter), dark side negative; fired: travelling dark to light; noiseless signal\n\n  position (mm)     flux (nW)  fired  fired (light to dark)\n",
+            self.height_mm,
+            self.dark,
+            self.light,
+            self.edge_angle_deg,
+            match self.emitter {
+                EdgeEmitter::Light => "light",
+                EdgeEmitter::Dark => "dark",
+            }
         )?;
         for p in &self.points {
             let (r, d) = (yes(p.fired), yes(p.fired_light_to_dark));
@@ -902,7 +957,7 @@ impl TriggerHeightStudy {
 /// The text of `coincide sensor scan`: a row per sample along the path.
 impl fmt::Display for ScanStudy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "sensor scan over artwork at {} mm ({} ρ = {}, {} ρ = {}); baseline along the path\n\n  distance (mm)        x (mm)        y (mm)     flux (nW)  fired\n", self.height_mm, self.ink, self.ink_reflectance, self.paper, self.paper_reflectance)?;
+        write!(f, "sensor scan over artwork at {} mm ({} ρ = {}, {} ρ = {}); baseline along the path, the emitter {} the receiver\n\n  distance (mm)        x (mm)        y (mm)     flux (nW)  fired\n", self.height_mm, self.ink, self.ink_reflectance, self.paper, self.paper_reflectance, match self.emitter { ScanEmitter::Ahead => "ahead of", ScanEmitter::Behind => "behind" })?;
         for p in &self.points {
             let (d, x, y) = (p.distance_mm, p.x_mm, p.y_mm);
             let fired = yes(p.fired);
@@ -1012,6 +1067,7 @@ mod tests {
             light: 0.85,
             positions_mm: (0..=16).map(|i| -4.0 + 0.5 * f64::from(i)).collect(),
             edge_angle_deg: 0.0,
+            emitter: EdgeEmitter::Light,
             sensor: None,
             backend: Backend::Cpu,
         };
@@ -1032,6 +1088,48 @@ mod tests {
         assert!(!e.points[0].fired && e.points[16].fired && !e.points[0].fired_light_to_dark);
     }
 
+    /// The package turned half round (`--emitter dark`) over an edge is the default
+    /// package over the mirrored edge: the flux at position x with the emitter on the
+    /// dark side equals the flux at −x with the emitter on the light side and the two
+    /// sides' reflectances swapped (the package is symmetric across its baseline).
+    #[test]
+    fn the_emitter_side_turns_the_package_half_round() {
+        let spec = |emitter, dark, light| EdgeSpec {
+            height_mm: 7.0,
+            dark,
+            light,
+            positions_mm: (0..=8).map(|i| -4.0 + f64::from(i)).collect(),
+            edge_angle_deg: 0.0,
+            emitter,
+            sensor: None,
+            backend: Backend::Cpu,
+        };
+        let turned = quiet(|n, p| spec(EdgeEmitter::Dark, 0.05, 0.85).run(false, n, p)).unwrap();
+        let mirrored = quiet(|n, p| spec(EdgeEmitter::Light, 0.85, 0.05).run(false, n, p)).unwrap();
+        let peak = turned.points.iter().map(|p| p.flux_w).fold(0.0, f64::max);
+        for (a, b) in turned.points.iter().zip(mirrored.points.iter().rev()) {
+            assert_eq!(a.position_mm, -b.position_mm);
+            assert!(
+                (a.flux_w - b.flux_w).abs() <= 1e-6 * peak,
+                "at {} mm: {} vs {}",
+                a.position_mm,
+                a.flux_w,
+                b.flux_w
+            );
+        }
+        // And it is not the default orientation: the emitter's side matters.
+        let default = quiet(|n, p| spec(EdgeEmitter::Light, 0.05, 0.85).run(false, n, p)).unwrap();
+        let differs = turned
+            .points
+            .iter()
+            .zip(&default.points)
+            .any(|(a, b)| (a.flux_w - b.flux_w).abs() > 1e-3 * peak);
+        assert!(
+            differs,
+            "the emitter side should change the flux near the edge"
+        );
+    }
+
     #[test]
     fn out_of_range_input_is_bad_input_naming_the_option() {
         let curve = |reflectance, heights_mm: Vec<f64>| CurveSpec {
@@ -1050,6 +1148,7 @@ mod tests {
             to_mm: [10.0, 0.0],
             step_mm: 1.0,
             height_mm: 7.0,
+            emitter: ScanEmitter::Ahead,
             sensor: None,
             backend: Backend::Cpu,
         };

@@ -44,3 +44,9 @@ bench:
 test-slurm: setup
 	$(CARGO) build --quiet --bin coincide
 	bash scripts/slurm/test-slurm.sh
+
+# The fuzz targets (fuzz/, cargo fuzz on the stable compiler): every kept input and
+# 20,000 new ones per target. `scripts/fuzz.sh campaign` runs the long campaigns.
+.PHONY: fuzz-smoke
+fuzz-smoke: setup
+	bash scripts/fuzz.sh smoke

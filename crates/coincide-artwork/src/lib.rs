@@ -132,6 +132,25 @@ impl Raster {
     /// Reads a PNG (any colour type; converted to luma) placed at `top_left_mm` with
     /// `dpi` pixels per inch.
     pub fn read_png(path: &Path, top_left_mm: [f64; 2], dpi: f64) -> Result<Self, ArtworkError> {
+        // A FIFO would block the decoder for ever; a device or directory is no artwork.
+        let bytes = coincide_arm::read_input_file(path, MAX_ARTWORK_FILE_BYTES).map_err(|e| {
+            ArtworkError::Read {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
+        })?;
+        Self::decode_png(&bytes, top_left_mm, dpi).map_err(|e| match e {
+            ArtworkError::Read { message, .. } => ArtworkError::Read {
+                path: path.display().to_string(),
+                message,
+            },
+            other => other,
+        })
+    }
+
+    /// [`Raster::read_png`] from the file's bytes (the decoder's memory limits apply:
+    /// a PNG that claims more pixels than fit is refused, not allocated).
+    pub fn decode_png(bytes: &[u8], top_left_mm: [f64; 2], dpi: f64) -> Result<Self, ArtworkError> {
         if !(dpi.is_finite() && dpi > 0.0) {
             return Err(ConfigError::out_of_range(
                 "artwork dpi",
@@ -140,16 +159,17 @@ impl Raster {
             )
             .into());
         }
-        // A FIFO would block the decoder for ever; a device or directory is no artwork.
-        coincide_arm::check_input_file(path, MAX_ARTWORK_FILE_BYTES).map_err(|e| {
-            ArtworkError::Read {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            }
-        })?;
-        let img = image::open(path)
+        if top_left_mm.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::out_of_range(
+                "artwork top_left_mm",
+                top_left_mm[0] + top_left_mm[1],
+                "must be a finite position in mm",
+            )
+            .into());
+        }
+        let img = image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
             .map_err(|e| ArtworkError::Read {
-                path: path.display().to_string(),
+                path: "(PNG bytes)".into(),
                 message: e.to_string(),
             })?
             .to_luma8();

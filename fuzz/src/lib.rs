@@ -1,0 +1,188 @@
+//! What each fuzz target does with its bytes, as plain functions: the `fuzz_targets`
+//! call them under libFuzzer, and `cargo test` here replays the corpora and every
+//! kept crash through them on a stable compiler.
+//!
+//! A target's contract is the project's: any input ends in `Ok` or a typed error,
+//! never a panic, an abort, a hang or an allocation beyond the stated bounds.
+
+use coincide_arm::{ArmConfig, Joints};
+use coincide_engine::{AnalyticRig, Engine, EngineConfig, IdealSensor, StartRegion};
+use coincide_sensor::{Sensor, SensorConfig, SensorPose, Surface};
+use coincide_target::TargetDescriptor;
+
+/// The settings files a first byte selects (its value modulo their number).
+pub const SETTINGS_KINDS: [&str; 7] = [
+    "arm",
+    "engine",
+    "target",
+    "sensor",
+    "start_region",
+    "inks",
+    "engine-run",
+];
+
+/// The README's default start (deg).
+const START_DEG: [f64; 3] = [-8.0, 38.0, 277.0];
+
+/// One settings file: the first byte picks its kind, the rest is its text. A file that
+/// parses and validates must then be usable: an arm, engine or target file runs a
+/// whole initialization on the analytic rig; a sensor file builds the sensor and
+/// evaluates its flux at one height.
+pub fn settings(data: &[u8]) {
+    let Some((&kind, text)) = data.split_first() else {
+        return;
+    };
+    let Ok(text) = std::str::from_utf8(text) else {
+        return;
+    };
+    match usize::from(kind) % SETTINGS_KINDS.len() {
+        0 => {
+            if let Ok(arm) = toml::from_str::<ArmConfig>(text) {
+                if arm.validate().is_ok() {
+                    initialize(
+                        arm,
+                        TargetDescriptor::teachmover_t(),
+                        EngineConfig::default(),
+                    );
+                }
+            }
+        }
+        1 => {
+            if let Ok(engine) = toml::from_str::<EngineConfig>(text) {
+                if engine.validate().is_ok() {
+                    initialize(
+                        ArmConfig::teachmover(),
+                        TargetDescriptor::teachmover_t(),
+                        engine,
+                    );
+                }
+            }
+        }
+        2 => {
+            if let Ok(target) = toml::from_str::<TargetDescriptor>(text) {
+                if target.validate().is_ok() {
+                    initialize(
+                        ArmConfig::teachmover(),
+                        target.clone(),
+                        EngineConfig::default(),
+                    );
+                    let _ = coincide_artwork::target_bounds(&target);
+                }
+            }
+        }
+        3 => {
+            if let Ok(config) = toml::from_str::<SensorConfig>(text) {
+                if config.validate().is_ok() {
+                    if let Ok(sensor) = Sensor::new(config) {
+                        let f = sensor.uniform_flux_w(8.0, 0.85);
+                        assert!(f.is_finite() && f >= 0.0, "a validated sensor's flux {f}");
+                    }
+                }
+            }
+        }
+        4 => {
+            if let Ok(region) = toml::from_str::<StartRegion>(text) {
+                if region.validate().is_ok() {
+                    let arm = ArmConfig::teachmover();
+                    let target = TargetDescriptor::teachmover_t();
+                    let _ = region.joint_box(&arm, &target);
+                    let _ = region.pose(&arm, &target, [6.0, 30.0, 20.0]);
+                }
+            }
+        }
+        5 => {
+            if let Ok(inks) = toml::from_str::<coincide_artwork::Inks>(text) {
+                let _ = inks.get("paper");
+            }
+        }
+        _ => {
+            // An engine file with a region, run from the region's centre.
+            if let Ok(engine) = toml::from_str::<EngineConfig>(text) {
+                if engine.validate().is_ok() {
+                    let arm = ArmConfig::teachmover();
+                    let target = TargetDescriptor::teachmover_t();
+                    if let Some((centre, _)) = engine.start_region.joint_box(&arm, &target) {
+                        let start = Joints::from_deg(centre[0], centre[1], centre[2]);
+                        run_from(arm, target, engine, start);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// A whole initialization on the analytic rig from the default start: it must end
+/// (an outcome or an error), whatever the validated settings.
+fn initialize(arm: ArmConfig, target: TargetDescriptor, engine: EngineConfig) {
+    let start = Joints::from_deg(START_DEG[0], START_DEG[1], START_DEG[2]);
+    run_from(arm, target, engine, start);
+}
+
+fn run_from(arm: ArmConfig, target: TargetDescriptor, config: EngineConfig, start: Joints) {
+    let sensor = IdealSensor::new(config.trigger_height_mm);
+    let Ok(mut engine) = Engine::new(arm.clone(), &target, config, start) else {
+        return;
+    };
+    let mut rig = AnalyticRig::new(arm, target, sensor, start);
+    let mut requests = 0u32;
+    let _ = coincide_engine::run(&mut engine, &mut rig, |_| {
+        requests += 1;
+        assert!(requests < 100_000, "an initialization that does not end");
+    });
+}
+
+/// An artwork PNG: decoded at 300 dpi, then read as a surface at a few points.
+pub fn artwork(data: &[u8]) {
+    let Ok(raster) = coincide_artwork::Raster::decode_png(data, [0.0, 0.0], 300.0) else {
+        return;
+    };
+    let (w, h) = (f64::from(raster.width), f64::from(raster.height));
+    assert_eq!(raster.grey.len() as f64, w * h, "one grey level per pixel");
+    let Ok(surface) = coincide_artwork::ArtworkSurface::new(raster, 0.05, 0.85, 0.85) else {
+        return;
+    };
+    let mm = 25.4 / 300.0;
+    for (fx, fy) in [(0.0, 0.0), (0.5, 0.5), (1.0, 1.0), (0.25, 0.9), (-0.1, 1.1)] {
+        let r = surface.reflectance([fx * w * mm, -fy * h * mm]);
+        assert!((0.0..=1.0).contains(&r), "reflectance {r}");
+    }
+    let _ = SensorPose::at_height(8.0);
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    /// Every input kept for a target (its seed corpus and its regressions) passes.
+    fn replay(target: &str, run: fn(&[u8])) -> usize {
+        let mut n = 0;
+        for dir in ["corpus", "regressions"] {
+            let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join(dir).join(target);
+            let Ok(entries) = std::fs::read_dir(&dir) else {
+                continue;
+            };
+            for e in entries.flatten() {
+                let bytes = std::fs::read(e.path()).expect("a corpus file");
+                run(&bytes);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn the_settings_corpus_passes() {
+        assert!(
+            replay("settings", super::settings) > 0,
+            "a seed corpus is kept"
+        );
+    }
+
+    #[test]
+    fn the_artwork_corpus_passes() {
+        assert!(
+            replay("artwork", super::artwork) > 0,
+            "a seed corpus is kept"
+        );
+    }
+}

@@ -355,3 +355,296 @@ fn live_runs_without_a_start_succeed_from_50_hidden_starts_in_the_region() {
         );
     }
 }
+
+/// What a scripted controller saw: the `@STEP` lines, and those after its first lie.
+#[derive(Debug, Default)]
+struct PeerReport {
+    steps: usize,
+    steps_after_lie: usize,
+    lied_at_command: Option<usize>,
+}
+
+/// A scripted controller: the answer to each command line and its index.
+type Script = dyn FnMut(&str, usize) -> Answer + Send;
+
+/// How a scripted controller answers one command line.
+enum Answer {
+    /// Honest bytes.
+    Honest(String),
+    /// A lie: from here on, no `@STEP` may come.
+    Lie(String),
+    /// A lie that never ends: a stream of line ends instead of any reply, for ever.
+    Flood,
+}
+
+/// A controller on the emulator's end of a real pseudo-terminal, answering each
+/// CR-ended command with `answer(command, index)`; ends when `stop` is set.
+fn scripted_peer<P: std::io::Read + std::io::Write>(
+    mut port: P,
+    stop: Arc<AtomicBool>,
+    mut answer: impl FnMut(&str, usize) -> Answer,
+) -> PeerReport {
+    let mut report = PeerReport::default();
+    let mut pending: Vec<u8> = Vec::new();
+    let mut commands = 0usize;
+    let mut flooding = false;
+    let flood = [b'\r'; 1024];
+    while !stop.load(Ordering::SeqCst) {
+        // Until the line is full (a write times out), so that the flood never pauses
+        // while this end waits for a command; a full line is no reason to stop it.
+        for _ in 0..64 {
+            if !flooding || !matches!(port.write(&flood), Ok(n) if n > 0) {
+                break;
+            }
+        }
+        let mut chunk = [0u8; 256];
+        match port.read(&mut chunk) {
+            Ok(0) => break,
+            Ok(n) => pending.extend_from_slice(&chunk[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => continue,
+            Err(_) => break,
+        }
+        while let Some(end) = pending.iter().position(|b| *b == b'\r') {
+            let line: Vec<u8> = pending.drain(..=end).collect();
+            let text = String::from_utf8_lossy(&line[..end]).trim().to_string();
+            if text.is_empty() {
+                continue;
+            }
+            commands += 1;
+            if text.starts_with("@STEP") {
+                report.steps += 1;
+                if report.lied_at_command.is_some_and(|at| at < commands) {
+                    report.steps_after_lie += 1;
+                }
+            }
+            if flooding {
+                continue;
+            }
+            let reply = match answer(&text, commands) {
+                Answer::Honest(r) => r,
+                Answer::Lie(r) => {
+                    report.lied_at_command.get_or_insert(commands);
+                    r
+                }
+                Answer::Flood => {
+                    report.lied_at_command.get_or_insert(commands);
+                    flooding = true;
+                    continue;
+                }
+            };
+            if port
+                .write_all(reply.as_bytes())
+                .and_then(|()| port.flush())
+                .is_err()
+            {
+                return report;
+            }
+        }
+    }
+    report
+}
+
+/// Runs `coincide init --rig live --port <pty> extra...` against the scripted
+/// controller `answer`, giving up after `bound` (a hang is a failure, not a stuck
+/// test); returns the exit code, stderr, the run's wall time and what the peer saw.
+fn against_scripted_peer(
+    answer: impl FnMut(&str, usize) -> Answer + Send + 'static,
+    extra: &[&str],
+    bound: std::time::Duration,
+) -> (u8, String, std::time::Duration, PeerReport) {
+    let line = pty().unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let s = stop.clone();
+    let master = line.master;
+    let peer = std::thread::spawn(move || scripted_peer(master, s, answer));
+    let mut args: Vec<String> = ["init", "--rig", "live", "--port", &line.path]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.extend(extra.iter().map(|a| a.to_string()));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let clock = std::time::Instant::now();
+    std::thread::spawn(move || {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (code, _, err) = coincide(&args);
+        let _ = tx.send((code, err));
+    });
+    let got = rx.recv_timeout(bound);
+    let elapsed = clock.elapsed();
+    stop.store(true, Ordering::SeqCst);
+    let report = peer.join().unwrap();
+    let Ok((code, err)) = got else {
+        panic!(
+            "the live run did not end within {bound:?} (the peer got {} @STEP, {} after its first lie)",
+            report.steps, report.steps_after_lie
+        );
+    };
+    drop(line.slave);
+    (code, err, elapsed, report)
+}
+
+/// An honest controller's reply to `cmd` with the registers at `counts` (the sensor never
+/// fires).
+fn honest_reply(counts: &mut [i64; 6], cmd: &str) -> String {
+    if let Some(args) = cmd.strip_prefix("@STEP ") {
+        let v: Vec<i64> = args.split(',').map(|x| x.parse().unwrap()).collect();
+        for m in 0..6 {
+            counts[m] += v[1 + m];
+        }
+        "0\r".into()
+    } else {
+        let c = counts.map(|c| c.to_string()).join(",");
+        registers_reply(&format!("{c},0"))
+    }
+}
+
+/// `0` then a register line.
+fn registers_reply(counts: &str) -> String {
+    format!("0\r{counts}\r")
+}
+
+#[test]
+fn registers_that_do_not_move_as_commanded_stop_the_run_before_its_next_step() {
+    // The issue's peer: every @STEP answered `0`, the registers never change (the lie
+    // is the first @STEP's acknowledgement); then registers that move twice what was
+    // commanded.
+    let stuck = |cmd: &str, _| match cmd.split(' ').next() {
+        Some("@STEP") => Answer::Lie("0\r".into()),
+        _ => Answer::Honest(registers_reply("0,0,0,0,0,0,0")),
+    };
+    let mut doubled = [0i64; 6];
+    let doubling = move |cmd: &str, _| {
+        if let Some(args) = cmd.strip_prefix("@STEP ") {
+            let v: Vec<i64> = args.split(',').map(|x| x.parse().unwrap()).collect();
+            for m in 0..6 {
+                doubled[m] += 2 * v[1 + m];
+            }
+            Answer::Lie("0\r".into())
+        } else {
+            let c = doubled.map(|c| c.to_string()).join(",");
+            Answer::Honest(registers_reply(&format!("{c},0")))
+        }
+    };
+    let peers: [(&str, Box<Script>); 2] =
+        [("stuck", Box::new(stuck)), ("doubled", Box::new(doubling))];
+    for (name, peer) in peers {
+        let (code, err, elapsed, report) = against_scripted_peer(
+            peer,
+            &["--start", "waist=-8"],
+            std::time::Duration::from_secs(30),
+        );
+        assert_eq!(code, 1, "{name}: {err}");
+        assert_eq!(report.steps, 1, "{name}: {report:?}\n{err}");
+        assert_eq!(report.steps_after_lie, 0, "{name}: {report:?}\n{err}");
+        // The message names what was commanded and what the registers read.
+        assert!(
+            err.contains("did not move as commanded") && err.contains("@STEP"),
+            "{name}: {err}"
+        );
+        assert!(err.contains("no further motion is sent"), "{name}: {err}");
+        assert!(elapsed < std::time::Duration::from_secs(10), "{name}");
+    }
+}
+
+#[test]
+fn impossible_register_readings_stop_the_run_and_nothing_moves_after_them() {
+    let absurd = format!(
+        "{},{},{},{},0,{},0",
+        i64::MAX,
+        i64::MIN,
+        i64::MAX,
+        i64::MIN,
+        i64::MAX
+    );
+    // Absurd from the first @READ (nothing may move at all), and from the first @READ
+    // after a motion.
+    for honest_reads in [0usize, 1] {
+        let absurd = absurd.clone();
+        let mut reads = 0usize;
+        let peer = move |cmd: &str, _| match cmd.split(' ').next() {
+            Some("@STEP") => Answer::Honest("0\r".into()),
+            _ if reads >= honest_reads => {
+                reads += 1;
+                Answer::Lie(registers_reply(&absurd))
+            }
+            _ => {
+                reads += 1;
+                Answer::Honest(registers_reply("0,0,0,0,0,0,0"))
+            }
+        };
+        let (code, err, _, report) = against_scripted_peer(
+            peer,
+            &["--start", "waist=-8"],
+            std::time::Duration::from_secs(30),
+        );
+        assert_eq!(code, 1, "{err}");
+        assert_eq!(report.steps_after_lie, 0, "{report:?}\n{err}");
+        assert!(report.lied_at_command.is_some(), "{report:?}");
+        // Named: the command and the reading.
+        assert!(
+            err.contains("impossible answer to '@READ'")
+                && err.contains(&i64::MAX.to_string())
+                && err.contains("register_limit_half_steps"),
+            "{err}"
+        );
+    }
+}
+
+#[test]
+fn a_stream_of_newlines_ends_in_a_clear_error_within_seconds() {
+    // Honest for the connection and a few motions, then line ends for ever.
+    let mut counts = [0i64; 6];
+    let peer = move |cmd: &str, n: usize| {
+        if n > 6 {
+            return Answer::Flood;
+        }
+        Answer::Honest(honest_reply(&mut counts, cmd))
+    };
+    let (code, err, elapsed, report) = against_scripted_peer(
+        peer,
+        &["--start", "waist=-8"],
+        std::time::Duration::from_secs(30),
+    );
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("did not fall silent"), "{err}");
+    assert!(err.contains("no further motion is sent"), "{err}");
+    assert_eq!(report.steps_after_lie, 0, "{report:?}");
+    assert!(elapsed < std::time::Duration::from_secs(10), "{elapsed:?}");
+}
+
+#[test]
+fn a_port_that_is_not_a_terminal_is_bad_input() {
+    let dir = scratch_dir("live-not-a-terminal");
+    let file = dir.join("regular-file");
+    std::fs::write(&file, "").unwrap();
+    let fifo = dir.join("fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    for (path, what) in [
+        ("/dev/null", "not a terminal"),
+        (file.to_str().unwrap(), "a regular file"),
+        (dir.to_str().unwrap(), "a directory"),
+        (fifo.to_str().unwrap(), "a FIFO"),
+    ] {
+        let (code, _, err) = coincide(&["init", "--rig", "live", "--port", path]);
+        assert_eq!(code, 2, "{path}: {err}");
+        assert!(err.contains(path) && err.contains(what), "{path}: {err}");
+        // The sensor board's port is checked the same way.
+        let line = pty().unwrap();
+        let (code, _, err) = coincide(&[
+            "init",
+            "--rig",
+            "live",
+            "--port",
+            &line.path,
+            "--sensor-port",
+            path,
+        ]);
+        assert_eq!(code, 2, "{path}: {err}");
+        assert!(err.contains("--sensor-port"), "{path}: {err}");
+    }
+}

@@ -81,6 +81,7 @@ pub fn run(
         silent_after: args.silent_after,
         disconnect_after: args.disconnect_after,
         seed: spec.seed,
+        ..Faults::default()
     };
     let line = pty().map_err(CliError::failed)?;
     let board = if args.sensor_board {

@@ -40,6 +40,20 @@ pub struct LiveConfig {
     /// operator's start pose and the registers, takes the sensor face below this, whatever
     /// the engine asks (the engine keeps `min_clearance_mm`, which is higher).
     pub hard_floor_mm: f64,
+    /// How far (half-steps, per motor) the registers may differ from the sum of the
+    /// steps commanded since the first reading. The registers count the controller's own
+    /// steps (there is no encoder), so 0, the default, asks for an exact match: any
+    /// difference means the controller did not make what it acknowledged (or a reply was
+    /// misread twice alike), and the run stops before the next motion. The slack is on
+    /// the running total, so a register that lags by one half-step a step is caught after
+    /// `register_slack_half_steps + 1` half-steps.
+    pub register_slack_half_steps: u32,
+    /// The largest register magnitude the driver believes (half-steps). The registers
+    /// count from power-on or `@RESET`, and no motor's whole travel passes about 3,600
+    /// half-steps (the shoulder's 179° at 19.64 half-steps per degree; the gripper motor
+    /// also carries the elbow's counts), so a reading beyond this is an impossible answer:
+    /// the run stops there, and no motion is ever sent that would take a register past it.
+    pub register_limit_half_steps: u32,
 }
 
 impl Default for LiveConfig {
@@ -56,6 +70,8 @@ impl Default for LiveConfig {
             seek_step_half_steps: 1,
             gripper_follows_elbow: true,
             hard_floor_mm: 0.0,
+            register_slack_half_steps: 0,
+            register_limit_half_steps: 10_000,
         }
     }
 }
@@ -68,7 +84,7 @@ impl LiveConfig {
 
     /// Checks every value, naming the one out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 7] = [
+        let ranges: [(&str, f64, f64, f64); 9] = [
             ("live.baud", f64::from(self.baud), 110.0, 115_200.0),
             (
                 "live.reply_timeout_ms",
@@ -90,6 +106,18 @@ impl LiveConfig {
                 f64::from(self.seek_step_half_steps),
                 1.0,
                 100.0,
+            ),
+            (
+                "live.register_slack_half_steps",
+                f64::from(self.register_slack_half_steps),
+                0.0,
+                100.0,
+            ),
+            (
+                "live.register_limit_half_steps",
+                f64::from(self.register_limit_half_steps),
+                100.0,
+                1_000_000.0,
             ),
         ];
         for (name, value, lo, hi) in ranges {

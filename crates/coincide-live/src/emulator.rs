@@ -12,10 +12,25 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serialport::SerialPort;
 
-use crate::protocol::{read_line, write_all};
+use crate::protocol::{read_line, write_all, Line};
 use crate::LiveConfig;
 
-/// Faults the emulator injects (all off by default).
+/// A controller that lies, from a command on (the hostile peers of issue 16): what the
+/// driver must catch before its next motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hostile {
+    /// Every `@STEP` is acknowledged (`0`) but nothing moves: the registers never change.
+    StuckRegisters,
+    /// `@READ` answers registers no motor can reach (`i64::MAX`, `i64::MIN`, ...).
+    AbsurdRegisters,
+    /// The arm makes each `@STEP`, but the registers count it twice.
+    DoubledRegisters,
+    /// Instead of replies, a stream of line ends that never stops.
+    NewlineFlood,
+}
+
+/// Faults the emulator injects (all off by default). Every random draw comes from
+/// `seed`, so a run is reproducible.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Faults {
     /// Every reply waits this long before it is sent (ms).
@@ -30,6 +45,90 @@ pub struct Faults {
     pub disconnect_after: Option<u64>,
     /// Seed of the byte faults.
     pub seed: u64,
+    /// Each reply waits a further uniform 0 to this many ms (a jittery line).
+    pub jitter_ms: u64,
+    /// Probability that a whole reply is withheld (the command itself is carried out).
+    pub reply_drop_probability: f64,
+    /// Probability that each commanded half-step slips (the motor misses it; the
+    /// registers count it all the same, as a stepper without an encoder does).
+    pub missed_step_probability: f64,
+    /// A lie the controller starts telling at command `hostile_after + 1`.
+    pub hostile: Option<Hostile>,
+    /// The commands answered honestly before `hostile` starts.
+    pub hostile_after: u64,
+}
+
+impl Faults {
+    /// A random mix of faults, drawn from `seed` (the soak's): each kind on with some
+    /// probability, at a rate that some runs survive and some do not. No hostile lies.
+    pub fn mixed(seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_f417);
+        let mut on = |p: f64| rng.random_bool(p);
+        let (delay, jitter, drop, garble, reply_drop, missed, silent, disconnect) = (
+            on(0.3),
+            on(0.3),
+            on(0.3),
+            on(0.3),
+            on(0.3),
+            on(0.2),
+            on(0.1),
+            on(0.1),
+        );
+        Self {
+            delay_ms: if delay { rng.random_range(1..=4) } else { 0 },
+            jitter_ms: if jitter { rng.random_range(1..=6) } else { 0 },
+            drop_probability: if drop {
+                rng.random_range(0.0..0.01)
+            } else {
+                0.0
+            },
+            garble_probability: if garble {
+                rng.random_range(0.0..0.01)
+            } else {
+                0.0
+            },
+            reply_drop_probability: if reply_drop {
+                rng.random_range(0.0..0.03)
+            } else {
+                0.0
+            },
+            missed_step_probability: if missed {
+                rng.random_range(0.0..0.01)
+            } else {
+                0.0
+            },
+            silent_after: silent.then(|| rng.random_range(1..400)),
+            disconnect_after: disconnect.then(|| rng.random_range(1..400)),
+            seed,
+            hostile: None,
+            hostile_after: 0,
+        }
+    }
+
+    /// The kinds of fault that are on, for reports (e.g. `delay+drop`; `none`).
+    pub fn kinds(&self) -> String {
+        let mut k: Vec<&str> = Vec::new();
+        for (on, name) in [
+            (self.delay_ms > 0, "delay"),
+            (self.jitter_ms > 0, "jitter"),
+            (self.drop_probability > 0.0, "drop"),
+            (self.garble_probability > 0.0, "garble"),
+            (self.reply_drop_probability > 0.0, "reply-drop"),
+            (self.missed_step_probability > 0.0, "missed-steps"),
+            (self.silent_after.is_some(), "silence"),
+            (self.disconnect_after.is_some(), "disconnect"),
+            (self.hostile.is_some(), "hostile"),
+        ] {
+            if on {
+                k.push(name);
+            }
+        }
+        if k.is_empty() {
+            "none".into()
+        } else {
+            k.join("+")
+        }
+    }
 }
 
 impl Default for Faults {
@@ -41,6 +140,11 @@ impl Default for Faults {
             silent_after: None,
             disconnect_after: None,
             seed: 1,
+            jitter_ms: 0,
+            reply_drop_probability: 0.0,
+            missed_step_probability: 0.0,
+            hostile: None,
+            hostile_after: 0,
         }
     }
 }
@@ -49,6 +153,14 @@ impl Default for Faults {
 #[derive(Debug, Clone, PartialEq)]
 pub struct EmulatorReport {
     pub commands: u64,
+    /// `@STEP` lines received (answered or not).
+    pub steps: u64,
+    /// The command at which the first hostile answer was sent (1 = the first command).
+    pub first_lie_at: Option<u64>,
+    /// `@STEP` lines received after the first hostile answer: the driver must send none.
+    pub steps_after_lie: u64,
+    /// Half-steps the motors missed (`missed_step_probability`).
+    pub missed_half_steps: u64,
     /// The arm's true pose at the end (work-space angles).
     pub truth: Joints,
     /// The motor registers at the end.
@@ -69,6 +181,10 @@ pub struct Emulator {
     faults: Faults,
     rng: ChaCha8Rng,
     commands: u64,
+    steps: u64,
+    first_lie_at: Option<u64>,
+    steps_after_lie: u64,
+    missed_half_steps: u64,
 }
 
 impl Emulator {
@@ -89,6 +205,10 @@ impl Emulator {
             rng: ChaCha8Rng::seed_from_u64(faults.seed),
             faults,
             commands: 0,
+            steps: 0,
+            first_lie_at: None,
+            steps_after_lie: 0,
+            missed_half_steps: 0,
         }
     }
 
@@ -96,11 +216,52 @@ impl Emulator {
         self.rig.truth().unwrap_or_default()
     }
 
-    /// The reply to one command line (without faults); `None` for an unknown command
-    /// (the real controller ignores what it does not understand).
+    /// The lie in force now, if any.
+    fn lying(&self) -> Option<Hostile> {
+        self.faults
+            .hostile
+            .filter(|_| self.commands > self.faults.hostile_after)
+    }
+
+    fn lied(&mut self) {
+        self.first_lie_at.get_or_insert(self.commands);
+    }
+
+    /// The reply to one command line (without byte faults); `None` for an unknown
+    /// command (the real controller ignores what it does not understand).
     pub fn answer(&mut self, line: &str) -> Option<String> {
         let line = line.trim();
         let (name, args) = line.split_once(' ').unwrap_or((line, ""));
+        match (name, self.lying()) {
+            ("@READ", Some(Hostile::AbsurdRegisters)) => {
+                self.lied();
+                Some(format!(
+                    "0\r{},{},{},{},{},{},0\r",
+                    i64::MAX,
+                    i64::MIN,
+                    i64::MAX,
+                    i64::MIN,
+                    0,
+                    i64::MAX
+                ))
+            }
+            ("@STEP", Some(Hostile::StuckRegisters)) => {
+                self.lied();
+                Some("0\r".into())
+            }
+            ("@STEP", Some(Hostile::DoubledRegisters)) => {
+                let reply = self.step(args);
+                if reply == "0\r" {
+                    self.lied();
+                    self.step_registers(args);
+                }
+                Some(reply)
+            }
+            _ => self.honest(name, args),
+        }
+    }
+
+    fn honest(&mut self, name: &str, args: &str) -> Option<String> {
         match name {
             "@READ" => {
                 let bit = u32::from(self.fired == self.config.sensor_active_high)
@@ -121,6 +282,33 @@ impl Emulator {
         }
     }
 
+    /// The registers counted again for `args` (a valid `@STEP`'s).
+    fn step_registers(&mut self, args: &str) {
+        let v: Vec<i64> = args
+            .split(',')
+            .filter_map(|x| x.trim().parse::<i64>().ok())
+            .collect();
+        for m in 0..6 {
+            if let Some(d) = v.get(1 + m) {
+                self.counts[m] = self.counts[m].saturating_add(*d);
+            }
+        }
+    }
+
+    /// The half-steps of `n` the motor makes (each of them slips with
+    /// `missed_step_probability`).
+    fn made(&mut self, n: i64) -> i64 {
+        let p = self.faults.missed_step_probability;
+        if p <= 0.0 {
+            return n;
+        }
+        let missed = (0..n.unsigned_abs())
+            .filter(|_| self.rng.random_bool(p.min(1.0)))
+            .count() as i64;
+        self.missed_half_steps += missed.unsigned_abs();
+        n.signum() * (n.abs() - missed)
+    }
+
     fn step(&mut self, args: &str) -> String {
         let v: Result<Vec<i64>, _> = args.split(',').map(|x| x.trim().parse::<i64>()).collect();
         let Ok(v) = v else {
@@ -137,7 +325,10 @@ impl Emulator {
             if n == 0 {
                 continue;
             }
-            let half_steps = i64::from(self.config.motor_sign[m]) * n;
+            let half_steps = self.made(i64::from(self.config.motor_sign[m]) * n);
+            if half_steps == 0 {
+                continue;
+            }
             let delta_rad = self.arm.half_steps_to_angle(*joint, half_steps);
             match self.rig.execute(&Request::Move {
                 joint: *joint,
@@ -150,9 +341,7 @@ impl Emulator {
                 }
             }
         }
-        for m in 0..6 {
-            self.counts[m] += v[1 + m];
-        }
+        self.step_registers(args);
         "0\r".into()
     }
 
@@ -191,6 +380,10 @@ impl Emulator {
     fn report(&self, why: impl Into<String>) -> EmulatorReport {
         EmulatorReport {
             commands: self.commands,
+            steps: self.steps,
+            first_lie_at: self.first_lie_at,
+            steps_after_lie: self.steps_after_lie,
+            missed_half_steps: self.missed_half_steps,
             truth: self.truth(),
             counts: self.counts,
             why: why.into(),
@@ -212,14 +405,22 @@ impl Emulator {
         let mut line = Vec::new();
         let mut board_line = Vec::new();
         let poll = || Instant::now() + Duration::from_millis(5);
+        let flood = [b'\r'; 1024];
         while !stop.load(Ordering::SeqCst) {
-            let text = match read_line(port.as_mut(), &mut line, poll()) {
-                Ok(Some(text)) => text,
-                Ok(None) => String::new(),
+            let text = match read_line(port.as_mut(), &mut line, poll(), &stop, "serving") {
+                Ok(Line::Text(text)) => text,
+                Ok(Line::Timeout | Line::Overlong(_)) => String::new(),
+                Err(crate::LinkError::Stopped { .. }) => break,
                 Err(e) => return self.report(format!("the line failed: {e}")),
             };
             if !text.is_empty() {
                 self.commands += 1;
+                if text.starts_with("@STEP") {
+                    self.steps += 1;
+                    if self.first_lie_at.is_some_and(|at| at < self.commands) {
+                        self.steps_after_lie += 1;
+                    }
+                }
                 if self
                     .faults
                     .disconnect_after
@@ -228,11 +429,25 @@ impl Emulator {
                     return self.report("disconnected (injected)");
                 }
                 let silent = self.faults.silent_after.is_some_and(|n| self.commands > n);
-                if let Some(reply) = self.answer(&text).filter(|_| !silent) {
-                    if self.faults.delay_ms > 0 {
-                        let until = Instant::now() + Duration::from_millis(self.faults.delay_ms);
+                if self.lying() == Some(Hostile::NewlineFlood) {
+                    self.lied();
+                }
+                let reply = self.answer(&text);
+                let withheld = self.faults.reply_drop_probability > 0.0
+                    && self
+                        .rng
+                        .random_bool(self.faults.reply_drop_probability.min(1.0));
+                let flooding = self.first_lie_at.is_some()
+                    && self.faults.hostile == Some(Hostile::NewlineFlood);
+                if let Some(reply) = reply.filter(|_| !silent && !withheld && !flooding) {
+                    let mut wait = self.faults.delay_ms;
+                    if self.faults.jitter_ms > 0 {
+                        wait += self.rng.random_range(0..=self.faults.jitter_ms);
+                    }
+                    if wait > 0 {
+                        let until = Instant::now() + Duration::from_millis(wait);
                         while Instant::now() < until && !stop.load(Ordering::SeqCst) {
-                            std::thread::sleep(Duration::from_millis(2));
+                            std::thread::sleep(Duration::from_millis(1));
                         }
                     }
                     let bytes = self.faulty(&reply);
@@ -241,14 +456,19 @@ impl Emulator {
                     }
                 }
             }
+            if self.first_lie_at.is_some() && self.faults.hostile == Some(Hostile::NewlineFlood) {
+                // As fast as the line takes them; a full line (nobody reading) is no
+                // failure of the flood.
+                let _ = port.write(&flood);
+            }
             if let Some(b) = board.as_mut() {
-                match read_line(b.as_mut(), &mut board_line, poll()) {
-                    Ok(Some(q)) if q == "S" => {
+                match read_line(b.as_mut(), &mut board_line, poll(), &stop, "serving") {
+                    Ok(Line::Text(q)) if q == "S" => {
                         if let Err(e) = write_all(b.as_mut(), self.board_answer().as_bytes()) {
                             return self.report(format!("the sensor board line failed: {e}"));
                         }
                     }
-                    Ok(_) => {}
+                    Ok(_) | Err(crate::LinkError::Stopped { .. }) => {}
                     Err(e) => return self.report(format!("the sensor board line failed: {e}")),
                 }
             }

@@ -17,6 +17,6 @@ mod protocol;
 mod rig;
 
 pub use config::LiveConfig;
-pub use emulator::{pty, Emulator, EmulatorReport, Faults, Pty};
+pub use emulator::{pty, Emulator, EmulatorReport, Faults, Hostile, Pty};
 pub use protocol::{LinkError, Reading, SensorBoard, TeachMover};
 pub use rig::{LiveRig, Readout};

@@ -5,12 +5,27 @@
 //! A `@STEP` whose reply is lost is never simply sent again: the registers are read
 //! back first, and the step is repeated only if they show it was not made.
 
-use std::io::Read;
+use std::io::IsTerminal;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serialport::{ClearBuffer, SerialPort};
 
 use crate::LiveConfig;
+
+/// The longest reply line believed (bytes): `@READ`'s line of six counts and the input
+/// word is under 160 bytes; a longer one is garbled (a lost line end, or noise).
+pub(crate) const MAX_LINE_BYTES: usize = 256;
+/// The most bytes a wait for one reply line consumes, empty lines included, before it
+/// gives up on the line as garbled: a stream of line ends must not hold it for ever.
+pub(crate) const MAX_REPLY_BYTES: usize = 4096;
+/// A drain (the input flushed before a resynchronisation) ends once the line has been
+/// quiet for the port's read timeout (20 ms); a line that does not fall silent within
+/// this many bytes ...
+pub(crate) const MAX_DRAIN_BYTES: usize = 1024;
+/// ... or this long (ms) is an error, not an endless drain.
+pub(crate) const MAX_DRAIN_MS: u64 = 1000;
 
 /// What went wrong on the link. Every variant says what was sent and what came back.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -18,6 +33,8 @@ use crate::LiveConfig;
 pub enum LinkError {
     #[error("cannot open {port}: {message}")]
     Open { port: String, message: String },
+    #[error("{port} is {what}, not a terminal: give the TeachMover's serial device (e.g. /dev/ttyUSB0) or the path `coincide emulate` prints")]
+    NotATerminal { port: String, what: String },
     #[error("no well-formed reply to '{command}' after {attempts} attempts of {timeout_ms} ms each (last: {last}); check the cable, the baud rate ({baud}) and that the controller is on")]
     NoReply {
         command: String,
@@ -32,6 +49,43 @@ pub enum LinkError {
     Disconnected { message: String },
     #[error("after a lost reply to '{command}' the registers read {counts}, so the arm is not where it should be")]
     Unexpected { command: String, counts: String },
+    #[error("impossible answer to '{command}' {after}: '{reading}' ({why}); the controller cannot be trusted: check the baud rate, the cable and that the port is the TeachMover's")]
+    Impossible {
+        command: String,
+        /// The motion it followed, for the message.
+        after: String,
+        reading: String,
+        why: String,
+    },
+    #[error("the registers read {read:?} (motor counts) {after}, but the steps commanded put them at {expected:?} (slack ±{slack} half-steps, `register_slack_half_steps`): the controller did not move as commanded")]
+    Disagree {
+        after: String,
+        expected: [i64; 6],
+        read: [i64; 6],
+        slack: u32,
+    },
+    #[error("refused '{command}': it would take the registers to {target:?}, past ±{limit} half-steps (`register_limit_half_steps`), which no TeachMover motor can reach")]
+    BeyondRange {
+        command: String,
+        target: [i64; 6],
+        limit: u32,
+    },
+    #[error("the line did not fall silent while {during}: {bytes} bytes within {ms} ms (at most {MAX_DRAIN_BYTES} bytes or {MAX_DRAIN_MS} ms are drained); check the baud rate and that nothing else writes to the port")]
+    Flood {
+        during: String,
+        bytes: usize,
+        ms: u64,
+    },
+    #[error("stopped by the operator (Ctrl-C) while {during}")]
+    Stopped { during: String },
+}
+
+impl LinkError {
+    /// Whether the caller's input was at fault (a port that is not a terminal), not the
+    /// link.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, LinkError::NotATerminal { .. })
+    }
 }
 
 /// One `@READ`: the six position registers (motor counts since the last reset) and the
@@ -47,7 +101,7 @@ pub struct Reading {
 enum Attempt {
     Timeout(String),
     Garbled(String),
-    Fatal(LinkError),
+    Fatal(Box<LinkError>),
 }
 
 /// Parses a status line: one integer alone on its line (a line with more is a garbled
@@ -72,16 +126,34 @@ pub(crate) fn parse_counts(line: &str) -> Option<Reading> {
     })
 }
 
+/// Whether every register of `a` lies within `slack` of `b`.
+fn within(a: &[i64; 6], b: &[i64; 6], slack: u32) -> bool {
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| x.abs_diff(*y) <= u64::from(slack))
+}
+
 /// The TeachMover on a serial port.
 pub struct TeachMover {
     port: Box<dyn SerialPort>,
     name: String,
     config: LiveConfig,
-    /// The registers as last read or stepped to.
+    /// The registers as last read.
     counts: Option<[i64; 6]>,
+    /// The registers the steps acknowledged so far put them at: the first reading plus
+    /// every step made. Readings must agree with it within the slack.
+    expected: Option<[i64; 6]>,
+    /// A step sent whose outcome is unknown (its reply lost, then the link failed): the
+    /// registers it would leave.
+    in_flight: Option<[i64; 6]>,
+    /// The last motion sent, for messages.
+    last_motion: Option<String>,
     buffer: Vec<u8>,
+    stop: Arc<AtomicBool>,
     /// Round trips so far.
     pub round_trips: u64,
+    /// `@STEP` commands sent so far (repeats included).
+    pub steps_sent: u64,
 }
 
 impl std::fmt::Debug for TeachMover {
@@ -89,12 +161,60 @@ impl std::fmt::Debug for TeachMover {
         f.debug_struct("TeachMover")
             .field("port", &self.name)
             .field("counts", &self.counts)
+            .field("expected", &self.expected)
             .finish()
     }
 }
 
+/// Refuses a path that is not a terminal before the serial library touches it (a FIFO,
+/// a regular file, a directory, `/dev/null`): opening one with the terminal settings
+/// fails with a message that does not say so, or blocks.
+fn check_terminal(path: &str) -> Result<(), LinkError> {
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let not = |what: &str| LinkError::NotATerminal {
+        port: path.into(),
+        what: what.into(),
+    };
+    let kind = match std::fs::metadata(path) {
+        Ok(m) => m.file_type(),
+        // Missing or unreadable: the serial library's own message says which.
+        Err(_) => return Ok(()),
+    };
+    if kind.is_dir() {
+        return Err(not("a directory"));
+    }
+    if kind.is_fifo() {
+        return Err(not("a FIFO"));
+    }
+    if kind.is_socket() {
+        return Err(not("a socket"));
+    }
+    if kind.is_file() {
+        return Err(not("a regular file"));
+    }
+    if kind.is_block_device() {
+        return Err(not("a block device"));
+    }
+    if kind.is_char_device() {
+        // Non-blocking and without becoming the controlling terminal, as the serial
+        // library opens it: a serial port without carrier would block a plain open.
+        let file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+            .open(path);
+        if let Ok(f) = file {
+            if !f.is_terminal() {
+                return Err(not("a character device that is not a terminal"));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Opens a serial port at 8N1, no flow control.
 pub(crate) fn open_port(path: &str, baud: u32) -> Result<Box<dyn SerialPort>, LinkError> {
+    check_terminal(path)?;
     serialport::new(path, baud)
         .data_bits(serialport::DataBits::Eight)
         .parity(serialport::Parity::None)
@@ -108,29 +228,61 @@ pub(crate) fn open_port(path: &str, baud: u32) -> Result<Box<dyn SerialPort>, Li
         })
 }
 
-/// Reads bytes into `buffer` until a CR or LF ends a non-empty line, or `deadline`.
-/// `Ok(None)`: the deadline passed.
+/// One wait for a line.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum Line {
+    /// A non-empty line, trimmed.
+    Text(String),
+    /// The deadline passed.
+    Timeout,
+    /// Over [`MAX_LINE_BYTES`] without a line end, or [`MAX_REPLY_BYTES`] consumed
+    /// without a non-empty line: the bytes so far are dropped.
+    Overlong(usize),
+}
+
+/// Reads bytes into `buffer` until a CR or LF ends a non-empty line, `deadline`, or the
+/// byte bounds; `stop` is honoured within the port's read timeout.
 pub(crate) fn read_line(
     port: &mut dyn SerialPort,
     buffer: &mut Vec<u8>,
     deadline: Instant,
-) -> Result<Option<String>, LinkError> {
+    stop: &AtomicBool,
+    during: &str,
+) -> Result<Line, LinkError> {
+    let mut consumed = 0usize;
     loop {
         if let Some(end) = buffer.iter().position(|b| *b == b'\r' || *b == b'\n') {
             let line: Vec<u8> = buffer.drain(..=end).collect();
+            consumed += line.len();
             let text = String::from_utf8_lossy(&line[..line.len() - 1])
                 .trim()
                 .to_string();
             if std::env::var_os("COINCIDE_TRACE_SERIAL").is_some() {
                 eprintln!("serial< {text}");
             }
-            if text.is_empty() {
-                continue;
+            if line.len() > MAX_LINE_BYTES {
+                return Ok(Line::Overlong(line.len()));
             }
-            return Ok(Some(text));
+            if !text.is_empty() {
+                return Ok(Line::Text(text));
+            }
+            if consumed > MAX_REPLY_BYTES {
+                return Ok(Line::Overlong(consumed));
+            }
+            continue;
+        }
+        if buffer.len() > MAX_LINE_BYTES {
+            let n = buffer.len();
+            buffer.clear();
+            return Ok(Line::Overlong(consumed + n));
+        }
+        if stop.load(Ordering::SeqCst) {
+            return Err(LinkError::Stopped {
+                during: during.into(),
+            });
         }
         if Instant::now() >= deadline {
-            return Ok(None);
+            return Ok(Line::Timeout);
         }
         let mut chunk = [0u8; 64];
         match port.read(&mut chunk) {
@@ -153,12 +305,60 @@ pub(crate) fn read_line(
     }
 }
 
+/// Drops whatever the line holds: a late or partial reply. Ends once the line has been
+/// quiet for the port's read timeout; a line that keeps talking past
+/// [`MAX_DRAIN_BYTES`] or [`MAX_DRAIN_MS`] is [`LinkError::Flood`].
+pub(crate) fn drain(
+    port: &mut dyn SerialPort,
+    buffer: &mut Vec<u8>,
+    stop: &AtomicBool,
+    during: &str,
+) -> Result<(), LinkError> {
+    buffer.clear();
+    let _ = port.clear(ClearBuffer::Input);
+    let clock = Instant::now();
+    let mut bytes = 0usize;
+    let mut sink = [0u8; 256];
+    loop {
+        if stop.load(Ordering::SeqCst) {
+            return Err(LinkError::Stopped {
+                during: during.into(),
+            });
+        }
+        match port.read(&mut sink) {
+            Ok(0) => break,
+            Ok(n) => bytes += n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            // Quiet for the read timeout (or the line failed: the next read says so).
+            Err(_) => break,
+        }
+        let ms = clock.elapsed().as_millis() as u64;
+        if bytes > MAX_DRAIN_BYTES || ms > MAX_DRAIN_MS {
+            return Err(LinkError::Flood {
+                during: during.into(),
+                bytes,
+                ms,
+            });
+        }
+    }
+    buffer.clear();
+    Ok(())
+}
+
 pub(crate) fn write_all(port: &mut dyn SerialPort, bytes: &[u8]) -> Result<(), LinkError> {
     port.write_all(bytes)
         .and_then(|()| port.flush())
         .map_err(|e| LinkError::Disconnected {
             message: e.to_string(),
         })
+}
+
+/// How a reading compares with the registers it may show.
+enum Match {
+    /// The candidate at this index.
+    Candidate(usize),
+    /// None of them.
+    Neither,
 }
 
 impl TeachMover {
@@ -175,63 +375,129 @@ impl TeachMover {
             name: name.into(),
             config,
             counts: None,
+            expected: None,
+            in_flight: None,
+            last_motion: None,
             buffer: Vec::new(),
+            stop: Arc::new(AtomicBool::new(false)),
             round_trips: 0,
+            steps_sent: 0,
         }
     }
 
-    /// The registers as last known.
+    /// The flag that stops every wait (Ctrl-C): set, the next check (within 20 ms)
+    /// ends the command with [`LinkError::Stopped`].
+    pub fn set_stop(&mut self, stop: Arc<AtomicBool>) {
+        self.stop = stop;
+    }
+
+    /// The registers as last read.
     pub fn counts(&self) -> Option<[i64; 6]> {
         self.counts
     }
 
+    /// The registers the acknowledged steps put them at (the first reading plus every
+    /// step made), and a step whose outcome is unknown: the registers it would leave.
+    pub fn belief(&self) -> (Option<[i64; 6]>, Option<[i64; 6]>) {
+        (self.expected, self.in_flight)
+    }
+
+    fn after_motion(&self) -> String {
+        match &self.last_motion {
+            Some(m) => format!("after '{m}'"),
+            None => "before any motion".into(),
+        }
+    }
+
+    fn check_stop(&self, during: &str) -> Result<(), LinkError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(LinkError::Stopped {
+                during: during.into(),
+            });
+        }
+        Ok(())
+    }
+
     fn send(&mut self, command: &str) -> Result<(), LinkError> {
+        self.check_stop(&format!("about to send '{command}'"))?;
         self.round_trips += 1;
         if std::env::var_os("COINCIDE_TRACE_SERIAL").is_some() {
-            eprintln!("serial> {command}   (expecting {:?})", self.counts);
+            eprintln!("serial> {command}   (expecting {:?})", self.expected);
         }
         write_all(self.port.as_mut(), format!("{command}\r").as_bytes())
     }
 
-    /// Drops whatever is buffered: a late or partial reply.
-    fn flush_input(&mut self) {
-        self.buffer.clear();
-        std::thread::sleep(Duration::from_millis(20));
-        let _ = self.port.clear(ClearBuffer::Input);
-        let mut sink = [0u8; 256];
-        while let Ok(n) = self.port.read(&mut sink) {
-            if n == 0 {
-                break;
-            }
+    /// Drops whatever is buffered: a late or partial reply (bounded, see [`drain`]).
+    fn flush_input(&mut self, before: &str) -> Result<(), LinkError> {
+        let during = format!("draining the input before {before}");
+        drain(self.port.as_mut(), &mut self.buffer, &self.stop, &during)
+    }
+
+    /// Waits for one reply line.
+    fn reply_line(
+        &mut self,
+        command: &str,
+        timeout: Duration,
+        what: &str,
+    ) -> Result<String, Attempt> {
+        let deadline = Instant::now() + timeout;
+        let during = format!("waiting for the reply to '{command}'");
+        match read_line(
+            self.port.as_mut(),
+            &mut self.buffer,
+            deadline,
+            &self.stop,
+            &during,
+        ) {
+            Ok(Line::Text(t)) => Ok(t),
+            Ok(Line::Timeout) => Err(Attempt::Timeout(what.into())),
+            Ok(Line::Overlong(n)) => Err(Attempt::Garbled(format!(
+                "{n} bytes without a well-formed line"
+            ))),
+            Err(e) => Err(Attempt::Fatal(Box::new(e))),
         }
-        self.buffer.clear();
     }
 
     /// Waits for a status line, then checks it.
     fn expect_status(&mut self, command: &str, timeout: Duration) -> Result<(), Attempt> {
-        let deadline = Instant::now() + timeout;
-        let line = read_line(self.port.as_mut(), &mut self.buffer, deadline)
-            .map_err(Attempt::Fatal)?
-            .ok_or_else(|| Attempt::Timeout("nothing".into()))?;
+        let line = self.reply_line(command, timeout, "nothing")?;
         match status(&line) {
             Some(0 | 1) => Ok(()),
-            Some(code) => Err(Attempt::Fatal(LinkError::Status {
+            Some(code) => Err(Attempt::Fatal(Box::new(LinkError::Status {
                 command: command.into(),
                 code,
-            })),
+            }))),
             None => Err(Attempt::Garbled(line)),
         }
     }
 
     fn read_once(&mut self) -> Result<Reading, Attempt> {
-        self.send("@READ").map_err(Attempt::Fatal)?;
+        self.send("@READ")
+            .map_err(|e| Attempt::Fatal(Box::new(e)))?;
         let timeout = self.config.reply_timeout(0);
         self.expect_status("@READ", timeout)?;
-        let deadline = Instant::now() + timeout;
-        let line = read_line(self.port.as_mut(), &mut self.buffer, deadline)
-            .map_err(Attempt::Fatal)?
-            .ok_or_else(|| Attempt::Timeout("a status line, then nothing".into()))?;
-        parse_counts(&line).ok_or(Attempt::Garbled(line))
+        let line = self.reply_line("@READ", timeout, "a status line, then nothing")?;
+        let reading = parse_counts(&line).ok_or_else(|| Attempt::Garbled(line.clone()))?;
+        // No register can pass a motor's travel: a reading beyond is not line noise
+        // (a lost byte only shortens a number) but a controller not to be trusted.
+        let limit = self.config.register_limit_half_steps;
+        if let Some((m, c)) = reading
+            .counts
+            .iter()
+            .enumerate()
+            .find(|(_, c)| c.unsigned_abs() > u64::from(limit))
+        {
+            return Err(Attempt::Fatal(Box::new(LinkError::Impossible {
+                command: "@READ".into(),
+                after: self.after_motion(),
+                reading: line,
+                why: format!(
+                    "motor {} reads {c} half-steps, past the ±{limit} any TeachMover motor can reach (`register_limit_half_steps`)",
+                    m + 1
+                ),
+            })));
+        }
+        Ok(reading)
     }
 
     fn no_reply(&self, command: &str, attempts: u32, last: String) -> LinkError {
@@ -244,35 +510,83 @@ impl TeachMover {
         }
     }
 
-    /// `@READ`, retried after a resynchronisation when the reply is late or garbled.
+    /// Which of `candidates` a reading shows: an exact match first, else the only one
+    /// within the slack.
+    fn classify(&self, counts: &[i64; 6], candidates: &[[i64; 6]]) -> Option<Match> {
+        if let Some(i) = candidates.iter().position(|c| c == counts) {
+            return Some(Match::Candidate(i));
+        }
+        let slack = self.config.register_slack_half_steps;
+        let close: Vec<usize> = (0..candidates.len())
+            .filter(|i| within(counts, &candidates[*i], slack))
+            .collect();
+        match close[..] {
+            [] => Some(Match::Neither),
+            [i] => Some(Match::Candidate(i)),
+            // Within the slack of several: it cannot tell.
+            _ => None,
+        }
+    }
+
+    /// `@READ`, retried after a resynchronisation when the reply is late or garbled,
+    /// expecting the registers at one of `candidates` (any, where empty).
     ///
     /// The protocol has no checksum, and a lost byte can leave a line that parses with
-    /// other numbers. The registers change only with our own steps, so a reading that
-    /// disagrees with the counts we expect is read again, and believed only once the
-    /// same registers are read twice.
-    pub fn read(&mut self) -> Result<Reading, LinkError> {
+    /// other numbers. A reading that shows none of the candidates is read again; the
+    /// same registers read twice in a row are believed, and then they are an error
+    /// ([`LinkError::Disagree`]) where `candidates` is not empty.
+    fn read_expecting(
+        &mut self,
+        candidates: &[[i64; 6]],
+        after: &str,
+    ) -> Result<(Reading, Option<usize>), LinkError> {
         let mut last = String::new();
-        let mut doubted: Vec<[i64; 6]> = Vec::new();
+        // The last well-formed reading, where it showed none of the candidates.
+        let mut doubted: Option<[i64; 6]> = None;
         for attempt in 0..=self.config.retries + 1 {
             if attempt > 0 {
-                self.flush_input();
+                self.flush_input("a repeated '@READ'")?;
             }
             match self.read_once() {
-                Ok(r)
-                    if self.counts.is_none_or(|c| c == r.counts) || doubted.contains(&r.counts) =>
-                {
+                Ok(r) if candidates.is_empty() => {
                     self.counts = Some(r.counts);
-                    return Ok(r);
+                    return Ok((r, None));
                 }
-                Ok(r) => {
-                    last = format!(
-                        "registers {:?}, not the expected {:?}",
-                        r.counts,
-                        self.counts.unwrap_or_default()
-                    );
-                    doubted.push(r.counts);
-                }
-                Err(Attempt::Fatal(e)) => return Err(e),
+                Ok(r) => match self.classify(&r.counts, candidates) {
+                    Some(Match::Candidate(i)) => {
+                        self.counts = Some(r.counts);
+                        return Ok((r, Some(i)));
+                    }
+                    Some(Match::Neither) if doubted == Some(r.counts) => {
+                        self.counts = Some(r.counts);
+                        return Err(LinkError::Disagree {
+                            after: after.into(),
+                            expected: candidates[candidates.len() - 1],
+                            read: r.counts,
+                            slack: self.config.register_slack_half_steps,
+                        });
+                    }
+                    Some(Match::Neither) => {
+                        last = format!(
+                            "registers {:?}, not the expected {:?}",
+                            r.counts,
+                            candidates[candidates.len() - 1]
+                        );
+                        doubted = Some(r.counts);
+                    }
+                    None => {
+                        return Err(LinkError::Impossible {
+                            command: "@READ".into(),
+                            after: after.into(),
+                            reading: format!("{:?}", r.counts),
+                            why: format!(
+                                "within the slack (±{} half-steps) of both {candidates:?}, so it cannot tell whether the step was made",
+                                self.config.register_slack_half_steps
+                            ),
+                        })
+                    }
+                },
+                Err(Attempt::Fatal(e)) => return Err(*e),
                 Err(Attempt::Timeout(s)) => last = format!("timed out after {s}"),
                 Err(Attempt::Garbled(s)) => last = format!("garbled reply '{s}'"),
             }
@@ -280,49 +594,86 @@ impl TeachMover {
         Err(self.no_reply("@READ", self.config.retries + 2, last))
     }
 
+    /// `@READ`: the registers and the input word. Once the registers are known, every
+    /// reading must show what the steps commanded since put them at, within
+    /// `register_slack_half_steps` ([`LinkError::Disagree`] otherwise), and none may pass
+    /// `register_limit_half_steps` ([`LinkError::Impossible`]).
+    pub fn read(&mut self) -> Result<Reading, LinkError> {
+        let after = self.after_motion();
+        match self.expected {
+            Some(e) => Ok(self.read_expecting(&[e], &after)?.0),
+            None => {
+                let (r, _) = self.read_expecting(&[], &after)?;
+                self.expected = Some(r.counts);
+                Ok(r)
+            }
+        }
+    }
+
     /// `@STEP speed,j1..j6`: moves the motors by these relative counts. A lost or
     /// garbled reply is resolved by reading the registers back: the step is repeated
     /// only if they show it was not made.
     pub fn step(&mut self, counts: [i64; 6]) -> Result<(), LinkError> {
-        let before = match self.counts {
+        let before = match self.expected {
             Some(c) => c,
-            None => self.read()?.counts,
+            None => {
+                self.read()?;
+                self.expected.unwrap_or_default()
+            }
         };
-        let mut after = before;
-        for (a, d) in after.iter_mut().zip(counts) {
-            *a += d;
-        }
         let command = format!(
             "@STEP {},{},{},{},{},{},{}",
             self.config.speed, counts[0], counts[1], counts[2], counts[3], counts[4], counts[5]
         );
+        let limit = self.config.register_limit_half_steps;
+        let mut after = before;
+        for (a, d) in after.iter_mut().zip(counts) {
+            *a = a.saturating_add(d);
+        }
+        if after.iter().any(|a| a.unsigned_abs() > u64::from(limit)) {
+            return Err(LinkError::BeyondRange {
+                command,
+                target: after,
+                limit,
+            });
+        }
         let largest = counts.iter().map(|c| c.unsigned_abs()).max().unwrap_or(0);
         let timeout = self.config.reply_timeout(largest);
         let mut last = String::new();
         for _ in 0..=self.config.retries {
             self.send(&command)?;
+            self.steps_sent += 1;
+            self.in_flight = Some(after);
+            self.last_motion = Some(command.clone());
             match self.expect_status(&command, timeout) {
                 Ok(()) => {
-                    self.counts = Some(after);
+                    self.expected = Some(after);
+                    self.in_flight = None;
                     return Ok(());
                 }
-                Err(Attempt::Fatal(e)) => return Err(e),
+                Err(Attempt::Fatal(e)) => return Err(*e),
                 Err(Attempt::Timeout(s)) => last = format!("timed out after {s}"),
                 Err(Attempt::Garbled(s)) => last = format!("garbled reply '{s}'"),
             }
             // Did it move? Read the registers back before anything else.
-            self.flush_input();
-            let found = self.read()?.counts;
-            if found == after {
-                return Ok(());
-            }
-            if found != before {
-                return Err(LinkError::Unexpected {
-                    command,
-                    counts: format!(
-                        "{found:?}: neither before ({before:?}) nor after ({after:?}) the step"
-                    ),
-                });
+            self.flush_input(&format!("reading back after a lost reply to '{command}'"))?;
+            let back = format!("after a lost reply to '{command}'");
+            match self.read_expecting(&[before, after], &back) {
+                Ok((_, Some(1))) => {
+                    self.expected = Some(after);
+                    self.in_flight = None;
+                    return Ok(());
+                }
+                Ok(_) => self.in_flight = None,
+                Err(LinkError::Disagree { read, .. }) => {
+                    return Err(LinkError::Unexpected {
+                        command,
+                        counts: format!(
+                            "{read:?}: neither before ({before:?}) nor after ({after:?}) the step"
+                        ),
+                    })
+                }
+                Err(e) => return Err(e),
             }
         }
         Err(self.no_reply(&command, self.config.retries + 1, last))
@@ -334,9 +685,10 @@ impl TeachMover {
         match self.expect_status("@RESET", self.config.reply_timeout(0)) {
             Ok(()) => {
                 self.counts = Some([0; 6]);
+                self.expected = Some([0; 6]);
                 Ok(())
             }
-            Err(Attempt::Fatal(e)) => Err(e),
+            Err(Attempt::Fatal(e)) => Err(*e),
             Err(Attempt::Timeout(s) | Attempt::Garbled(s)) => Err(self.no_reply("@RESET", 1, s)),
         }
     }
@@ -350,6 +702,7 @@ pub struct SensorBoard {
     name: String,
     config: LiveConfig,
     buffer: Vec<u8>,
+    stop: Arc<AtomicBool>,
 }
 
 impl std::fmt::Debug for SensorBoard {
@@ -380,25 +733,39 @@ impl SensorBoard {
             name: path.into(),
             config,
             buffer: Vec::new(),
+            stop: Arc::new(AtomicBool::new(false)),
         })
+    }
+
+    /// The flag that stops every wait (Ctrl-C), as [`TeachMover::set_stop`].
+    pub fn set_stop(&mut self, stop: Arc<AtomicBool>) {
+        self.stop = stop;
     }
 
     /// The signal (V) and the trigger state, retried like a `@READ`.
     pub fn query(&mut self) -> Result<(f64, bool), LinkError> {
         let mut last = String::new();
+        let during = format!("waiting for the sensor board on {}", self.name);
         for attempt in 0..=self.config.retries {
             if attempt > 0 {
-                self.buffer.clear();
-                let _ = self.port.clear(ClearBuffer::Input);
+                let before = format!("a repeated query of the sensor board on {}", self.name);
+                drain(self.port.as_mut(), &mut self.buffer, &self.stop, &before)?;
             }
             write_all(self.port.as_mut(), b"S\r")?;
             let deadline = Instant::now() + self.config.reply_timeout(0);
-            match read_line(self.port.as_mut(), &mut self.buffer, deadline)? {
-                Some(line) => match parse_board(&line) {
+            match read_line(
+                self.port.as_mut(),
+                &mut self.buffer,
+                deadline,
+                &self.stop,
+                &during,
+            )? {
+                Line::Text(line) => match parse_board(&line) {
                     Some(r) => return Ok(r),
                     None => last = format!("garbled reply '{line}'"),
                 },
-                None => last = "timed out".into(),
+                Line::Timeout => last = "timed out".into(),
+                Line::Overlong(n) => last = format!("{n} bytes without a well-formed line"),
             }
         }
         Err(LinkError::NoReply {

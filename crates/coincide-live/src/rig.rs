@@ -62,6 +62,11 @@ impl LiveRig {
         start: Joints,
         stop: Arc<AtomicBool>,
     ) -> Result<Self, LinkError> {
+        let mut readout = readout;
+        robot.set_stop(stop.clone());
+        if let Readout::Board(board) = &mut readout {
+            board.set_stop(stop.clone());
+        }
         let reading = robot.read()?;
         let mut rig = Self {
             arm,
@@ -134,7 +139,29 @@ impl LiveRig {
     }
 
     fn link(&mut self, e: LinkError) -> RigError {
-        self.halt(format!("the TeachMover link failed: {e}"))
+        match e {
+            LinkError::Stopped { .. } => self.halt(e.to_string()),
+            LinkError::Impossible { .. } | LinkError::Disagree { .. } => {
+                self.halt(format!("the TeachMover cannot be trusted: {e}"))
+            }
+            _ => self.halt(format!("the TeachMover link failed: {e}")),
+        }
+    }
+
+    /// The motor registers as last read.
+    pub fn motor_counts(&self) -> [i64; 6] {
+        self.counts
+    }
+
+    /// The driver's belief: the registers the acknowledged steps put them at, and a step
+    /// whose outcome is unknown (see [`TeachMover::belief`]).
+    pub fn belief(&self) -> (Option<[i64; 6]>, Option<[i64; 6]>) {
+        self.robot.belief()
+    }
+
+    /// `@STEP` commands sent so far (repeats included).
+    pub fn steps_sent(&self) -> u64 {
+        self.robot.steps_sent
     }
 
     /// How far the true start may be from the start estimate (rad, per joint): the
@@ -170,7 +197,7 @@ impl LiveRig {
     /// One `@STEP` of `half_steps` of `joint`, then a read of the registers and sensor.
     fn step(&mut self, joint: Joint, half_steps: i64) -> Result<(), RigError> {
         if self.stop.load(Ordering::SeqCst) {
-            return Err(self.halt("stopped by the operator (Ctrl-C)".into()));
+            return Err(self.halt("stopped by the operator (Ctrl-C) before the next motion".into()));
         }
         let m = motor(joint);
         let mut counts = [0i64; 6];

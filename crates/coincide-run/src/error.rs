@@ -49,6 +49,10 @@ pub enum Error {
     /// Opening the live link (or the sensor board) failed; nothing moved.
     #[error("{what}: {message}; check the port path, that nothing else holds it, and the wiring")]
     Port { what: &'static str, message: String },
+    /// The path given for a port is not a terminal (a regular file, `/dev/null`, a
+    /// FIFO): the caller's input, not the link.
+    #[error("{what}: {message}")]
+    NotATerminal { what: &'static str, message: String },
     /// The robot did not answer as it should before any motion.
     #[error("connecting to the TeachMover on {port}: {message}; nothing was moved")]
     Connect { port: String, message: String },
@@ -93,7 +97,8 @@ impl Error {
             | Error::SensorBlind { .. }
             | Error::Refused(_)
             | Error::Recording { .. }
-            | Error::Shards(_) => true,
+            | Error::Shards(_)
+            | Error::NotATerminal { .. } => true,
             Error::Render(e) => matches!(e, RenderError::BadArtwork { .. }),
             Error::Run { source, .. } => run_error_is_bad_input(source),
             Error::Record(e) => !matches!(e, coincide_record::RecordError::Write { .. }),

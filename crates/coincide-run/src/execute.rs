@@ -153,20 +153,25 @@ fn live_rig(
 ) -> Result<(coincide_live::LiveRig, SensorReport), Error> {
     use coincide_live::{LiveRig, Readout, SensorBoard, TeachMover};
     live.config.validate()?;
-    let robot = TeachMover::open(&live.port, live.config.clone()).map_err(|e| Error::Port {
-        what: "--port",
-        message: e.to_string(),
-    })?;
-    let readout =
-        match &live.sensor_port {
-            Some(p) => Readout::Board(SensorBoard::open(p, live.config.clone()).map_err(|e| {
-                Error::Port {
-                    what: "--sensor-port",
-                    message: e.to_string(),
-                }
-            })?),
-            None => Readout::InputBit,
-        };
+    let port_error = |what: &'static str, e: coincide_live::LinkError| match e.is_bad_input() {
+        true => Error::NotATerminal {
+            what,
+            message: e.to_string(),
+        },
+        false => Error::Port {
+            what,
+            message: e.to_string(),
+        },
+    };
+    let robot =
+        TeachMover::open(&live.port, live.config.clone()).map_err(|e| port_error("--port", e))?;
+    let readout = match &live.sensor_port {
+        Some(p) => Readout::Board(
+            SensorBoard::open(p, live.config.clone())
+                .map_err(|e| port_error("--sensor-port", e))?,
+        ),
+        None => Readout::InputBit,
+    };
     let report = SensorReport::Live {
         trigger_height_mm: s.engine.trigger_height_mm,
         d_mm: s.arm.l3_mm + s.engine.trigger_height_mm,

@@ -379,11 +379,14 @@ enum Answer {
 
 /// A controller on the emulator's end of a real pseudo-terminal, answering each
 /// CR-ended command with `answer(command, index)`; ends when `stop` is set.
-fn scripted_peer<P: std::io::Read + std::io::Write>(
-    mut port: P,
+fn scripted_peer(
+    mut port: Box<dyn serialport::SerialPort>,
     stop: Arc<AtomicBool>,
     mut answer: impl FnMut(&str, usize) -> Answer,
 ) -> PeerReport {
+    // Short waits for commands, so that a flood never pauses for long.
+    port.set_timeout(std::time::Duration::from_millis(1))
+        .unwrap();
     let mut report = PeerReport::default();
     let mut pending: Vec<u8> = Vec::new();
     let mut commands = 0usize;

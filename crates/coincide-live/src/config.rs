@@ -154,3 +154,39 @@ impl LiveConfig {
             + std::time::Duration::from_secs_f64(half_steps as f64 / self.half_steps_per_s)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_register_slack_and_limit_are_validated_by_name() {
+        assert!(LiveConfig::default().validate().is_ok());
+        for (config, name) in [
+            (
+                LiveConfig {
+                    register_slack_half_steps: 101,
+                    ..LiveConfig::default()
+                },
+                "live.register_slack_half_steps",
+            ),
+            (
+                LiveConfig {
+                    register_limit_half_steps: 99,
+                    ..LiveConfig::default()
+                },
+                "live.register_limit_half_steps",
+            ),
+            (
+                LiveConfig {
+                    register_limit_half_steps: 1_000_001,
+                    ..LiveConfig::default()
+                },
+                "live.register_limit_half_steps",
+            ),
+        ] {
+            let e = config.validate().unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+    }
+}

@@ -152,7 +152,7 @@ pub struct TeachMover {
     stop: Arc<AtomicBool>,
     /// Round trips so far.
     pub round_trips: u64,
-    /// `@STEP` commands sent so far (repeats included).
+    /// `@STEP` commands sent so far (repeats included, and one whose sending failed).
     pub steps_sent: u64,
 }
 
@@ -641,10 +641,12 @@ impl TeachMover {
         let timeout = self.config.reply_timeout(largest);
         let mut last = String::new();
         for _ in 0..=self.config.retries {
-            self.send(&command)?;
+            // Counted and in flight before it is written: a line that fails as it is
+            // sent may still have carried it.
             self.steps_sent += 1;
             self.in_flight = Some(after);
             self.last_motion = Some(command.clone());
+            self.send(&command)?;
             match self.expect_status(&command, timeout) {
                 Ok(()) => {
                     self.expected = Some(after);

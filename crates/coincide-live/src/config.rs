@@ -44,7 +44,7 @@ pub struct LiveConfig {
     /// steps commanded since the first reading. The registers count the controller's own
     /// steps (there is no encoder), so 0, the default, asks for an exact match: any
     /// difference means the controller did not make what it acknowledged (or a reply was
-    /// misread twice alike), and the run stops before the next motion. The slack is on
+    /// misread three times alike), and the run stops before the next motion. The slack is on
     /// the running total, so a register that lags by one half-step a step is caught after
     /// `register_slack_half_steps + 1` half-steps.
     pub register_slack_half_steps: u32,

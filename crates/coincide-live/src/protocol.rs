@@ -14,6 +14,11 @@ use serialport::{ClearBuffer, SerialPort};
 
 use crate::LiveConfig;
 
+/// How many times in a row the same registers must be read, where they are not what the
+/// driver expects, before they are believed (and the run stops): two lost digits alike in
+/// two readings are rare; in three, rarer still.
+pub(crate) const CONFIRMATIONS: u32 = 3;
+
 /// The longest reply line believed (bytes): `@READ`'s line of six counts and the input
 /// word is under 160 bytes; a longer one is garbled (a lost line end, or noise).
 pub(crate) const MAX_LINE_BYTES: usize = 256;
@@ -532,18 +537,22 @@ impl TeachMover {
     /// expecting the registers at one of `candidates` (any, where empty).
     ///
     /// The protocol has no checksum, and a lost byte can leave a line that parses with
-    /// other numbers. A reading that shows none of the candidates is read again; the
-    /// same registers read twice in a row are believed, and then they are an error
-    /// ([`LinkError::Disagree`]) where `candidates` is not empty.
+    /// other numbers (`88` read as `8`). A reading that shows none of the candidates is
+    /// read again; the same registers read [`CONFIRMATIONS`] times in a row are
+    /// believed, and then they are an error ([`LinkError::Disagree`]) where
+    /// `candidates` is not empty. At least that many attempts are made, whatever
+    /// `retries`.
     fn read_expecting(
         &mut self,
         candidates: &[[i64; 6]],
         after: &str,
     ) -> Result<(Reading, Option<usize>), LinkError> {
         let mut last = String::new();
-        // The last well-formed reading, where it showed none of the candidates.
-        let mut doubted: Option<[i64; 6]> = None;
-        for attempt in 0..=self.config.retries + 1 {
+        // The last well-formed reading, where it showed none of the candidates, and how
+        // many times in a row it was read.
+        let mut doubted: Option<([i64; 6], u32)> = None;
+        let attempts = (self.config.retries + 2).max(CONFIRMATIONS);
+        for attempt in 0..attempts {
             if attempt > 0 {
                 self.flush_input("a repeated '@READ'")?;
             }
@@ -557,7 +566,9 @@ impl TeachMover {
                         self.counts = Some(r.counts);
                         return Ok((r, Some(i)));
                     }
-                    Some(Match::Neither) if doubted == Some(r.counts) => {
+                    Some(Match::Neither)
+                        if doubted.is_some_and(|(d, n)| d == r.counts && n + 1 >= CONFIRMATIONS) =>
+                    {
                         self.counts = Some(r.counts);
                         return Err(LinkError::Disagree {
                             after: after.into(),
@@ -572,7 +583,10 @@ impl TeachMover {
                             r.counts,
                             candidates[candidates.len() - 1]
                         );
-                        doubted = Some(r.counts);
+                        doubted = match doubted {
+                            Some((d, n)) if d == r.counts => Some((d, n + 1)),
+                            _ => Some((r.counts, 1)),
+                        };
                     }
                     None => {
                         return Err(LinkError::Impossible {
@@ -591,7 +605,7 @@ impl TeachMover {
                 Err(Attempt::Garbled(s)) => last = format!("garbled reply '{s}'"),
             }
         }
-        Err(self.no_reply("@READ", self.config.retries + 2, last))
+        Err(self.no_reply("@READ", attempts, last))
     }
 
     /// `@READ`: the registers and the input word. Once the registers are known, every

@@ -274,6 +274,9 @@ fn soak(runs: u64, first_seed: u64, threads: u64) -> (BTreeMap<String, u64>, Dur
                     r.faults.kinds(),
                     r.emulator.commands
                 );
+                if let Err(e) = &r.result {
+                    eprintln!("    {e}");
+                }
             }
             *tally.entry(kind).or_default() += 1;
             for k in r.faults.kinds().split('+') {
@@ -310,6 +313,10 @@ fn the_full_soak_of_faulty_live_runs() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
-    let (tally, _, _) = soak(runs, 0, threads);
+    let first = std::env::var("COINCIDE_SOAK_FIRST_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0);
+    let (tally, _, _) = soak(runs, first, threads);
     assert_eq!(tally.values().sum::<u64>(), runs);
 }

@@ -339,3 +339,17 @@ fn simulation_options_and_live_settings_go_with_their_rig() {
         bad_input(&args, &format!("{} is for a simulated rig", extra[0]));
     }
 }
+
+#[test]
+fn the_speed_range_is_the_documented_one() {
+    let dir = scratch_dir("hostile-speed");
+    let settings = dir.join("live.toml");
+    std::fs::write(&settings, "speed = 241\n").unwrap();
+    bad_input(
+        &["emulate", "--live-settings", settings.to_str().unwrap()],
+        "live.speed",
+    );
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+    assert!(readme.contains("`@STEP`'s speed field, 0–240"));
+}

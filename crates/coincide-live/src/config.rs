@@ -93,7 +93,7 @@ impl LiveConfig {
                 60_000.0,
             ),
             ("live.retries", f64::from(self.retries), 0.0, 20.0),
-            ("live.speed", f64::from(self.speed), 0.0, 245.0),
+            ("live.speed", f64::from(self.speed), 0.0, 240.0),
             (
                 "live.half_steps_per_s",
                 self.half_steps_per_s,

@@ -314,7 +314,7 @@ impl Emulator {
         let Ok(v) = v else {
             return "9\r".into();
         };
-        if !(7..=8).contains(&v.len()) || !(0..=245).contains(&v[0]) {
+        if !(7..=8).contains(&v.len()) || !(0..=240).contains(&v[0]) {
             return "9\r".into();
         }
         if self.crashed.is_some() {

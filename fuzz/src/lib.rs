@@ -11,7 +11,7 @@ use coincide_sensor::{Sensor, SensorConfig, SensorPose, Surface};
 use coincide_target::TargetDescriptor;
 
 /// The settings files a first byte selects (its value modulo their number).
-pub const SETTINGS_KINDS: [&str; 7] = [
+pub const SETTINGS_KINDS: [&str; 8] = [
     "arm",
     "engine",
     "target",
@@ -19,10 +19,38 @@ pub const SETTINGS_KINDS: [&str; 7] = [
     "start_region",
     "inks",
     "engine-run",
+    "live",
 ];
 
 /// The README's default start (deg).
 const START_DEG: [f64; 3] = [-8.0, 38.0, 277.0];
+
+/// The lines a serial peer sends, as the driver reads them (bytes, lossily UTF-8):
+/// each line through the TeachMover's `@READ` parser and the sensor board's parser. A
+/// reading that parses has an input word of 16 bits and prints back to itself; a board
+/// line gives a finite signal.
+pub fn serial_lines(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    for line in text.split(['\r', '\n']) {
+        if let Some(r) = coincide_live::Reading::parse(line) {
+            assert!(r.input <= 0xFFFF, "input word {}", r.input);
+            let printed = format!(
+                "{},{},{},{},{},{},{}",
+                r.counts[0],
+                r.counts[1],
+                r.counts[2],
+                r.counts[3],
+                r.counts[4],
+                r.counts[5],
+                r.input
+            );
+            assert_eq!(coincide_live::Reading::parse(&printed), Some(r));
+        }
+        if let Some((v, _)) = coincide_live::SensorBoard::parse_line(line) {
+            assert!(v.is_finite(), "board signal {v}");
+        }
+    }
+}
 
 /// One settings file: the first byte picks its kind, the rest is its text. A file that
 /// parses and validates must then be usable: an arm, engine or target file runs a
@@ -93,6 +121,11 @@ pub fn settings(data: &[u8]) {
         5 => {
             if let Ok(inks) = toml::from_str::<coincide_artwork::Inks>(text) {
                 let _ = inks.get("paper");
+            }
+        }
+        7 => {
+            if let Ok(live) = toml::from_str::<coincide_live::LiveConfig>(text) {
+                let _ = live.validate();
             }
         }
         _ => {
@@ -174,6 +207,14 @@ mod tests {
     fn the_settings_corpus_passes() {
         assert!(
             replay("settings", super::settings) > 0,
+            "a seed corpus is kept"
+        );
+    }
+
+    #[test]
+    fn the_serial_lines_corpus_passes() {
+        assert!(
+            replay("serial_lines", super::serial_lines) > 0,
             "a seed corpus is kept"
         );
     }

@@ -115,6 +115,15 @@ fn status(line: &str) -> Option<i64> {
     line.trim().parse().ok()
 }
 
+impl Reading {
+    /// Parses a `@READ` reply line, `k1,k2,k3,k4,k5,k6,i` (six counts and the input
+    /// word, 0 to 0xFFFF); `None` for anything else (the driver's parser, public for the
+    /// fuzz target).
+    pub fn parse(line: &str) -> Option<Self> {
+        parse_counts(line)
+    }
+}
+
 /// Parses `k1,k2,k3,k4,k5,k6,i`.
 pub(crate) fn parse_counts(line: &str) -> Option<Reading> {
     let v: Vec<i64> = line
@@ -742,6 +751,12 @@ pub(crate) fn parse_board(line: &str) -> Option<(f64, bool)> {
 }
 
 impl SensorBoard {
+    /// Parses one of the board's reply lines, `<volts>,<0|1>`: the signal (finite) and
+    /// whether it fired; `None` for anything else (public for the fuzz target).
+    pub fn parse_line(line: &str) -> Option<(f64, bool)> {
+        parse_board(line)
+    }
+
     pub fn open(path: &str, config: LiveConfig) -> Result<Self, LinkError> {
         let port = open_port(path, config.baud)?;
         Ok(Self {

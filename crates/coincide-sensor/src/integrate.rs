@@ -137,7 +137,7 @@ pub fn footprint_mm(config: &SensorConfig, pose: &SensorPose) -> Option<[f64; 4]
 }
 
 /// The integrand without ρ, evaluated once per pose.
-struct Kernel<'a> {
+pub(crate) struct Kernel<'a> {
     config: &'a SensorConfig,
     pkg: Package,
     apertures: Vec<(DVec3, f64)>,
@@ -157,7 +157,17 @@ struct Sample {
 }
 
 impl<'a> Kernel<'a> {
-    fn new(config: &'a SensorConfig, pose: &SensorPose) -> Self {
+    /// The box holding the emitter's footprint (`None`: the emitter is not above).
+    pub(crate) fn footprint_box(&self) -> Option<[f64; 4]> {
+        self.footprint
+    }
+
+    /// The diffuse integrand per unit reflectance at surface point (x, y).
+    pub(crate) fn diffuse(&self, x: f64, y: f64) -> f64 {
+        self.sample(x, y).diffuse
+    }
+
+    pub(crate) fn new(config: &'a SensorConfig, pose: &SensorPose) -> Self {
         let prepared = PreparedPose::new(config, pose);
         Self {
             config,

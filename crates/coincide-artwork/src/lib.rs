@@ -9,6 +9,9 @@
 //!   scale and place, as a [`coincide_sensor::Surface`] for the sensor.
 #![warn(unreachable_pub)]
 
+mod outline;
+pub use outline::{INK_THRESHOLD, SIMPLIFY_TOLERANCE_MM};
+
 use std::collections::BTreeMap;
 use std::path::Path;
 

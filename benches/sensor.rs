@@ -1,9 +1,10 @@
 //! The CPU reference integrator: one flux evaluation over a uniform plane and across an
-//! edge, and a trigger-height search (a calibration).
+//! edge, and a trigger-height search (a calibration); the fast flux's tables and its
+//! flux per pose over the T.
 
 use std::hint::black_box;
 
-use coincide_sensor::{flux, EdgeSurface, Sensor, SensorConfig, SensorPose, Uniform};
+use coincide_sensor::{flux, EdgeSurface, FastFlux, Sensor, SensorConfig, SensorPose, Uniform};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn reference(c: &mut Criterion) {
@@ -30,5 +31,45 @@ fn reference(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, reference);
+/// The fast flux (edge integrals of tabulated kernels) over the rendered T's outline:
+/// building the tables once, and the flux of a batch of 4,096 poses near the T's edges
+/// (one thread), so the time per pose is the batch's time / 4,096.
+fn fast(c: &mut Criterion) {
+    let config = SensorConfig::default();
+    let raster =
+        coincide_artwork::render(&coincide_target::TargetDescriptor::teachmover_t(), 300.0)
+            .unwrap_or_else(|e| panic!("{e}"));
+    let outline = raster.ink_outline();
+    let mut g = c.benchmark_group("sensor/fast");
+    g.sample_size(10);
+    g.bench_function("tables, 2 to 16 mm", |b| {
+        b.iter(|| FastFlux::new(black_box(&config), 2.0, 16.0))
+    });
+    let fast = FastFlux::new(&config, 2.0, 16.0).unwrap_or_else(|e| panic!("{e}"));
+    // Poses along the T's edges: its outline's vertices, jittered, 4 to 12 mm up.
+    let vertices: Vec<[f64; 2]> = outline.loops.iter().flatten().copied().collect();
+    let poses: Vec<SensorPose> = (0..4096)
+        .map(|i| {
+            let v = vertices[i * 7919 % vertices.len()];
+            let f = i as f64;
+            SensorPose {
+                xy_mm: [v[0] + (f * 0.37).sin() * 2.0, v[1] + (f * 0.53).cos() * 2.0],
+                height_mm: 4.0 + 8.0 * ((f * 0.11).sin() * 0.5 + 0.5),
+                baseline_rad: f * 0.01,
+            }
+        })
+        .collect();
+    g.throughput(criterion::Throughput::Elements(poses.len() as u64));
+    g.bench_function("flux of 4096 poses near the T's edges, 1 thread", |b| {
+        b.iter(|| {
+            poses
+                .iter()
+                .map(|p| fast.flux_w(p, &outline, 0.05, 0.85).unwrap_or(0.0))
+                .sum::<f64>()
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, reference, fast);
 criterion_main!(benches);

@@ -13,9 +13,10 @@ use crate::Raster;
 /// The grey level between ink (0) and paper (255): texels below it are ink.
 pub const INK_THRESHOLD: f64 = 127.5;
 
-/// How far a thinned loop may stray from the iso-line (mm): a tenth of a texel at 600
-/// dpi, far below what the sensor resolves.
-pub const SIMPLIFY_TOLERANCE_MM: f64 = 0.004;
+/// How far a thinned loop may stray from the iso-line (mm): an eighth of a texel at 600
+/// dpi. At 10 µm the T's outline has 132 vertices instead of 377 and the flux's worst
+/// error over the tests' poses triples (0.035 % to 0.10 % of peak).
+pub const SIMPLIFY_TOLERANCE_MM: f64 = 0.005;
 
 /// A crossing's key: the grid edge it lies on (0: horizontal, from texel (i, j) to
 /// (i + 1, j); 1: vertical, from (i, j) to (i, j + 1)), in the padded grid.
@@ -327,5 +328,44 @@ mod against_the_reference {
         );
         assert!(mean <= 1e-3, "mean error {:.4} % of peak", 100.0 * mean);
         assert!(worst <= 5e-3, "worst error {:.4} % of peak", 100.0 * worst);
+    }
+}
+
+#[cfg(test)]
+mod timing {
+    #[test]
+    #[ignore]
+    fn time_the_fast_flux() {
+        use coincide_sensor::{FastFlux, SensorConfig, SensorPose};
+        let raster =
+            crate::render(&coincide_target::TargetDescriptor::teachmover_t(), 300.0).unwrap();
+        let outline = raster.ink_outline();
+        eprintln!(
+            "loops {}, vertices {}",
+            outline.loops.len(),
+            outline.loops.iter().map(Vec::len).sum::<usize>()
+        );
+        let fast = FastFlux::new(&SensorConfig::default(), 2.0, 16.0).unwrap();
+        let vertices: Vec<[f64; 2]> = outline.loops.iter().flatten().copied().collect();
+        let poses: Vec<SensorPose> = (0..4096)
+            .map(|i| {
+                let v = vertices[i * 7919 % vertices.len()];
+                let f = i as f64;
+                SensorPose {
+                    xy_mm: [v[0] + (f * 0.37).sin() * 2.0, v[1] + (f * 0.53).cos() * 2.0],
+                    height_mm: 4.0 + 8.0 * ((f * 0.11).sin() * 0.5 + 0.5),
+                    baseline_rad: f * 0.01,
+                }
+            })
+            .collect();
+        let t = std::time::Instant::now();
+        let s: f64 = poses
+            .iter()
+            .map(|p| fast.flux_w(p, &outline, 0.05, 0.85).unwrap_or(0.0))
+            .sum();
+        eprintln!(
+            "{:.2} µs per pose ({s})",
+            t.elapsed().as_secs_f64() * 1e6 / 4096.0
+        );
     }
 }

@@ -55,7 +55,54 @@ impl HeightTable {
     fn new(config: &SensorConfig, height_mm: f64, cells: usize) -> Option<Self> {
         let pose = SensorPose::at_height(height_mm);
         let kernel = Kernel::new(config, &pose);
-        let [u0, u1, v0, v1] = kernel.footprint_box()?;
+        let full = kernel.footprint_box()?;
+        // The emitter's cutoff box holds a wide rim where the cos^m lobe has fallen to
+        // almost nothing: trim it to where all but TRIM of the mass lies on each side,
+        // and tabulate that box (fewer outline edges per pose, finer cells).
+        let coarse = Self::tabulate(&kernel, full, cells);
+        let bounds = coarse.trimmed(TRIM);
+        Some(Self::tabulate(&kernel, bounds, cells))
+    }
+
+    /// The box within which all but `trim` × M of the mass lies beyond each side.
+    fn trimmed(&self, trim: f64) -> [f64; 4] {
+        let n = self.cells;
+        let [u0, _, v0, _] = self.bounds;
+        let limit = trim * self.mass;
+        // Column masses from the cumulative rows; row masses from their ends.
+        let mut columns = vec![0.0; n];
+        let mut rows = vec![0.0; n];
+        for j in 0..n {
+            let r = &self.g[j * (n + 1)..(j + 1) * (n + 1)];
+            rows[j] = f64::from(r[n]) * self.dv;
+            for i in 0..n {
+                columns[i] += f64::from(r[i + 1] - r[i]) * self.dv;
+            }
+        }
+        let span = |m: &[f64]| -> (usize, usize) {
+            let (mut lo, mut acc) = (0, 0.0);
+            while lo < n - 1 && acc + m[lo] < limit {
+                acc += m[lo];
+                lo += 1;
+            }
+            let (mut hi, mut acc) = (n, 0.0);
+            while hi > lo + 1 && acc + m[hi - 1] < limit {
+                acc += m[hi - 1];
+                hi -= 1;
+            }
+            (lo, hi)
+        };
+        let (i0, i1) = span(&columns);
+        let (j0, j1) = span(&rows);
+        [
+            u0 + self.du * i0 as f64,
+            u0 + self.du * i1 as f64,
+            v0 + self.dv * j0 as f64,
+            v0 + self.dv * j1 as f64,
+        ]
+    }
+
+    fn tabulate(kernel: &Kernel<'_>, [u0, u1, v0, v1]: [f64; 4], cells: usize) -> Self {
         let (du, dv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
         let mut g = vec![0f32; cells * (cells + 1)];
         let mut mass = 0.0;
@@ -78,14 +125,14 @@ impl HeightTable {
             }
             mass += run * dv;
         }
-        Some(Self {
+        Self {
             bounds: [u0, u1, v0, v1],
             cells,
             du,
             dv,
             g,
             mass,
-        })
+        }
     }
 
     /// G(u, v), bilinear between rows (zero a row beyond the box) and nodes (clamped
@@ -127,7 +174,7 @@ impl HeightTable {
             0.326_072_577_431_273_1,
             0.173_927_422_568_726_9,
         ];
-        let piece = 6.0 * self.du.max(self.dv);
+        let piece = 20.0 * self.du.max(self.dv);
         let mut total = 0.0;
         for l in loops {
             for k in 0..l.len() {
@@ -207,8 +254,6 @@ pub struct FastFlux {
     /// The reference's uniform flux at ρ = 1, every `uniform_step` mm from `h0`.
     uniform: Vec<f64>,
     uniform_step: f64,
-    /// Above the emitter's cutoff a point beyond the outline's box is never lit.
-    reach_mm: f64,
 }
 
 impl fmt::Debug for FastFlux {
@@ -220,6 +265,8 @@ impl fmt::Debug for FastFlux {
     }
 }
 
+/// The mass left out beyond each side of a table's box, as a fraction of M.
+const TRIM: f64 = 2e-6;
 /// Cells per side of a height's table.
 const CELLS: usize = 160;
 /// Height step of the kernel tables (mm).
@@ -263,21 +310,12 @@ impl FastFlux {
             .map(|k| SensorPose::at_height(h0 + UNIFORM_STEP_MM * k as f64))
             .collect();
         let uniform = flux_many(config, &poses, &Uniform(1.0));
-        let reach_mm = tables
-            .iter()
-            .flatten()
-            .map(|t| {
-                let [u0, u1, v0, v1] = t.bounds;
-                u0.abs().max(u1.abs()).max(v0.abs()).max(v1.abs())
-            })
-            .fold(0.0, f64::max);
         Ok(Self {
             h0,
             dh: TABLE_STEP_MM,
             tables,
             uniform,
             uniform_step: UNIFORM_STEP_MM,
-            reach_mm: reach_mm * std::f64::consts::SQRT_2,
         })
     }
 
@@ -319,7 +357,6 @@ impl FastFlux {
                 bounds[3].max(b[3]),
             ];
         }
-        let reach = self.reach_mm;
         let loops: Vec<Vec<[f64; 2]>> = ink
             .loops
             .iter()
@@ -330,16 +367,6 @@ impl FastFlux {
                         [c * dx - s * dy, s * dx + c * dy]
                     })
                     .collect::<Vec<_>>()
-            })
-            .filter(|l: &Vec<[f64; 2]>| {
-                l.iter().any(|p| p[0].abs() < reach && p[1].abs() < reach)
-                    || l.len() >= 3 && {
-                        // A loop around the whole footprint.
-                        let o = InkOutline {
-                            loops: vec![l.clone()],
-                        };
-                        o.contains([0.0, 0.0])
-                    }
             })
             .map(|l| clip_to_box(&l, bounds))
             .filter(|l| l.len() >= 3)

@@ -72,11 +72,10 @@ impl HeightTable {
         // Column masses from the cumulative rows; row masses from their ends.
         let mut columns = vec![0.0; n];
         let mut rows = vec![0.0; n];
-        for j in 0..n {
-            let r = &self.g[j * (n + 1)..(j + 1) * (n + 1)];
-            rows[j] = f64::from(r[n]) * self.dv;
-            for i in 0..n {
-                columns[i] += f64::from(r[i + 1] - r[i]) * self.dv;
+        for (r, row) in self.g.chunks_exact(n + 1).zip(rows.iter_mut()) {
+            *row = f64::from(r[n]) * self.dv;
+            for (c, w) in columns.iter_mut().zip(r.windows(2)) {
+                *c += f64::from(w[1] - w[0]) * self.dv;
             }
         }
         let span = |m: &[f64]| -> (usize, usize) {

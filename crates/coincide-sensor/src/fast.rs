@@ -49,6 +49,11 @@ struct HeightTable {
     g: Vec<f32>,
     /// M: ∬ K over the box (the same discretization as G).
     mass: f64,
+    /// The rows' totals R_j = G(u_1, v_j), with a zero row either side: index j + 1.
+    rows: Vec<f64>,
+    /// C at the same nodes: ∫ R dv from the zero row below the box, R linear between
+    /// rows (as `g` interpolates it).
+    cumulative: Vec<f64>,
 }
 
 impl HeightTable {
@@ -124,6 +129,14 @@ impl HeightTable {
             }
             mass += run * dv;
         }
+        let mut rows = vec![0.0; cells + 2];
+        for (j, r) in g.chunks_exact(cells + 1).enumerate() {
+            rows[j + 1] = f64::from(r[cells]);
+        }
+        let mut cumulative = vec![0.0; cells + 2];
+        for j in 1..cells + 2 {
+            cumulative[j] = cumulative[j - 1] + 0.5 * (rows[j - 1] + rows[j]) * dv;
+        }
         Self {
             bounds: [u0, u1, v0, v1],
             cells,
@@ -131,7 +144,21 @@ impl HeightTable {
             dv,
             g,
             mass,
+            rows,
+            cumulative,
         }
+    }
+
+    /// C(v) = ∫ R dv up to `v`: the mass right of the box in the rows below v, for an
+    /// edge right of the box; exact for R linear between rows.
+    fn c(&self, v: f64) -> f64 {
+        let n = self.cells;
+        // Node index: row j's centre at j + 1, the zero rows at 0 and n + 1.
+        let t = ((v - self.bounds[2]) / self.dv + 0.5).clamp(0.0, (n + 1) as f64);
+        let k = (t.floor() as usize).min(n);
+        let f = t - k as f64;
+        let (r0, r1) = (self.rows[k], self.rows[k + 1]);
+        self.cumulative[k] + (r0 * f + 0.5 * (r1 - r0) * f * f) * self.dv
     }
 
     /// G(u, v), bilinear between rows (zero a row beyond the box) and nodes (clamped
@@ -158,8 +185,13 @@ impl HeightTable {
         row(j) * (1.0 - ft) + row(j + 1.0) * ft
     }
 
-    /// ∮ G dv along the clipped loops (package frame).
-    fn mass_over(&self, loops: &[Vec<[f64; 2]>]) -> f64 {
+    /// ∮ G dv along the outline's loops (package frame), edge by edge: G extends
+    /// beyond the box as the whole row's mass to the right (R(v)) and zero to the left,
+    /// and is zero beyond the rows, so an edge outside the box's strip of rows adds
+    /// nothing, an edge in the strip right of the box adds C(v_b) − C(v_a), and only
+    /// the pieces inside the box need quadrature. No loop is clipped; each edge is cut
+    /// at the box's four lines.
+    fn mass_over(&self, edges: &[[[f64; 2]; 2]]) -> f64 {
         // Gauss-Legendre, 4 nodes on [0, 1], per piece of at most `piece` mm.
         const X: [f64; 4] = [
             0.069_431_844_202_973_71,
@@ -173,26 +205,65 @@ impl HeightTable {
             0.326_072_577_431_273_1,
             0.173_927_422_568_726_9,
         ];
+        let [u0, u1, _, _] = self.bounds;
+        // The strip of rows, with the zero rows half a cell beyond either side.
+        let (s0, s1) = (
+            self.bounds[2] - 0.5 * self.dv,
+            self.bounds[3] + 0.5 * self.dv,
+        );
         let piece = 20.0 * self.du.max(self.dv);
         let mut total = 0.0;
-        for l in loops {
-            for k in 0..l.len() {
-                let (a, b) = (l[k], l[(k + 1) % l.len()]);
+        {
+            for &[a, b] in edges {
                 let dv = b[1] - a[1];
-                if dv == 0.0 {
+                if dv == 0.0 || a[1].max(b[1]) <= s0 || a[1].min(b[1]) >= s1 {
                     continue;
                 }
-                let len = (b[0] - a[0]).hypot(dv);
-                let pieces = (len / piece).ceil().max(1.0);
-                let m = pieces as usize;
-                let mut sum = 0.0;
-                for p in 0..m {
-                    for (x, w) in X.iter().zip(W) {
-                        let t = (p as f64 + x) / pieces;
-                        sum += w * self.g(a[0] + t * (b[0] - a[0]), a[1] + t * dv);
-                    }
+                if a[0] <= u0 && b[0] <= u0 {
+                    continue;
                 }
-                total += sum / pieces * dv;
+                if a[0] >= u1 && b[0] >= u1 {
+                    total += self.c(b[1]) - self.c(a[1]);
+                    continue;
+                }
+                // The parameter range inside the strip, then cut at u0 and u1.
+                let du = b[0] - a[0];
+                let (mut t0, mut t1) = ((s0 - a[1]) / dv, (s1 - a[1]) / dv);
+                if t0 > t1 {
+                    std::mem::swap(&mut t0, &mut t1);
+                }
+                let (t0, t1) = (t0.max(0.0), t1.min(1.0));
+                let mut cuts = [t0, t1, t0, t1];
+                if du != 0.0 {
+                    cuts[2] = ((u0 - a[0]) / du).clamp(t0, t1);
+                    cuts[3] = ((u1 - a[0]) / du).clamp(t0, t1);
+                }
+                cuts.sort_by(f64::total_cmp);
+                for w in cuts.windows(2) {
+                    let (ta, tb) = (w[0], w[1]);
+                    if tb <= ta {
+                        continue;
+                    }
+                    let um = a[0] + 0.5 * (ta + tb) * du;
+                    let (va, vb) = (a[1] + ta * dv, a[1] + tb * dv);
+                    if um <= u0 {
+                        continue;
+                    }
+                    if um >= u1 {
+                        total += self.c(vb) - self.c(va);
+                        continue;
+                    }
+                    let len = (tb - ta) * du.hypot(dv);
+                    let pieces = (len / piece).ceil().max(1.0);
+                    let mut sum = 0.0;
+                    for p in 0..pieces as usize {
+                        for (x, wt) in X.iter().zip(W) {
+                            let t = ta + (tb - ta) * (p as f64 + x) / pieces;
+                            sum += wt * self.g(a[0] + t * du, a[1] + t * dv);
+                        }
+                    }
+                    total += sum / pieces * (vb - va);
+                }
             }
         }
         total
@@ -262,6 +333,12 @@ impl fmt::Debug for FastFlux {
             .field("tables", &self.tables.len())
             .finish()
     }
+}
+
+thread_local! {
+    /// A pose's outline edges in the package frame, those that reach the strip.
+    static SCRATCH: std::cell::RefCell<Vec<[[f64; 2]; 2]>> =
+        const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The mass left out beyond each side of a table's box, as a fraction of M.
@@ -339,46 +416,43 @@ impl FastFlux {
         let t = (pose.height_mm - self.h0) / self.dh;
         let k = (t.floor() as usize).clamp(1, self.tables.len() - 3);
         let used = &self.tables[k - 1..k + 3];
-        // The outline in the package frame, clipped to a box holding every table used.
+        // The outline in the package frame, in a buffer kept per thread.
         let (s, c) = (-pose.baseline_rad).sin_cos();
         let [x, y] = pose.xy_mm;
-        let mut bounds = [
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-            f64::INFINITY,
-            f64::NEG_INFINITY,
-        ];
-        for b in used.iter().flatten().map(|t| t.bounds) {
-            bounds = [
-                bounds[0].min(b[0]),
-                bounds[1].max(b[1]),
-                bounds[2].min(b[2]),
-                bounds[3].max(b[3]),
-            ];
+        // Only edges that reach the strip of rows of some table used can add anything.
+        let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for t in used.iter().flatten() {
+            s0 = s0.min(t.bounds[2] - t.dv);
+            s1 = s1.max(t.bounds[3] + t.dv);
         }
-        let loops: Vec<Vec<[f64; 2]>> = ink
-            .loops
-            .iter()
-            .map(|l| {
-                l.iter()
-                    .map(|p| {
-                        let (dx, dy) = (p[0] - x, p[1] - y);
-                        [c * dx - s * dy, s * dx + c * dy]
-                    })
-                    .collect::<Vec<_>>()
-            })
-            .map(|l| clip_to_box(&l, bounds))
-            .filter(|l| l.len() >= 3)
-            .collect();
-        let f: Vec<f64> = used
-            .iter()
-            .map(|t| match t {
-                Some(t) if t.mass > 0.0 => t.mass_over(&loops) / t.mass,
-                _ => 0.0,
-            })
-            .collect();
+        let f = SCRATCH.with(|scratch| {
+            let mut edges = scratch.borrow_mut();
+            edges.clear();
+            let frame = |p: &[f64; 2]| {
+                let (dx, dy) = (p[0] - x, p[1] - y);
+                [c * dx - s * dy, s * dx + c * dy]
+            };
+            for l in &ink.loops {
+                let Some(last) = l.last() else { continue };
+                let mut a = frame(last);
+                for p in l {
+                    let b = frame(p);
+                    if a[1].max(b[1]) > s0 && a[1].min(b[1]) < s1 {
+                        edges.push([a, b]);
+                    }
+                    a = b;
+                }
+            }
+            let mut f = [0.0; 4];
+            for (fk, t) in f.iter_mut().zip(used) {
+                if let Some(t) = t.as_ref().filter(|t| t.mass > 0.0) {
+                    *fk = t.mass_over(&edges) / t.mass;
+                }
+            }
+            f
+        });
         let local = t - (k - 1) as f64;
-        Some(lagrange4(&[f[0], f[1], f[2], f[3]], local))
+        Some(lagrange4(&f, local))
     }
 
     /// The flux (W) for `pose` over print of `paper` reflectance with `ink` of its
@@ -393,34 +467,6 @@ impl FastFlux {
         let f = self.ink_fraction(pose, ink)?;
         Some(self.uniform_w(pose.height_mm)? * (rho_paper + (rho_ink - rho_paper) * f))
     }
-}
-
-/// Sutherland-Hodgman against an axis-aligned box. A concave loop may come back with
-/// edges along the box's sides traversed both ways: they cancel in the line integral.
-fn clip_to_box(l: &[[f64; 2]], [u0, u1, v0, v1]: [f64; 4]) -> Vec<[f64; 2]> {
-    let mut out: Vec<[f64; 2]> = l.to_vec();
-    let planes: [(usize, f64, f64); 4] = [(0, u0, 1.0), (0, u1, -1.0), (1, v0, 1.0), (1, v1, -1.0)];
-    for (axis, at, sign) in planes {
-        if out.is_empty() {
-            break;
-        }
-        let inside = |p: &[f64; 2]| sign * (p[axis] - at) >= 0.0;
-        let input = std::mem::take(&mut out);
-        for k in 0..input.len() {
-            let (a, b) = (input[k], input[(k + 1) % input.len()]);
-            let (ia, ib) = (inside(&a), inside(&b));
-            if ia {
-                out.push(a);
-            }
-            if ia != ib {
-                let t = (at - a[axis]) / (b[axis] - a[axis]);
-                let mut p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
-                p[axis] = at;
-                out.push(p);
-            }
-        }
-    }
-    out
 }
 
 /// Lagrange interpolation through 4 points at 0, 1, 2, 3, at `x` (in [1, 2] for use).
@@ -558,16 +604,5 @@ mod tests {
         config.optics.specular.reflectance = 0.1;
         let e = FastFlux::new(&config, 2.0, 16.0).unwrap_err();
         assert!(e.to_string().contains("specular"), "{e}");
-    }
-
-    #[test]
-    fn clipping_keeps_a_concave_loop_s_area_inside_the_box() {
-        let t = t_outline();
-        let clipped = clip_to_box(&t.loops[0], [120.0, 135.0, -10.0, 10.0]);
-        let o = InkOutline {
-            loops: vec![clipped],
-        };
-        // Inside the box: the body [120, 130] × [−6, 6] and the head [130, 135] × [−10, 10].
-        assert!((o.area_mm2() - (10.0 * 12.0 + 5.0 * 20.0)).abs() < 1e-9);
     }
 }

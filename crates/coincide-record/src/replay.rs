@@ -1,8 +1,10 @@
 //! Replay: the recorded observations fed to an engine, its requests compared with the
 //! recorded ones.
 
-use coincide_arm::Joints;
-use coincide_engine::{Action, Engine, EngineError, Outcome, Phase, Request};
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_engine::{
+    Action, Engine, EngineError, Observation, Outcome, Phase, Request, SeekOutcome, Until,
+};
 
 use crate::EventRow;
 
@@ -66,9 +68,114 @@ fn same(a: &Request, b: &Request, tolerance_rad: f64) -> bool {
     }
 }
 
+/// Whether a row's observation follows from the previous one and its request: the
+/// half-step fields are the registers rounded on `arm`; a read moves nothing; a move or
+/// a seek turns only its joint, by its rotation (a move, an exhausted seek) or its
+/// signed travel (a found seek) to within a half-step; a seek starts from the other
+/// sensor state than the one it waits for and ends in the state its outcome says; a
+/// read does not change the sensor state. `Err` says what does not follow.
+pub(crate) fn follows(
+    row: &EventRow,
+    obs: &Observation,
+    request: &Request,
+    previous: Option<&Observation>,
+    arm: &ArmConfig,
+) -> Result<(), String> {
+    let steps = arm.to_half_steps(&obs.registers);
+    for (j, name, recorded) in [
+        (
+            Joint::Waist,
+            "reg_waist_half_steps",
+            row.reg_waist_half_steps,
+        ),
+        (
+            Joint::Shoulder,
+            "reg_shoulder_half_steps",
+            row.reg_shoulder_half_steps,
+        ),
+        (
+            Joint::Elbow,
+            "reg_elbow_half_steps",
+            row.reg_elbow_half_steps,
+        ),
+    ] {
+        if steps.get(j) != recorded {
+            return Err(format!(
+                "{name} = {recorded}, but the registers in rad round to {} on the recorded arm",
+                steps.get(j)
+            ));
+        }
+    }
+    let Some(prev) = previous else {
+        return Ok(());
+    };
+    let (moved, by) = match *request {
+        Request::Read => (None, 0.0),
+        Request::Move { joint, delta_rad } => (Some(joint), delta_rad),
+        Request::Seek(seek) => (
+            Some(seek.joint),
+            match obs.seek {
+                Some(SeekOutcome::Found { travel_rad }) => travel_rad.copysign(seek.delta_rad),
+                _ => seek.delta_rad,
+            },
+        ),
+    };
+    for j in Joint::ALL {
+        let change = obs.registers.get(j) - prev.registers.get(j);
+        let (want, slack) = if moved == Some(j) {
+            (by, 1.0 / arm.half_steps_per_rad.get(j) + 1e-9)
+        } else {
+            (0.0, 1e-12 + 1e-15 * prev.registers.get(j).abs())
+        };
+        let off = (change - want).abs();
+        if off.is_nan() || off > slack {
+            return Err(format!(
+                "the {} register moved {change:+.9} rad, but the request turns it {want:+.9} rad: the recorded registers do not follow from the request",
+                j.name()
+            ));
+        }
+    }
+    match *request {
+        Request::Read if obs.fired != prev.fired => {
+            Err("the sensor state changed on a read (nothing moved)".into())
+        }
+        Request::Seek(seek) => {
+            let wanted = seek.until == Until::Fired;
+            if prev.fired == wanted {
+                return Err(format!(
+                    "a seek until {} starts from that state already",
+                    if wanted { "fired" } else { "released" }
+                ));
+            }
+            let found = matches!(obs.seek, Some(SeekOutcome::Found { .. }));
+            if obs.fired != (wanted == found) {
+                return Err(format!(
+                    "fired = {} after a seek until {} that {}",
+                    u8::from(obs.fired),
+                    if wanted { "fired" } else { "released" },
+                    if found {
+                        "found its edge"
+                    } else {
+                        "passed its whole travel"
+                    }
+                ));
+            }
+            Ok(())
+        }
+        _ => Ok(()),
+    }
+}
+
 /// Feeds `events`' observations to `engine` (new, not yet started) and compares each of
-/// its requests with the recorded one, rotations within `tolerance_rad`.
-pub fn replay(engine: &mut Engine, events: &[EventRow], tolerance_rad: f64) -> ReplayReport {
+/// its requests with the recorded one, rotations within `tolerance_rad`; each recorded
+/// observation must also follow from its request (see the schema's *Replay*), or the
+/// replay parts from the recording there.
+pub fn replay(
+    engine: &mut Engine,
+    events: &[EventRow],
+    arm: &ArmConfig,
+    tolerance_rad: f64,
+) -> ReplayReport {
     let mut observation = None;
     let mut i = 0;
     let diverged = |i: usize,
@@ -156,7 +263,10 @@ pub fn replay(engine: &mut Engine, events: &[EventRow], tolerance_rad: f64) -> R
                         why,
                     );
                 }
-                match row.observation() {
+                let checked = row
+                    .observation()
+                    .and_then(|o| follows(row, &o, &rr, observation.as_ref(), arm).map(|()| o));
+                match checked {
                     Ok(o) => observation = Some(o),
                     Err(why) => {
                         return diverged(

@@ -49,6 +49,81 @@ pub struct EventRow {
     pub true_elbow_rad: f64,
 }
 
+/// The largest cycle or reading number a row may carry.
+const MAX_CYCLE: u32 = 1_000_000;
+/// The largest rotation a request may carry (rad): two turns.
+const MAX_ROTATION_RAD: f64 = 4.0 * std::f64::consts::PI;
+/// The largest register or true angle a row may carry (rad).
+const MAX_REGISTER_RAD: f64 = 1000.0;
+
+/// SHA-256 (hex) of rows in the schema's canonical byte form: each row's 21 fields in
+/// the schema's order, little-endian, packed (the `/events` attribute `sha256` of a
+/// version-2 recording). In NumPy: `np.asarray(rows, dtype=np.dtype(FIELDS)).tobytes()`
+/// with the fields little-endian and in order.
+pub fn events_sha256(rows: &[EventRow]) -> String {
+    let mut bytes = Vec::with_capacity(rows.len() * 141);
+    for r in rows {
+        bytes.extend_from_slice(&r.index.to_le_bytes());
+        bytes.extend_from_slice(&r.time_s.to_le_bytes());
+        bytes.push(r.phase);
+        bytes.extend_from_slice(&r.cycle.to_le_bytes());
+        bytes.push(r.request);
+        bytes.push(r.joint);
+        bytes.extend_from_slice(&r.delta_rad.to_le_bytes());
+        bytes.push(r.until);
+        for x in [r.reg_waist_rad, r.reg_shoulder_rad, r.reg_elbow_rad] {
+            bytes.extend_from_slice(&x.to_le_bytes());
+        }
+        for x in [
+            r.reg_waist_half_steps,
+            r.reg_shoulder_half_steps,
+            r.reg_elbow_half_steps,
+        ] {
+            bytes.extend_from_slice(&x.to_le_bytes());
+        }
+        bytes.push(r.fired);
+        bytes.push(r.seek_outcome);
+        for x in [
+            r.seek_travel_rad,
+            r.signal_v,
+            r.true_waist_rad,
+            r.true_shoulder_rad,
+            r.true_elbow_rad,
+        ] {
+            bytes.extend_from_slice(&x.to_le_bytes());
+        }
+    }
+    crate::sha256_hex(&bytes)
+}
+
+/// The fields of `/events` with their types, in the schema's order.
+pub(crate) const FIELDS: [(&str, hdf5::types::TypeDescriptor); 21] = {
+    use hdf5::types::{FloatSize::U8 as F8, IntSize, TypeDescriptor as T};
+    [
+        ("index", T::Unsigned(IntSize::U4)),
+        ("time_s", T::Float(F8)),
+        ("phase", T::Unsigned(IntSize::U1)),
+        ("cycle", T::Unsigned(IntSize::U4)),
+        ("request", T::Unsigned(IntSize::U1)),
+        ("joint", T::Unsigned(IntSize::U1)),
+        ("delta_rad", T::Float(F8)),
+        ("until", T::Unsigned(IntSize::U1)),
+        ("reg_waist_rad", T::Float(F8)),
+        ("reg_shoulder_rad", T::Float(F8)),
+        ("reg_elbow_rad", T::Float(F8)),
+        ("reg_waist_half_steps", T::Integer(IntSize::U8)),
+        ("reg_shoulder_half_steps", T::Integer(IntSize::U8)),
+        ("reg_elbow_half_steps", T::Integer(IntSize::U8)),
+        ("fired", T::Unsigned(IntSize::U1)),
+        ("seek_outcome", T::Unsigned(IntSize::U1)),
+        ("seek_travel_rad", T::Float(F8)),
+        ("signal_v", T::Float(F8)),
+        ("true_waist_rad", T::Float(F8)),
+        ("true_shoulder_rad", T::Float(F8)),
+        ("true_elbow_rad", T::Float(F8)),
+    ]
+};
+
 /// The phase codes of the `phase` field, in order; `lift` to `back_elbow`, `retreat`
 /// and `reread` carry a number in `cycle`.
 pub const PHASE_CODES: [&str; 16] = [
@@ -187,11 +262,94 @@ impl EventRow {
         }
     }
 
-    /// Whether every code is one the schema defines, and the values are consistent.
+    /// Whether every code is one the schema defines, and the values are consistent
+    /// within the row: the codes a request kind allows, finite numbers in range, a
+    /// found seek's travel within its bound, NaN only where the schema allows it.
     pub fn check(&self) -> Result<(), String> {
-        self.phase()?;
-        self.request()?;
-        self.observation()?;
+        let phase = self.phase()?;
+        let numbered = matches!(
+            phase,
+            Phase::Lift(_)
+                | Phase::Step1(_)
+                | Phase::Step2(_)
+                | Phase::BackShoulder(_)
+                | Phase::BackElbow(_)
+                | Phase::Retreat(_)
+                | Phase::Reread(_)
+        );
+        if !numbered && self.cycle != 0 {
+            return Err(format!(
+                "cycle = {}: phase {} carries no number (0)",
+                self.cycle,
+                PHASE_CODES[usize::from(self.phase)]
+            ));
+        }
+        if self.cycle > MAX_CYCLE {
+            return Err(format!("cycle = {}: more than {MAX_CYCLE}", self.cycle));
+        }
+        let request = self.request()?;
+        match request {
+            Request::Read if self.joint != 255 || self.delta_rad != 0.0 || self.until != 0 => {
+                return Err(format!(
+                    "a read has joint = 255, delta_rad = 0 and until = 0, not {}, {}, {}",
+                    self.joint, self.delta_rad, self.until
+                ))
+            }
+            Request::Move { .. } if self.until != 0 => {
+                return Err(format!("until = {}: only a seek has one (0)", self.until))
+            }
+            _ => {}
+        }
+        if self.delta_rad.abs() > MAX_ROTATION_RAD {
+            return Err(format!(
+                "delta_rad = {}: more than a turn ({MAX_ROTATION_RAD} rad)",
+                self.delta_rad
+            ));
+        }
+        let o = self.observation()?;
+        for (name, r) in [
+            ("reg_waist_rad", o.registers.waist_rad),
+            ("reg_shoulder_rad", o.registers.shoulder_rad),
+            ("reg_elbow_rad", o.registers.elbow_rad),
+        ] {
+            if r.abs() > MAX_REGISTER_RAD {
+                return Err(format!("{name} = {r}: beyond ±{MAX_REGISTER_RAD} rad"));
+            }
+        }
+        match (self.seek_outcome, self.seek_travel_rad) {
+            (1, t) if !(t.is_finite() && t >= 0.0 && t <= self.delta_rad.abs() + 1e-9) => {
+                return Err(format!(
+                    "seek_travel_rad = {t}: a found seek's travel is between 0 and its bound |delta_rad| = {}",
+                    self.delta_rad.abs()
+                ))
+            }
+            (0 | 2, t) if !t.is_nan() => {
+                return Err(format!(
+                    "seek_travel_rad = {t}: NaN unless a seek found its edge"
+                ))
+            }
+            _ => {}
+        }
+        if !(self.time_s.is_finite() && self.time_s >= 0.0) {
+            return Err(format!("time_s = {}: a time from 0 on", self.time_s));
+        }
+        if self.signal_v.is_infinite() {
+            return Err(format!("signal_v = {}: finite, or NaN", self.signal_v));
+        }
+        let truth = [
+            self.true_waist_rad,
+            self.true_shoulder_rad,
+            self.true_elbow_rad,
+        ];
+        if !(truth.iter().all(|t| t.is_nan())
+            || truth
+                .iter()
+                .all(|t| t.is_finite() && t.abs() <= MAX_REGISTER_RAD))
+        {
+            return Err(format!(
+                "the true pose {truth:?}: three finite angles, or three NaN"
+            ));
+        }
         Ok(())
     }
 

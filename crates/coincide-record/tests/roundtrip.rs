@@ -33,7 +33,7 @@ fn header() -> Header {
         engine_json: "{}".into(),
         sensor_json: "{}".into(),
         run_json: "{}".into(),
-        target_sha256: String::new(),
+        target_sha256: coincide_record::sha256_hex(b"{}"),
         artwork_sha256: String::new(),
     }
 }
@@ -100,7 +100,7 @@ fn a_recorded_run_reads_back_row_for_row_and_replays() {
         );
     }
     assert_eq!(r.result.as_ref().unwrap().status, "ok");
-    let report = replay(&mut engine(), &r.events, 0.0);
+    let report = replay(&mut engine(), &r.events, &ArmConfig::teachmover(), 0.0);
     assert_eq!(report.matched, events.len());
     assert!(matches!(report.end, ReplayEnd::Finished(_)), "{report:?}");
 }
@@ -115,7 +115,7 @@ fn a_changed_request_is_caught_at_its_index() {
         .position(|r| matches!(r.request(), Ok(Request::Move { .. })))
         .unwrap();
     rows[k].delta_rad += 1e-3;
-    let report = replay(&mut engine(), &rows, 1e-9);
+    let report = replay(&mut engine(), &rows, &ArmConfig::teachmover(), 1e-9);
     assert_eq!(report.matched, k);
     let ReplayEnd::Diverged(d) = report.end else {
         panic!("{report:?}")
@@ -130,7 +130,7 @@ fn a_recording_cut_short_replays_to_its_end() {
     let path = scratch("short.h5");
     record(&path);
     let rows: Vec<EventRow> = Recording::open(&path).unwrap().events;
-    let report = replay(&mut engine(), &rows[..7], 0.0);
+    let report = replay(&mut engine(), &rows[..7], &ArmConfig::teachmover(), 0.0);
     assert_eq!(report.matched, 7);
     assert!(
         matches!(report.end, ReplayEnd::RecordingEnded { .. }),

@@ -1,0 +1,163 @@
+//! A version-1 recording's variable-length texts live in HDF5's global heap, which has
+//! no checksum, and libhdf5 1.10 trusts it: a collection whose free-space object has
+//! size 0 loops for ever, an object size past the collection's end reads out of
+//! bounds, and a text whose stored length disagrees with its heap object makes the
+//! library allocate up to 4 GiB or copy past its buffer. So before libhdf5 sees such a
+//! file, every global heap collection in its bytes is walked here, and every reference
+//! to one of its objects (length, collection address, index) found in the file is
+//! checked against the object it names.
+
+use std::collections::HashMap;
+
+/// "GCOL", version 1, three reserved bytes.
+const SIGNATURE: &[u8; 8] = b"GCOL\x01\x00\x00\x00";
+/// An object's header: index (2), reference count (2), reserved (4), size (8).
+const OBJECT_HEADER: usize = 16;
+
+fn u16_at(b: &[u8], at: usize) -> Option<u16> {
+    Some(u16::from_le_bytes(b.get(at..at + 2)?.try_into().ok()?))
+}
+
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    Some(u32::from_le_bytes(b.get(at..at + 4)?.try_into().ok()?))
+}
+
+fn u64_at(b: &[u8], at: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(b.get(at..at + 8)?.try_into().ok()?))
+}
+
+/// Checks the global heap collections of a file (8-byte lengths and addresses, as
+/// every recording has) and the references to their objects; `Err` says what is
+/// damaged.
+pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
+    // Each collection's address, and its objects' sizes by index.
+    let mut collections: Vec<(u64, HashMap<u32, u64>, u64)> = Vec::new();
+    let mut at = 0;
+    while let Some(found) = find(&bytes[at..], SIGNATURE) {
+        let start = at + found;
+        at = start + 1;
+        let size = u64_at(bytes, start + 8).ok_or("a global heap collection is cut short")?;
+        let end = usize::try_from(size)
+            .ok()
+            .and_then(|s| start.checked_add(s))
+            .filter(|&e| e <= bytes.len() && size >= 16)
+            .ok_or_else(|| {
+                format!("a global heap collection at byte {start} claims {size} bytes, past the file's end")
+            })?;
+        let mut objects = HashMap::new();
+        let mut p = start + 16;
+        while p < end {
+            if p + OBJECT_HEADER > end {
+                break; // the last few bytes: free space
+            }
+            let index = u16_at(bytes, p).ok_or("cut short")?;
+            let object = u64_at(bytes, p + 8).ok_or("cut short")?;
+            let need = if index == 0 {
+                object
+            } else {
+                object
+                    .checked_add(7)
+                    .map(|s| s / 8 * 8 + OBJECT_HEADER as u64)
+                    .unwrap_or(u64::MAX)
+            };
+            if need < OBJECT_HEADER as u64 || need > (end - p) as u64 {
+                return Err(format!(
+                    "global heap object {index} at byte {p} has size {object}, which does not fit its collection (bytes {start} to {end})"
+                ));
+            }
+            if index != 0 && objects.insert(u32::from(index), object).is_some() {
+                return Err(format!(
+                    "global heap collection at byte {start} holds object {index} twice"
+                ));
+            }
+            p += need as usize;
+        }
+        collections.push((start as u64, objects, size));
+    }
+    // Every reference to a collection: the 4-byte length before the address, the
+    // index after it.
+    for (address, objects, size) in &collections {
+        let needle = address.to_le_bytes();
+        let mut at = 0;
+        while let Some(found) = find(&bytes[at..], &needle) {
+            let hit = at + found;
+            at = hit + 1;
+            let (Some(length), Some(index)) = (
+                hit.checked_sub(4).and_then(|p| u32_at(bytes, p)),
+                u32_at(bytes, hit + 8),
+            ) else {
+                continue;
+            };
+            match objects.get(&index) {
+                Some(&object) if object == u64::from(length) => {}
+                Some(&object) => {
+                    return Err(format!(
+                        "a variable-length text at byte {} claims {length} bytes, but its global heap object {index} holds {object}",
+                        hit - 4
+                    ))
+                }
+                // An index the collection does not hold, with a plausible length: a
+                // damaged reference (other bytes that happen to hold the address are
+                // left alone).
+                None if u64::from(length) <= *size && length > 0 => {
+                    return Err(format!(
+                        "a variable-length text at byte {} names global heap object {index}, which its collection does not hold",
+                        hit - 4
+                    ))
+                }
+                None => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+fn find(haystack: &[u8], needle: &[u8]) -> Option<usize> {
+    haystack.windows(needle.len()).position(|w| w == needle)
+}
+
+/// The HDF5 signature, at byte 0 of every recording (no user block).
+const HDF5_SIGNATURE: &[u8; 8] = b"\x89HDF\r\n\x1a\n";
+
+/// Checks, in a file of the old format (superblock version 0 or 1, object headers
+/// without checksums), that every attribute message's name, datatype and dataspace fit
+/// inside the message: libhdf5 1.10 reads past them otherwise (a flipped size byte
+/// crashed it). A damaged message whose own header no longer looks like one is left to
+/// libhdf5, which refuses it.
+pub(crate) fn check_attribute_messages(bytes: &[u8]) -> Result<(), String> {
+    if bytes.get(..8) != Some(HDF5_SIGNATURE.as_slice()) || bytes.get(8).is_none_or(|&v| v >= 2) {
+        return Ok(());
+    }
+    let pad8 = |n: usize| n.div_ceil(8) * 8;
+    let mut p = 0;
+    while p + 16 <= bytes.len() {
+        let at = p;
+        p += 1;
+        // A version-1 object header message: type 0x000C (attribute), size, flags,
+        // three reserved zero bytes; then the attribute's version.
+        if bytes[at] != 0x0c || bytes[at + 1] != 0 || bytes[at + 5..at + 8] != [0, 0, 0] {
+            continue;
+        }
+        let version = bytes[at + 8];
+        if !(1..=3).contains(&version) || (version == 1 && bytes[at + 9] != 0) {
+            continue;
+        }
+        let size = usize::from(u16_at(bytes, at + 2).unwrap_or(0));
+        let field = |k: usize| usize::from(u16_at(bytes, at + 10 + 2 * k).unwrap_or(u16::MAX));
+        let (name, datatype, dataspace) = (field(0), field(1), field(2));
+        let need = match version {
+            1 => 8 + pad8(name) + pad8(datatype) + pad8(dataspace),
+            2 => 8 + name + datatype + dataspace,
+            _ => 9 + name + datatype + dataspace,
+        };
+        if size < 16 || name == 0 {
+            continue; // not an attribute message after all
+        }
+        if need > size || at + 8 + size > bytes.len() {
+            return Err(format!(
+                "the attribute message at byte {at} is damaged: its parts ({name} + {datatype} + {dataspace} bytes) do not fit its {size} bytes"
+            ));
+        }
+    }
+    Ok(())
+}

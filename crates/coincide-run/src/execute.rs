@@ -245,6 +245,12 @@ pub fn execute(
     notes: &mut dyn Write,
     on_event: &mut dyn FnMut(&Event),
 ) -> Result<RunReport, Error> {
+    // The recording's path is taken before any work: a second run recording to it is
+    // refused here, not after calibrating or moving.
+    let lock = options
+        .record
+        .map(coincide_record::RecordingLock::acquire)
+        .transpose()?;
     let BuiltRig {
         mut rig,
         sensor,
@@ -253,9 +259,9 @@ pub fn execute(
     let start = spec.start();
     let mut engine =
         Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start).map_err(Error::Refused)?;
-    let mut recorder = match options.record {
-        Some(path) => Some(coincide_record::Recorder::create(
-            path,
+    let mut recorder = match lock {
+        Some(lock) => Some(coincide_record::Recorder::create_locked(
+            lock,
             &record_header(spec, &s, &sensor),
             &s.arm,
         )?),

@@ -120,12 +120,14 @@ pub fn replay_recorded(rec: &Recording, tolerance_deg: f64) -> Result<Replay, Er
     let engine: EngineConfig = parse(rec, "engine_json", &rec.header.engine_json)?;
     let s = rec.header.start_deg;
     let start = Joints::from_deg(s[0], s[1], s[2]);
-    let mut engine = Engine::new(arm, &target, engine, start).map_err(|e| Error::Recording {
-        path: rec.path.clone(),
-        why: format!("the recorded configuration is refused: {e}"),
-    })?;
+    check_run_json(rec)?;
+    let mut engine =
+        Engine::new(arm.clone(), &target, engine, start).map_err(|e| Error::Recording {
+            path: rec.path.clone(),
+            why: format!("the recorded configuration is refused: {e}"),
+        })?;
     let tol = tolerance_deg.to_radians();
-    let rep = replay_events(&mut engine, &rec.events, tol);
+    let rep = replay_events(&mut engine, &rec.events, &arm, tol);
     let recorded_error = rec
         .result
         .as_ref()
@@ -197,6 +199,102 @@ pub fn replay_recorded(rec: &Recording, tolerance_deg: f64) -> Result<Replay, Er
     })
 }
 
+/// A recording's `run_json`: `{}`, or a run specification that agrees with the rest of
+/// the header (rig, seed, start estimate).
+fn check_run_json(rec: &Recording) -> Result<(), Error> {
+    let text = rec.header.run_json.trim();
+    if text.is_empty() || text == "{}" {
+        return Ok(());
+    }
+    let spec: RunSpec = parse(rec, "run_json", text)?;
+    let h = &rec.header;
+    let mut differs = Vec::new();
+    if spec.rig.name() != h.rig {
+        differs.push(format!(
+            "rig '{}' (the header says '{}')",
+            spec.rig.name(),
+            h.rig
+        ));
+    }
+    if spec.seed != h.seed {
+        differs.push(format!("seed {} (the header says {})", spec.seed, h.seed));
+    }
+    if spec.start_deg != h.start_deg {
+        differs.push(format!(
+            "start {:?} (the header says {:?})",
+            spec.start_deg, h.start_deg
+        ));
+    }
+    if differs.is_empty() {
+        Ok(())
+    } else {
+        Err(Error::Recording {
+            path: rec.path.clone(),
+            why: format!(
+                "'/config' attribute 'run_json' disagrees with the recording's header: {}",
+                differs.join(", ")
+            ),
+        })
+    }
+}
+
+/// Whether `a` and `b` agree within `tol`: false where either is NaN.
+fn within(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol
+}
+
+/// The differences between two JSON values: numbers within `tol` (and a relative 1e-12),
+/// everything else equal; keys the recorded value lacks are not compared (a newer
+/// engine may report more).
+fn json_differences(
+    at: &str,
+    old: &serde_json::Value,
+    new: &serde_json::Value,
+    tol: f64,
+    out: &mut Vec<String>,
+) {
+    use serde_json::Value;
+    match (old, new) {
+        (Value::Number(a), Value::Number(b)) => {
+            let (x, y) = (
+                a.as_f64().unwrap_or(f64::NAN),
+                b.as_f64().unwrap_or(f64::NAN),
+            );
+            if !within(x, y, tol + 1e-12 * x.abs().max(y.abs())) {
+                out.push(format!("{at}: recorded {a}, now {b}"));
+            }
+        }
+        (Value::Object(a), Value::Object(b)) => {
+            for (k, x) in a {
+                let here = if at.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{at}.{k}")
+                };
+                match b.get(k) {
+                    Some(y) => json_differences(&here, x, y, tol, out),
+                    None => out.push(format!("{here}: recorded {x}, the engine has none")),
+                }
+            }
+        }
+        (Value::Array(a), Value::Array(b)) => {
+            if a.len() != b.len() {
+                out.push(format!(
+                    "{at}: recorded {} entries, now {}",
+                    a.len(),
+                    b.len()
+                ));
+            } else {
+                for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                    json_differences(&format!("{at}[{i}]"), x, y, tol, out);
+                }
+            }
+        }
+        (a, b) if a == b => {}
+        (a, b) => out.push(format!("{at}: recorded {a}, now {b}")),
+    }
+}
+
 /// The engine's outcome as a recording keeps it (`/result` attribute `outcome_json`).
 #[derive(Debug, Deserialize)]
 struct RecordedOutcome {
@@ -217,10 +315,10 @@ fn compare_outcome(
     outcome: &Outcome,
     tol: f64,
 ) -> Vec<String> {
-    let Some(r) = recorded else {
+    let Some(recorded) = recorded else {
         return vec!["the recording has no outcome to compare with".into()];
     };
-    let r: RecordedOutcome = match RecordedOutcome::deserialize(r) {
+    let r: RecordedOutcome = match RecordedOutcome::deserialize(recorded) {
         Ok(r) => r,
         Err(e) => return vec![format!("the recorded outcome does not read: {e}")],
     };
@@ -234,9 +332,16 @@ fn compare_outcome(
             ("shoulder_rad", old.shoulder_rad, new.shoulder_rad),
             ("elbow_rad", old.elbow_rad, new.elbow_rad),
         ] {
-            if (x - v).abs() > tol {
+            if !within(x, v, tol) {
                 differs.push(format!("{name}.{key}: recorded {x:.12}, now {v:.12} rad"));
             }
+        }
+    }
+    // Every other field of the recorded outcome, as the engine reports it now.
+    if differs.is_empty() {
+        match serde_json::to_value(outcome) {
+            Ok(now) => json_differences("", recorded, &now, tol, &mut differs),
+            Err(e) => differs.push(format!("the new outcome does not serialize: {e}")),
         }
     }
     differs
@@ -303,6 +408,20 @@ pub fn resimulate(
     verbose: bool,
     notes: &mut dyn Write,
 ) -> Result<Resimulation, Error> {
+    if !(tol.pose_deg.is_finite() && tol.pose_deg >= 0.0) {
+        return Err(Error::out_of_range(
+            "--tolerance",
+            tol.pose_deg,
+            "a non-negative angle in degrees",
+        ));
+    }
+    if !(tol.wrist_um.is_finite() && tol.wrist_um >= 0.0) {
+        return Err(Error::out_of_range(
+            "--tolerance-um",
+            tol.wrist_um,
+            "a non-negative distance in micrometres",
+        ));
+    }
     let refuse = |why: &str| Error::Recording {
         path: rec.path.clone(),
         why: why.into(),
@@ -358,14 +477,14 @@ pub fn resimulate(
                     ("shoulder", p.shoulder_deg, q.shoulder_deg),
                     ("elbow", p.elbow_deg, q.elbow_deg),
                 ] {
-                    if (x - y).abs() > tol.pose_deg {
+                    if !within(x, y, tol.pose_deg) {
                         differs.push(format!("final pose {j}: recorded {x:.9}°, now {y:.9}°"));
                     }
                 }
             }
             if let (Some(a), Some(b)) = (recorded.error_um, n.error_um) {
                 for (axis, x, y) in [("x", a.x, b.x), ("y", a.y, b.y)] {
-                    if (x - y).abs() > tol.wrist_um {
+                    if !within(x, y, tol.wrist_um) {
                         differs.push(format!(
                             "wrist residual {axis}: recorded {x:+.3} µm, now {y:+.3} µm"
                         ));

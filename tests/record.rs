@@ -119,10 +119,12 @@ fn a_tampered_recording_is_caught_with_the_divergence_named() {
     let f = dir.join("observation.h5");
     std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
     tamper(&f, 4, |r| r.reg_shoulder_rad += 0.01);
+    // Its own row is caught: the registers no longer follow from the request.
     let (code, out, _) = replay(&[s(&f), "--format", "json"]);
     assert_eq!(code, 1, "{out}");
     let j = json(&out);
-    assert!(j["index"].as_u64().unwrap() > 4, "{out}");
+    assert_eq!(j["index"].as_u64(), Some(4), "{out}");
+    assert!(j["why"].as_str().unwrap().contains("register"), "{out}");
 
     // A changed result.
     let f = dir.join("result.h5");
@@ -152,6 +154,10 @@ fn an_interrupted_recording_replays_what_it_holds_and_says_so() {
     {
         let h = hdf5::File::open_rw(&f).unwrap();
         h.attr("complete").unwrap().write_scalar(&0u8).unwrap();
+        h.attr("status")
+            .unwrap()
+            .write_scalar(&"running".parse::<hdf5::types::VarLenUnicode>().unwrap())
+            .unwrap();
         let ds = h.dataset("events").unwrap();
         ds.resize(9).unwrap();
     }
@@ -207,12 +213,15 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
         .unwrap()
         .attr("schema_version")
         .unwrap()
-        .write_scalar(&2u32)
+        .write_scalar(&(coincide_record::SCHEMA_VERSION + 1))
         .unwrap();
     let (code, _, err) = replay(&[s(&newer)]);
     assert_eq!(code, 2);
     assert!(
-        err.contains("schema version 2") && err.contains("newer coincide"),
+        err.contains(&format!(
+            "schema version {}",
+            coincide_record::SCHEMA_VERSION + 1
+        )) && err.contains("newer coincide"),
         "{err}"
     );
 
@@ -264,7 +273,8 @@ import h5py
 f = h5py.File(sys.argv[1], "r")
 ev = f["events"][:]
 print(json.dumps({
-    "schema": f.attrs["schema"], "version": int(f.attrs["schema_version"]),
+    "schema": f.attrs["schema"].decode(), "version": int(f.attrs["schema_version"]),
+    "libver": list(f.libver), "fletcher32": f["events"].fletcher32,
     "complete": int(f.attrs["complete"]), "rows": len(ev),
     "fields": list(ev.dtype.names), "chunks": list(f["events"].chunks),
     "compression": f["events"].compression,
@@ -283,8 +293,9 @@ print(json.dumps({
     let p = json(&String::from_utf8_lossy(&o.stdout));
     assert_eq!(
         (p["schema"].as_str(), p["version"].as_u64()),
-        (Some("coincide-recording"), Some(1))
+        (Some("coincide-recording"), Some(2))
     );
+    assert_eq!(p["fletcher32"], true);
     assert_eq!(p["complete"], 1);
     assert_eq!(p["rows"], j["requests"]);
     assert_eq!(p["seeks"], j["seeks"]);

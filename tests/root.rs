@@ -6,6 +6,7 @@ mod cli;
 mod gpu;
 mod live;
 mod record;
+mod record_robust;
 mod report;
 mod sensor_cli;
 mod sim;

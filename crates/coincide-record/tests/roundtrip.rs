@@ -22,6 +22,7 @@ fn scratch(name: &str) -> PathBuf {
 }
 
 fn header() -> Header {
+    let target_json = serde_json::to_string(&TargetDescriptor::teachmover_t()).unwrap();
     Header {
         software: "coincide-record tests".into(),
         rig: "sim".into(),
@@ -29,11 +30,11 @@ fn header() -> Header {
         seed: 3,
         start_deg: [-8.0, 38.0, 280.0],
         arm_json: "{}".into(),
-        target_json: "{}".into(),
+        target_sha256: coincide_record::sha256_hex(target_json.as_bytes()),
+        target_json,
         engine_json: "{}".into(),
         sensor_json: "{}".into(),
         run_json: "{}".into(),
-        target_sha256: coincide_record::sha256_hex(b"{}"),
         artwork_sha256: String::new(),
     }
 }
@@ -208,4 +209,37 @@ fn bad_files_are_named() {
     // An existing file is never overwritten.
     let e = Recorder::create(&good, &header(), &ArmConfig::teachmover()).unwrap_err();
     assert!(e.to_string().contains("exists already"), "{e}");
+}
+
+#[test]
+fn check_bytes_reads_a_recording_from_bytes_and_refuses_damaged_ones() {
+    let path = scratch("bytes.h5");
+    record(&path);
+    let bytes = std::fs::read(&path).unwrap();
+    // The arm and engine texts are `{}`: their defaults.
+    let report = coincide_record::check_bytes(&bytes).unwrap();
+    assert!(matches!(report.end, ReplayEnd::Finished(_)), "{report:?}");
+    assert_eq!(report.matched, report.recorded);
+    assert!(coincide_record::check_bytes(b"").is_err());
+    assert!(coincide_record::check_bytes(&bytes[..bytes.len() / 3]).is_err());
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0xff;
+    let _ = coincide_record::check_bytes(&flipped); // no panic: Ok or a named error
+}
+
+#[test]
+fn a_second_writer_is_refused_while_the_first_holds_the_path() {
+    let path = scratch("locked.h5");
+    let lock = coincide_record::RecordingLock::acquire(&path).unwrap();
+    let e = Recorder::create(&path, &header(), &ArmConfig::teachmover()).unwrap_err();
+    assert!(matches!(e, RecordError::Busy { .. }), "{e}");
+    assert!(
+        e.to_string().contains("being recorded by another coincide"),
+        "{e}"
+    );
+    assert!(!path.exists(), "the refused writer left a file");
+    drop(lock);
+    Recorder::create(&path, &header(), &ArmConfig::teachmover()).unwrap();
+    assert!(path.exists());
 }

@@ -138,24 +138,87 @@ pub(crate) fn check_attribute_messages(bytes: &[u8]) -> Result<(), String> {
         if bytes[at] != 0x0c || bytes[at + 1] != 0 || bytes[at + 5..at + 8] != [0, 0, 0] {
             continue;
         }
-        let version = bytes[at + 8];
-        if !(1..=3).contains(&version) || (version == 1 && bytes[at + 9] != 0) {
-            continue;
-        }
         let size = usize::from(u16_at(bytes, at + 2).unwrap_or(0));
-        let field = |k: usize| usize::from(u16_at(bytes, at + 10 + 2 * k).unwrap_or(u16::MAX));
-        let (name, datatype, dataspace) = (field(0), field(1), field(2));
-        let need = match version {
-            1 => 8 + pad8(name) + pad8(datatype) + pad8(dataspace),
-            2 => 8 + name + datatype + dataspace,
-            _ => 9 + name + datatype + dataspace,
-        };
-        if size < 16 || name == 0 {
+        if size < 16 || at + 8 + size > bytes.len() {
             continue; // not an attribute message after all
         }
-        if need > size || at + 8 + size > bytes.len() {
+        let version = bytes[at + 8];
+        if !(1..=3).contains(&version) {
+            // Looks like one but is not of a version libhdf5 knows: it crashes
+            // rather than refuse some of these.
+            if bytes[at + 9..at + 16].iter().filter(|&&b| b == 0).count() >= 3
+                && bytes[at + 4] < 0x20
+            {
+                return Err(format!(
+                    "the attribute message at byte {at} is damaged: version {version}"
+                ));
+            }
+            continue;
+        }
+        if version == 1 && bytes[at + 9] != 0 {
+            continue;
+        }
+        let field = |k: usize| usize::from(u16_at(bytes, at + 10 + 2 * k).unwrap_or(u16::MAX));
+        let (name, datatype, dataspace) = (field(0), field(1), field(2));
+        if name == 0 {
+            continue;
+        }
+        let (header, pad): (usize, fn(usize) -> usize) = match version {
+            1 => (8, pad8),
+            2 => (8, |n| n),
+            _ => (9, |n| n),
+        };
+        let need = header + pad(name) + pad(datatype) + pad(dataspace);
+        let damaged = |why: String| format!("the attribute message at byte {at} is damaged: {why}");
+        if need > size {
+            return Err(damaged(format!(
+                "its parts ({name} + {datatype} + {dataspace} bytes) do not fit its {size} bytes"
+            )));
+        }
+        let body = at + 8 + header;
+        let name_bytes = &bytes[body..body + name];
+        if name_bytes.last() != Some(&0) || name_bytes[..name - 1].contains(&0) {
+            return Err(damaged("its name is not a NUL-terminated string".into()));
+        }
+        let dt = body + pad(name);
+        check_datatype(&bytes[dt..dt + datatype]).map_err(damaged)?;
+    }
+    Ok(())
+}
+
+/// A number's datatype (fixed-point or floating-point) whose bit fields lie inside its
+/// size; other classes are left to libhdf5.
+fn check_datatype(dt: &[u8]) -> Result<(), String> {
+    let Some(&head) = dt.first() else {
+        return Err("an empty datatype".into());
+    };
+    let class = head & 0x0f;
+    if !matches!(class, 0 | 1) || dt.len() < 12 {
+        return Ok(());
+    }
+    let size = u32_at(dt, 4).unwrap_or(0) as usize;
+    let offset = usize::from(u16_at(dt, 8).unwrap_or(u16::MAX));
+    let precision = usize::from(u16_at(dt, 10).unwrap_or(u16::MAX));
+    if !(1..=16).contains(&size) || precision == 0 || offset + precision > 8 * size {
+        return Err(format!(
+            "a number of {size} bytes with {precision} bits at bit {offset}"
+        ));
+    }
+    if class == 1 {
+        let (Some(&el), Some(&es), Some(&ml), Some(&ms)) =
+            (dt.get(12), dt.get(13), dt.get(14), dt.get(15))
+        else {
+            return Err("a floating-point type cut short".into());
+        };
+        let (el, es, ml, ms) = (
+            usize::from(el),
+            usize::from(es),
+            usize::from(ml),
+            usize::from(ms),
+        );
+        if es == 0 || ms == 0 || el + es > precision || ml + ms > precision {
             return Err(format!(
-                "the attribute message at byte {at} is damaged: its parts ({name} + {datatype} + {dataspace} bytes) do not fit its {size} bytes"
+                "a floating-point type whose exponent ({es} bits at {el}) or mantissa ({ms} bits at {ml}) lies outside its {precision} bits"
             ));
         }
     }

@@ -142,7 +142,9 @@ fn optional<T>(
     name: &str,
     read: impl FnOnce() -> Result<T, RecordError>,
 ) -> Result<Option<T>, RecordError> {
-    if loc.attr_names().is_ok_and(|n| n.iter().any(|x| x == name)) {
+    // Opened by name: listing the attributes decodes every one's header, which
+    // hdf5-metno does not survive on a damaged file.
+    if loc.attr(name).is_ok() {
         read().map(Some)
     } else {
         Ok(None)
@@ -188,6 +190,25 @@ fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow
             }
             Some(_) => {}
         }
+    }
+    // Every field inside the row, the schema's fields apart: libhdf5 converts a field
+    // at any offset it is told, past the row's end too.
+    let mut spans: Vec<(usize, usize, &str)> = Vec::new();
+    for f in &compound.fields {
+        let end = f.offset.checked_add(f.ty.size());
+        if end.is_none_or(|e| e > compound.size) {
+            return Err(bad(format!(
+                "field '{}' lies at byte {} past the row's {} bytes",
+                f.name, f.offset, compound.size
+            )));
+        }
+        if FIELDS.iter().any(|(n, _)| *n == f.name) {
+            spans.push((f.offset, f.offset + f.ty.size(), &f.name));
+        }
+    }
+    spans.sort_unstable();
+    if let Some(w) = spans.windows(2).find(|w| w[1].0 < w[0].1) {
+        return Err(bad(format!("fields '{}' and '{}' overlap", w[0].2, w[1].2)));
     }
     let space = ds.space().map_err(|e| bad(e.to_string()))?;
     let shape = space.shape();

@@ -15,6 +15,9 @@ use crate::{
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 /// The most rows `/events` may hold: one per request, a few hundred in a run.
 pub const MAX_ROWS: usize = 100_000;
+/// The largest row of `/events` a reader accepts (bytes): the schema's 21 fields take
+/// 141 packed, a few more aligned; room is left for a writer's extra fields.
+const MAX_ROW_BYTES: usize = 1024;
 /// The longest text attribute (bytes).
 pub const MAX_TEXT_BYTES: usize = 256 << 10;
 
@@ -190,6 +193,12 @@ fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow
             }
             Some(_) => {}
         }
+    }
+    if compound.size > MAX_ROW_BYTES {
+        return Err(bad(format!(
+            "has rows of {} bytes; the schema's are {} bytes at most",
+            compound.size, MAX_ROW_BYTES
+        )));
     }
     // Every field inside the row, the schema's fields apart: libhdf5 converts a field
     // at any offset it is told, past the row's end too.

@@ -7,6 +7,7 @@ mod gpu;
 mod hostile;
 mod live;
 mod record;
+mod record_robust;
 mod report;
 mod sensor_cli;
 mod sim;

@@ -17,7 +17,7 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 
 mode="${1:-smoke}"
 shift || true
-all=(settings artwork serial_lines)
+all=(settings artwork serial_lines recording)
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
@@ -26,16 +26,27 @@ if ! cargo fuzz --version >/dev/null 2>&1; then
     cargo install cargo-fuzz --locked --quiet
 fi
 
+# Per-target flags: libhdf5 (C, not ours) leaks on some error paths of damaged files,
+# so the recording target runs without LeakSanitizer's report.
+extra() {
+    case "$1" in
+        recording) echo "-detect_leaks=0" ;;
+        *) echo "-detect_leaks=1" ;;
+    esac
+}
+
 # Per-target limits: input size (bytes) and memory.
 max_len() {
     case "$1" in
         artwork) echo 65536 ;;
+        recording) echo 65536 ;;
         *) echo 8192 ;;
     esac
 }
 
 
 for t in "${targets[@]}"; do
+    if [ "$t" = recording ]; then export ASAN_OPTIONS=detect_leaks=0; else unset ASAN_OPTIONS; fi
     cargo fuzz build -O "$t" >/dev/null
     mkdir -p "corpus/$t" "regressions/$t"
     case "$mode" in
@@ -44,7 +55,7 @@ for t in "${targets[@]}"; do
             cp -r "corpus/$t/." "$work/"
             log="$(mktemp)"
             if ! cargo fuzz run -O "$t" "$work" "regressions/$t" -- \
-                -runs=20000 -max_len="$(max_len "$t")" -timeout=10 -rss_limit_mb=2048 \
+                -runs="${FUZZ_SMOKE_RUNS:-20000}" -max_len="$(max_len "$t")" -timeout=10 -rss_limit_mb=2048 "$(extra "$t")" \
                 >"$log" 2>&1; then
                 tail -40 "$log"
                 echo "fuzz smoke: $t FAILED (the input is under fuzz/artifacts/$t/)"
@@ -58,7 +69,7 @@ for t in "${targets[@]}"; do
             log="fuzz-$t.log"
             cargo fuzz run -O "$t" "corpus/$t" "regressions/$t" -- \
                 -runs=10000000 -max_total_time="$seconds" -max_len="$(max_len "$t")" \
-                -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 >"$log" 2>&1 || {
+                -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 "$(extra "$t")" >"$log" 2>&1 || {
                 tail -40 "$log"
                 echo "fuzz campaign: $t FAILED (the input is under fuzz/artifacts/$t/)"
                 exit 1

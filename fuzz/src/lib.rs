@@ -25,6 +25,14 @@ pub const SETTINGS_KINDS: [&str; 8] = [
 /// The README's default start (deg).
 const START_DEG: [f64; 3] = [-8.0, 38.0, 277.0];
 
+/// A recording's bytes: written to a temporary file, opened and replayed by the
+/// current engine (`coincide_record::check_bytes`, the reader `coincide replay` uses).
+/// Any bytes end in a report or a typed error. The seeds are version-2 recordings: a
+/// damaged version-1 file can still crash libhdf5 (README, *Recording and replay*).
+pub fn recording(data: &[u8]) {
+    let _ = coincide_record::check_bytes(data);
+}
+
 /// The lines a serial peer sends, as the driver reads them (bytes, lossily UTF-8):
 /// each line through the TeachMover's `@READ` parser and the sensor board's parser. A
 /// reading that parses has an input word of 16 bits and prints back to itself; a board
@@ -215,6 +223,14 @@ mod tests {
     fn the_serial_lines_corpus_passes() {
         assert!(
             replay("serial_lines", super::serial_lines) > 0,
+            "a seed corpus is kept"
+        );
+    }
+
+    #[test]
+    fn the_recording_corpus_passes() {
+        assert!(
+            replay("recording", super::recording) > 0,
             "a seed corpus is kept"
         );
     }

@@ -18,6 +18,19 @@ mod init;
 mod output;
 mod paper;
 mod replay;
+
+static ISOLATED_READS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Makes `replay` open each recording first in a child process of this binary (the
+/// `coincide` executable calls it; in-process callers such as tests do not, since
+/// their executable is not `coincide`).
+pub fn isolate_file_reads() {
+    ISOLATED_READS.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn isolated_reads() -> bool {
+    ISOLATED_READS.load(std::sync::atomic::Ordering::Relaxed)
+}
 mod sensor;
 mod study;
 mod target;

@@ -42,6 +42,72 @@ pub struct ReplayArgs {
     /// Output format.
     #[arg(long, value_enum, default_value = "text")]
     pub format: Format,
+    /// Internal: only open and check the file (the child process of an isolated read).
+    #[arg(long, hide = true)]
+    pub check_only: bool,
+}
+
+/// How long the isolated read of a recording may take.
+const ISOLATED_READ_LIMIT: std::time::Duration = std::time::Duration::from_secs(30);
+
+/// Opens `path` once in a child process (this binary, `replay --check-only`), so that
+/// a damaged file that crashes libhdf5 inside the library (a version-1 file has no
+/// checksums) ends in a clear refusal instead of taking this process down.
+fn isolated_check(path: &std::path::Path) -> Result<(), CliError> {
+    let exe = std::env::current_exe()
+        .map_err(|e| CliError::failed(format!("cannot find the coincide binary: {e}")))?;
+    let mut child = std::process::Command::new(exe)
+        .arg("replay")
+        .arg("--check-only")
+        .arg(path)
+        .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .map_err(|e| CliError::failed(format!("cannot start the isolated read: {e}")))?;
+    let started = std::time::Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break status,
+            Ok(None) if started.elapsed() > ISOLATED_READ_LIMIT => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Err(CliError::bad_input(format!(
+                    "{}: reading it took more than {} s; the file is damaged",
+                    path.display(),
+                    ISOLATED_READ_LIMIT.as_secs()
+                )));
+            }
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(5)),
+            Err(e) => return Err(CliError::failed(format!("the isolated read: {e}"))),
+        }
+    };
+    let mut text = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        use std::io::Read;
+        let _ = (&mut e).take(64 * 1024).read_to_string(&mut text);
+    }
+    if status.success() {
+        return Ok(());
+    }
+    use std::os::unix::process::ExitStatusExt;
+    if let Some(signal) = status.signal() {
+        return Err(CliError::bad_input(format!(
+            "{}: reading it crashed the HDF5 library (signal {signal}); the file is damaged (a version-1 recording has no checksums), and nothing was replayed",
+            path.display()
+        )));
+    }
+    let message = text
+        .lines()
+        .next()
+        .unwrap_or("the file cannot be read")
+        .trim_start_matches("error: ")
+        .to_string();
+    Err(if status.code() == Some(1) {
+        CliError::failed(message)
+    } else {
+        CliError::bad_input(message)
+    })
 }
 
 pub fn run(
@@ -60,6 +126,14 @@ pub fn run(
         return Err(CliError::bad_input(
             "--format csv is not available for replay; use text or json",
         ));
+    }
+    if args.check_only {
+        return Recording::open(&args.file)
+            .map(|_| ())
+            .map_err(CliError::bad_input);
+    }
+    if crate::isolated_reads() {
+        isolated_check(&args.file)?;
     }
     let rec = Recording::open(&args.file).map_err(CliError::bad_input)?;
     let name = rec.path.display().to_string();

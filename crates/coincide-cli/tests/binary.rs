@@ -109,3 +109,36 @@ fn shard_slurm_reads_the_array_task_from_the_environment() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--shard = 3/3"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A version-1 recording damaged where libhdf5 itself crashes (found by flipping every
+/// byte of the fixture, `tests/record_robust.rs`): the binary reads it in a child
+/// process first, so the damage ends in exit 2 and a message, not a crash.
+#[test]
+fn a_recording_that_crashes_libhdf5_is_refused_with_exit_2() {
+    let fixture = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/ideal-analytic.h5"
+    );
+    let bytes = std::fs::read(fixture).unwrap();
+    let dir = std::env::temp_dir().join(format!("coincide-crash-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut crashed = 0;
+    for at in [7257usize, 7259, 13300, 13301, 13302] {
+        let mut b = bytes.clone();
+        b[at] ^= 0xff;
+        let path = dir.join(format!("flipped-{at}.h5"));
+        std::fs::write(&path, &b).unwrap();
+        let o = coincide(&["replay", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "byte {at}: {err}");
+        assert!(err.starts_with("error: "), "byte {at}: {err}");
+        crashed += usize::from(err.contains("crashed the HDF5 library"));
+    }
+    // The offsets were the crashing ones when found; at least one still is, or this
+    // test no longer shows the isolation at work.
+    assert!(
+        crashed > 0,
+        "none of the known offsets crashes libhdf5 any more"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

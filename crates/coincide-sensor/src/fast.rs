@@ -342,7 +342,7 @@ thread_local! {
 }
 
 /// The mass left out beyond each side of a table's box, as a fraction of M.
-const TRIM: f64 = 2e-6;
+const TRIM: f64 = 2e-5;
 /// Cells per side of a height's table.
 const CELLS: usize = 160;
 /// Height step of the kernel tables (mm).

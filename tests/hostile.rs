@@ -353,3 +353,30 @@ fn the_speed_range_is_the_documented_one() {
         std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
     assert!(readme.contains("`@STEP`'s speed field, 0–240"));
 }
+
+#[test]
+fn a_huge_number_in_a_message_is_printed_as_a_number() {
+    for args in [
+        vec![
+            "init",
+            "--rig",
+            "sim",
+            "--sensor",
+            "ideal",
+            "--missed-steps",
+            "1e308",
+        ],
+        vec![
+            "study",
+            "repeatability",
+            "--sensor",
+            "ideal",
+            "--spread",
+            "1e308",
+        ],
+        vec!["emulate", "--drop-bytes", "1e308"],
+    ] {
+        let err = bad_input(&args, "1e308");
+        assert!(err.len() < 200, "{err}");
+    }
+}

@@ -11,7 +11,7 @@ use coincide_sensor::{Sensor, SensorConfig, SensorPose, Surface};
 use coincide_target::TargetDescriptor;
 
 /// The settings files a first byte selects (its value modulo their number).
-pub const SETTINGS_KINDS: [&str; 8] = [
+pub const SETTINGS_KINDS: [&str; 9] = [
     "arm",
     "engine",
     "target",
@@ -20,6 +20,7 @@ pub const SETTINGS_KINDS: [&str; 8] = [
     "inks",
     "engine-run",
     "live",
+    "placement",
 ];
 
 /// The README's default start (deg).
@@ -134,6 +135,18 @@ pub fn settings(data: &[u8]) {
         7 => {
             if let Ok(live) = toml::from_str::<coincide_live::LiveConfig>(text) {
                 let _ = live.validate();
+            }
+        }
+        8 => {
+            // An artwork placement; what validates places a small raster, read back.
+            if let Ok(p) = toml::from_str::<coincide_artwork::Placement>(text) {
+                if p.validate().is_ok() {
+                    let png = include_bytes!("../corpus/artwork/grey4.png");
+                    if let Ok(r) = coincide_artwork::Raster::decode_png(png, p.top_left_mm, p.dpi) {
+                        let [x, y] = p.top_left_mm;
+                        let _ = r.grey_at([x + 0.5 * r.mm_per_px, y - 0.5 * r.mm_per_px]);
+                    }
+                }
             }
         }
         _ => {

@@ -186,6 +186,47 @@ impl Raster {
     }
 }
 
+/// Where an artwork PNG lies on the work surface: the keys of its placement file
+/// (`coincide target render` writes `target` too; it is ignored).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Placement {
+    /// World position of the image's top-left corner (mm).
+    pub top_left_mm: [f64; 2],
+    /// Pixels per inch.
+    pub dpi: f64,
+    /// The PNG's size as `coincide target render` wrote it, to check against the PNG.
+    #[serde(default)]
+    pub width_px: Option<u32>,
+    #[serde(default)]
+    pub height_px: Option<u32>,
+}
+
+impl Placement {
+    /// Reads and checks a placement file.
+    pub fn from_toml_file(path: &Path) -> Result<Self, ConfigError> {
+        coincide_arm::load_validated(path, "artwork placement", Self::validate)
+    }
+
+    /// A resolution > 0 dpi and a finite position.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.dpi.is_finite() && self.dpi > 0.0) {
+            return Err(ConfigError::out_of_range(
+                "placement dpi",
+                self.dpi,
+                "must be a finite resolution > 0 dpi",
+            ));
+        }
+        if self.top_left_mm.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::OutOfRange {
+                parameter: "placement top_left_mm".into(),
+                value: format!("{:?}", self.top_left_mm),
+                valid: "must be a finite position in mm".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// The pixel size (width, height) of an image file, from its header alone.
 pub fn image_dimensions(path: &Path) -> Result<(u32, u32), ArtworkError> {
     let read = |message: String| ArtworkError::Read {

@@ -61,7 +61,8 @@ pub fn run(
     ] {
         if !(0.0..1.0).contains(&p) {
             return Err(CliError::bad_input(format!(
-                "{name} = {p}: a probability in [0, 1)"
+                "{name} = {}: a probability in [0, 1)",
+                coincide_arm::display_number(p)
             )));
         }
     }

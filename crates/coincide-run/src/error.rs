@@ -112,9 +112,15 @@ impl Error {
         value: impl std::fmt::Display,
         expected: impl Into<String>,
     ) -> Self {
+        // A number prints as a number: 1e308, not 309 digits.
+        let text = value.to_string();
+        let value = match text.parse::<f64>() {
+            Ok(v) if text.len() > 16 => coincide_arm::display_number(v),
+            _ => text,
+        };
         Error::OutOfRange {
             name: name.into(),
-            value: value.to_string(),
+            value,
             expected: expected.into(),
         }
     }

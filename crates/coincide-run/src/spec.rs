@@ -248,19 +248,6 @@ impl RunSpec {
     }
 }
 
-/// The keys of a placement file (`coincide target render` writes `target` too; it is
-/// ignored).
-#[derive(Debug, Deserialize)]
-struct Placement {
-    top_left_mm: [f64; 2],
-    dpi: f64,
-    /// The PNG's size as `coincide target render` wrote it: checked against the PNG.
-    #[serde(default)]
-    width_px: Option<u32>,
-    #[serde(default)]
-    height_px: Option<u32>,
-}
-
 impl ArtworkFile {
     /// `png` placed by `placement`, or by `FILE.placement.toml` beside it.
     pub fn load(
@@ -268,14 +255,7 @@ impl ArtworkFile {
         placement: Option<&std::path::Path>,
     ) -> Result<Self, crate::Error> {
         let path = placement.map_or_else(|| png.with_extension("placement.toml"), PathBuf::from);
-        let p: Placement = coincide_arm::ConfigError::load_toml(&path, "artwork placement")?;
-        if !(p.dpi.is_finite() && p.dpi > 0.0) || p.top_left_mm.iter().any(|v| !v.is_finite()) {
-            return Err(crate::Error::out_of_range(
-                format!("{}: dpi, top_left_mm", path.display()),
-                format!("{}, {:?}", p.dpi, p.top_left_mm),
-                "a resolution > 0 dpi and a finite position in mm",
-            ));
-        }
+        let p = coincide_artwork::Placement::from_toml_file(&path)?;
         if p.width_px.is_some() || p.height_px.is_some() {
             let (w, h) = coincide_artwork::image_dimensions(png)?;
             if p.width_px.is_some_and(|pw| pw != w) || p.height_px.is_some_and(|ph| ph != h) {

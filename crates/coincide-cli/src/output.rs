@@ -47,6 +47,17 @@ pub fn check_output_dir(dir: &Path) -> Result<(), CliError> {
 /// Checks an output file before any work: missing or a regular file (never a device,
 /// a FIFO or a folder, which a rename would replace), in a folder it can be written in.
 pub fn check_output_file(path: &Path) -> Result<(), CliError> {
+    refuse_non_regular(path)?;
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    check_output_dir(dir)
+}
+
+/// Refuses an output path that exists and is not a regular file (a rename would
+/// replace a device, a FIFO or a folder).
+fn refuse_non_regular(path: &Path) -> Result<(), CliError> {
     if let Ok(meta) = std::fs::symlink_metadata(path) {
         let followed = std::fs::metadata(path).unwrap_or(meta);
         if !followed.is_file() {
@@ -56,11 +67,7 @@ pub fn check_output_file(path: &Path) -> Result<(), CliError> {
             )));
         }
     }
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    check_output_dir(dir)
+    Ok(())
 }
 
 /// A temporary name beside `path`, unique to this process and call: two commands
@@ -80,7 +87,7 @@ pub fn temporary_name(path: &Path) -> PathBuf {
 /// half-written file is left under the final name; refuses a `path` that is not a
 /// regular file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<PathBuf, CliError> {
-    check_output_file(path)?;
+    refuse_non_regular(path)?;
     let tmp = temporary_name(path);
     if let Err(e) = std::fs::write(&tmp, bytes) {
         let _ = std::fs::remove_file(&tmp);
@@ -101,7 +108,7 @@ pub fn rename(tmp: &Path, path: &Path) -> Result<(), CliError> {
 /// Draws `figure` as `dir/<id>.png`, through a temporary name.
 pub fn write_png(figure: &Figure, dir: &Path) -> Result<PathBuf, CliError> {
     let png = dir.join(format!("{}.png", figure.id));
-    check_output_file(&png)?;
+    refuse_non_regular(&png)?;
     // The PNG encoder picks the format by the extension.
     let tmp = temporary_name(&png).with_extension("png");
     if let Err(e) = coincide_plot::write_png(figure, &tmp) {

@@ -70,6 +70,11 @@ fn isolated(args: &[&str], limit: Duration) -> Isolated {
         ])
         .env(CHILD_ENV, args.join("\u{1f}"))
         .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        // libhdf5 opens files without O_CLOEXEC and flock()s them: a child forked by
+        // another test thread while this process has a recording open inherits that
+        // lock and holds it for its life, and this child's open then fails with EAGAIN.
+        // The children only read; the project's own lock guards writers.
+        .env("HDF5_USE_FILE_LOCKING", "FALSE")
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -4,7 +4,7 @@
 //! half coverage is the edge), the segments linked into closed loops counter-clockwise
 //! around ink, and the loops thinned where they run straight.
 
-use std::collections::HashMap;
+use std::collections::BTreeMap;
 
 use coincide_sensor::InkOutline;
 
@@ -51,7 +51,8 @@ impl Raster {
             ]
         };
         // Segments from a start crossing to an end crossing, ink on their left.
-        let mut next: HashMap<Key, Key> = HashMap::new();
+        // Ordered, so that the loops (and their thinning) are the same on every run.
+        let mut next: BTreeMap<Key, Key> = BTreeMap::new();
         for j in -1..h {
             for i in -1..w {
                 // The cell between texel centres (i, j), (i+1, j), (i+1, j+1), (i, j+1);
@@ -98,7 +99,7 @@ impl Raster {
             }
         }
         let mut loops = Vec::new();
-        while let Some(&first) = next.keys().next() {
+        while let Some((&first, _)) = next.first_key_value() {
             let mut l = Vec::new();
             let mut k = first;
             while let Some(n) = next.remove(&k) {

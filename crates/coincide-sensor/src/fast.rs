@@ -45,7 +45,11 @@ struct HeightTable {
     cells: usize,
     du: f64,
     dv: f64,
-    /// Row-major, `cells` rows of `cells + 1` nodes: G(u_i, v_j), G(u_0, ·) = 0.
+    /// 1 / du and 1 / dv: the lookups multiply.
+    inv_du: f64,
+    inv_dv: f64,
+    /// Row-major, `cells + 2` rows of `cells + 1` nodes: a zero row, G(u_i, v_j) for the
+    /// `cells` rows, a zero row (G beyond the box's rows is zero); G(u_0, ·) = 0.
     g: Vec<f32>,
     /// M: ∬ K over the box (the same discretization as G).
     mass: f64,
@@ -77,7 +81,7 @@ impl HeightTable {
         // Column masses from the cumulative rows; row masses from their ends.
         let mut columns = vec![0.0; n];
         let mut rows = vec![0.0; n];
-        for (r, row) in self.g.chunks_exact(n + 1).zip(rows.iter_mut()) {
+        for (r, row) in self.g.chunks_exact(n + 1).skip(1).zip(rows.iter_mut()) {
             *row = f64::from(r[n]) * self.dv;
             for (c, w) in columns.iter_mut().zip(r.windows(2)) {
                 *c += f64::from(w[1] - w[0]) * self.dv;
@@ -108,13 +112,13 @@ impl HeightTable {
 
     fn tabulate(kernel: &Kernel<'_>, [u0, u1, v0, v1]: [f64; 4], cells: usize) -> Self {
         let (du, dv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
-        let mut g = vec![0f32; cells * (cells + 1)];
+        let mut g = vec![0f32; (cells + 2) * (cells + 1)];
         let mut mass = 0.0;
         // Two-point Gauss in u and v inside each cell: the cone boundaries cut cells.
         let gl = [0.5 - 0.5 / 3f64.sqrt(), 0.5 + 0.5 / 3f64.sqrt()];
         for j in 0..cells {
             let mut run = 0.0;
-            let row = &mut g[j * (cells + 1)..(j + 1) * (cells + 1)];
+            let row = &mut g[(j + 1) * (cells + 1)..(j + 2) * (cells + 1)];
             for i in 0..cells {
                 let mut cell = 0.0;
                 for a in gl {
@@ -129,10 +133,10 @@ impl HeightTable {
             }
             mass += run * dv;
         }
-        let mut rows = vec![0.0; cells + 2];
-        for (j, r) in g.chunks_exact(cells + 1).enumerate() {
-            rows[j + 1] = f64::from(r[cells]);
-        }
+        let rows: Vec<f64> = g
+            .chunks_exact(cells + 1)
+            .map(|r| f64::from(r[cells]))
+            .collect();
         let mut cumulative = vec![0.0; cells + 2];
         for j in 1..cells + 2 {
             cumulative[j] = cumulative[j - 1] + 0.5 * (rows[j - 1] + rows[j]) * dv;
@@ -142,6 +146,8 @@ impl HeightTable {
             cells,
             du,
             dv,
+            inv_du: 1.0 / du,
+            inv_dv: 1.0 / dv,
             g,
             mass,
             rows,
@@ -166,23 +172,24 @@ impl HeightTable {
     fn g(&self, u: f64, v: f64) -> f64 {
         let [u0, _, v0, _] = self.bounds;
         let n = self.cells;
-        let t = (v - v0) / self.dv - 0.5;
-        if !(t > -1.0 && t < n as f64) {
+        // Padded row coordinate: row j's centre at j + 1, the zero rows at 0 and n + 1.
+        let t = (v - v0) * self.inv_dv + 0.5;
+        if !(t > 0.0 && t < (n + 1) as f64) {
             return 0.0;
         }
-        let s = ((u - u0) / self.du).clamp(0.0, n as f64);
-        let i = (s.floor() as usize).min(n - 1);
+        let s = ((u - u0) * self.inv_du).clamp(0.0, n as f64);
+        let i = (s as usize).min(n - 1);
         let fs = s - i as f64;
-        let j = t.floor();
-        let ft = t - j;
-        let row = |j: f64| -> f64 {
-            if j < 0.0 || j >= n as f64 {
-                return 0.0;
-            }
-            let r = &self.g[j as usize * (n + 1)..];
-            f64::from(r[i]) * (1.0 - fs) + f64::from(r[i + 1]) * fs
-        };
-        row(j) * (1.0 - ft) + row(j + 1.0) * ft
+        let j = t as usize;
+        let ft = t - j as f64;
+        let w = n + 1;
+        let (a, b) = (
+            &self.g[j * w + i..j * w + i + 2],
+            &self.g[(j + 1) * w + i..(j + 1) * w + i + 2],
+        );
+        let lo = f64::from(a[0]) + (f64::from(a[1]) - f64::from(a[0])) * fs;
+        let hi = f64::from(b[0]) + (f64::from(b[1]) - f64::from(b[0])) * fs;
+        lo + (hi - lo) * ft
     }
 
     /// ∮ G dv along the outline's loops (package frame), edge by edge: G extends

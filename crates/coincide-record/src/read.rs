@@ -277,10 +277,16 @@ impl Recording {
                 path: path.to_path_buf(),
                 message: why,
             })?;
-        let file = File::open(path).map_err(|e| RecordError::NotHdf5 {
-            path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+        // Without libhdf5's own flock: it opens files without O_CLOEXEC, so a child
+        // process forked meanwhile inherits the lock (a reader needs none; writers hold
+        // the project's `RecordingLock`).
+        let file = File::with_options()
+            .with_fapl(|p| p.file_locking(false))
+            .open(path)
+            .map_err(|e| RecordError::NotHdf5 {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
         Self::read(&file, path, bytes.len() as u64)
     }
 

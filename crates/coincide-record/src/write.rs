@@ -196,7 +196,7 @@ impl Recorder {
         let _ = std::fs::remove_file(&self.tmp);
         {
             let file = File::with_options()
-                .with_fapl(|p| p.libver_v110())
+                .with_fapl(|p| p.libver_v110().file_locking(false))
                 .create_excl(&self.tmp)
                 .map_err(&w)?;
             self.write_into(&file, result).map_err(&w)?;

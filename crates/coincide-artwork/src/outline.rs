@@ -13,9 +13,8 @@ use crate::Raster;
 /// The grey level between ink (0) and paper (255): texels below it are ink.
 pub const INK_THRESHOLD: f64 = 127.5;
 
-/// How far a thinned loop may stray from the iso-line (mm): an eighth of a texel at 600
-/// dpi. At 10 µm the T's outline has 132 vertices instead of 377 and the flux's worst
-/// error over the tests' poses triples (0.035 % to 0.10 % of peak).
+/// How far the chords of a curved run may stray from the iso-line (mm): an eighth of a
+/// texel at 600 dpi.
 pub const SIMPLIFY_TOLERANCE_MM: f64 = 0.005;
 
 /// A crossing's key: the grid edge it lies on (0: horizontal, from texel (i, j) to
@@ -107,7 +106,7 @@ impl Raster {
                 k = n;
             }
             if l.len() >= 3 {
-                loops.push(simplify(&l, SIMPLIFY_TOLERANCE_MM));
+                loops.push(fit_loop(&l, self.mm_per_px));
             }
         }
         InkOutline { loops }
@@ -137,11 +136,209 @@ fn crossing(g1: f64, g2: f64) -> f64 {
     t.clamp(0.0, 1.0)
 }
 
-/// Douglas-Peucker on a closed loop: the vertices kept stay within `tolerance` of the
-/// dropped ones.
-fn simplify(l: &[[f64; 2]], tolerance: f64) -> Vec<[f64; 2]> {
+/// The iso-line's points as a polygon: breakpoints by Douglas-Peucker at a fraction of
+/// a texel, then each run between breakpoints fitted by a total-least-squares line
+/// where it is straight (the antialiased iso-line wobbles about a straight edge by a few
+/// µm with the texel phase; the fit averages that out), the corners where consecutive
+/// lines meet (the iso-line rounds them within a texel), and runs that are curved kept
+/// as Douglas-Peucker chords within [`SIMPLIFY_TOLERANCE_MM`].
+fn fit_loop(l: &[[f64; 2]], texel_mm: f64) -> Vec<[f64; 2]> {
+    let breaks = douglas_peucker(l, BREAK_TOLERANCE * texel_mm);
+    let n = breaks.len();
+    if n < 3 {
+        return keep(l, &douglas_peucker(l, SIMPLIFY_TOLERANCE_MM));
+    }
+    let runs: Vec<Run> = (0..n)
+        .map(|r| Run::classify(l, breaks[r], breaks[(r + 1) % n], texel_mm))
+        .collect();
+    if !runs.iter().any(|r| r.line().is_some()) {
+        // Too small or too curved to fit lines to: chords of the iso-line.
+        return keep(l, &douglas_peucker(l, SIMPLIFY_TOLERANCE_MM));
+    }
+    let mut out = Vec::with_capacity(n);
+    for r in 0..n {
+        let at = l[breaks[r]];
+        let prev = &runs[(r + n - 1) % n];
+        match &runs[r] {
+            Run::Tiny => {
+                let next = &runs[(r + 1) % n];
+                if !(prev.line().is_some() && next.line().is_some()) {
+                    out.push(at);
+                }
+                // else: a rounded corner, replaced by its neighbours' meeting point.
+            }
+            cur => {
+                let prev_line = match prev {
+                    Run::Tiny => runs[(r + n - 2) % n].line(),
+                    p => p.line(),
+                };
+                let corner = match (prev_line, cur.line()) {
+                    (Some(a), Some(b)) => a
+                        .meet(b)
+                        .filter(|p| (p[0] - at[0]).hypot(p[1] - at[1]) < CORNER_REACH * texel_mm),
+                    _ => None,
+                };
+                out.push(corner.unwrap_or(at));
+                if let Run::Curved(inner) = cur {
+                    out.extend_from_slice(inner);
+                }
+            }
+        }
+    }
+    if out.len() < 3 {
+        return keep(l, &douglas_peucker(l, SIMPLIFY_TOLERANCE_MM));
+    }
+    out
+}
+
+/// Douglas-Peucker's breakpoints, as a fraction of the texel.
+const BREAK_TOLERANCE: f64 = 0.6;
+/// A run straight within this fraction of a texel, whose middle third bows from its
+/// outer thirds by less than `BOW_TOLERANCE` of a texel, is fitted by a line.
+const STRAIGHT_TOLERANCE: f64 = 0.75;
+const BOW_TOLERANCE: f64 = 0.05;
+/// Points either side averaged along a curved run.
+const SMOOTHING: usize = 3;
+/// Points this many texels from a breakpoint are left out of a run's fit (the rounded
+/// corner), and a corner may move this far from its breakpoint.
+const CORNER_SKIP: f64 = 1.5;
+const CORNER_REACH: f64 = 3.0;
+
+/// A straight line through `point` along the unit vector `dir`.
+#[derive(Clone, Copy)]
+struct Line {
+    point: [f64; 2],
+    dir: [f64; 2],
+}
+
+impl Line {
+    /// Where two lines meet; `None` when they are within 2° of parallel.
+    fn meet(&self, o: &Line) -> Option<[f64; 2]> {
+        let cross = self.dir[0] * o.dir[1] - self.dir[1] * o.dir[0];
+        if cross.abs() < 2f64.to_radians().sin() {
+            return None;
+        }
+        let (dx, dy) = (o.point[0] - self.point[0], o.point[1] - self.point[1]);
+        let s = (dx * o.dir[1] - dy * o.dir[0]) / cross;
+        Some([
+            self.point[0] + s * self.dir[0],
+            self.point[1] + s * self.dir[1],
+        ])
+    }
+}
+
+enum Run {
+    /// Too few points away from its ends to fit (a corner's rounding).
+    Tiny,
+    Straight(Line),
+    /// The chords' vertices strictly inside the run.
+    Curved(Vec<[f64; 2]>),
+}
+
+impl Run {
+    fn line(&self) -> Option<&Line> {
+        match self {
+            Run::Straight(l) => Some(l),
+            _ => None,
+        }
+    }
+
+    /// The run of `l` from index `a` to `b` (cyclic, exclusive of both).
+    fn classify(l: &[[f64; 2]], a: usize, b: usize, texel: f64) -> Run {
+        let len = l.len();
+        let count = (b + len - a) % len;
+        let (pa, pb) = (l[a], l[b]);
+        let skip = CORNER_SKIP * texel;
+        let inner: Vec<[f64; 2]> = (1..count)
+            .map(|k| l[(a + k) % len])
+            .filter(|p| {
+                (p[0] - pa[0]).hypot(p[1] - pa[1]) > skip
+                    && (p[0] - pb[0]).hypot(p[1] - pb[1]) > skip
+            })
+            .collect();
+        if inner.len() < 4 {
+            return Run::Tiny;
+        }
+        // Total least squares: the centroid and the principal axis.
+        let m = inner.len() as f64;
+        let c = inner
+            .iter()
+            .fold([0.0, 0.0], |s, p| [s[0] + p[0] / m, s[1] + p[1] / m]);
+        let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+        for p in &inner {
+            let (x, y) = (p[0] - c[0], p[1] - c[1]);
+            sxx += x * x;
+            sxy += x * y;
+            syy += y * y;
+        }
+        let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let dir = [angle.cos(), angle.sin()];
+        let line = Line { point: c, dir };
+        // Residuals across the line against position along it: a straight edge's
+        // wobble averages out over any third of the run, an arc's does not (its middle
+        // bows away from its ends by about its sagitta).
+        let across = |p: &[f64; 2]| (p[0] - c[0]) * dir[1] - (p[1] - c[1]) * dir[0];
+        let along = |p: &[f64; 2]| (p[0] - c[0]) * dir[0] + (p[1] - c[1]) * dir[1];
+        let worst = inner.iter().map(|p| across(p).abs()).fold(0.0, f64::max);
+        let (lo, hi) = inner
+            .iter()
+            .map(along)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), s| {
+                (a.min(s), b.max(s))
+            });
+        let third = (hi - lo) / 3.0;
+        let (mut mid, mut ends) = ((0.0, 0usize), (0.0, 0usize));
+        for p in &inner {
+            let s = along(p);
+            if s > lo + third && s < hi - third {
+                mid = (mid.0 + across(p), mid.1 + 1);
+            } else {
+                ends = (ends.0 + across(p), ends.1 + 1);
+            }
+        }
+        let bow = if mid.1 > 0 && ends.1 > 0 {
+            (mid.0 / mid.1 as f64 - ends.0 / ends.1 as f64).abs()
+        } else {
+            0.0
+        };
+        if worst <= STRAIGHT_TOLERANCE * texel && bow <= BOW_TOLERANCE * texel {
+            return Run::Straight(line);
+        }
+        // Curved: the iso-line smoothed along the run (its texel-phase wobble averaged
+        // over a few texels; the arc's own bias over that span is negligible), then
+        // chords within the fine tolerance between the run's ends.
+        let piece: Vec<[f64; 2]> = (0..=count).map(|k| l[(a + k) % len]).collect();
+        let smooth: Vec<[f64; 2]> = (0..piece.len())
+            .map(|k| {
+                if k == 0 || k == count {
+                    return piece[k];
+                }
+                let w = SMOOTHING.min(k).min(count - k);
+                let m = (2 * w + 1) as f64;
+                piece[k - w..=k + w]
+                    .iter()
+                    .fold([0.0, 0.0], |s, p| [s[0] + p[0] / m, s[1] + p[1] / m])
+            })
+            .collect();
+        let kept = douglas_peucker_open(&smooth, SIMPLIFY_TOLERANCE_MM);
+        Run::Curved(
+            kept.into_iter()
+                .filter(|&k| k > 0 && k < count)
+                .map(|k| smooth[k])
+                .collect(),
+        )
+    }
+}
+
+fn keep(l: &[[f64; 2]], indices: &[usize]) -> Vec<[f64; 2]> {
+    indices.iter().map(|&k| l[k]).collect()
+}
+
+/// Douglas-Peucker on a closed loop: the indices of the vertices kept (in order), so
+/// that every dropped one stays within `tolerance` of the polygon.
+fn douglas_peucker(l: &[[f64; 2]], tolerance: f64) -> Vec<usize> {
     if l.len() < 8 {
-        return l.to_vec();
+        return (0..l.len()).collect();
     }
     // Split the loop at its first vertex and the vertex farthest from it.
     let far = (1..l.len())
@@ -150,21 +347,31 @@ fn simplify(l: &[[f64; 2]], tolerance: f64) -> Vec<[f64; 2]> {
             d(a).total_cmp(&d(b))
         })
         .unwrap_or(l.len() / 2);
-    let mut keep = vec![false; l.len()];
-    keep[0] = true;
-    keep[far] = true;
     let mut closed: Vec<[f64; 2]> = l.to_vec();
     closed.push(l[0]);
-    let mut stack = vec![(0, far), (far, l.len())];
+    let mut first = douglas_peucker_open(&closed[..=far], tolerance);
+    let second = douglas_peucker_open(&closed[far..], tolerance);
+    first.extend(second.into_iter().skip(1).map(|k| k + far));
+    first.pop(); // the loop's closing vertex, index l.len()
+    first
+}
+
+/// Douglas-Peucker on an open polyline: the indices kept, both ends included.
+fn douglas_peucker_open(l: &[[f64; 2]], tolerance: f64) -> Vec<usize> {
+    let last = l.len() - 1;
+    let mut keep = vec![false; l.len()];
+    keep[0] = true;
+    keep[last] = true;
+    let mut stack = vec![(0, last)];
     while let Some((a, b)) = stack.pop() {
         if b <= a + 1 {
             continue;
         }
-        let (p, q) = (closed[a], closed[b]);
+        let (p, q) = (l[a], l[b]);
         let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
         let len = dx.hypot(dy);
         let mut worst = (0.0, a);
-        for (k, r) in closed.iter().enumerate().take(b).skip(a + 1) {
+        for (k, r) in l.iter().enumerate().take(b).skip(a + 1) {
             let d = if len > 0.0 {
                 ((r[0] - p[0]) * dy - (r[1] - p[1]) * dx).abs() / len
             } else {
@@ -180,10 +387,7 @@ fn simplify(l: &[[f64; 2]], tolerance: f64) -> Vec<[f64; 2]> {
             stack.push((worst.1, b));
         }
     }
-    l.iter()
-        .zip(keep)
-        .filter_map(|(p, k)| k.then_some(*p))
-        .collect()
+    (0..l.len()).filter(|&k| keep[k]).collect()
 }
 
 #[cfg(test)]
@@ -226,6 +430,32 @@ mod tests {
         assert!((area - (exact - corner_cut)).abs() < 1e-9, "area {area}");
         // The ink is at x 11..13, y 3.5..2.5 (rows go down from y = 5).
         assert!(o.contains([12.0, 3.0]) && !o.contains([14.0, 3.0]));
+    }
+
+    #[test]
+    fn a_large_block_s_corners_are_where_its_edges_meet() {
+        // Ink columns 5..45, rows 4..24: 40 × 20 texels, 20 mm × 10 mm at x 12.5..32.5,
+        // y 3..−7. The iso-line rounds each corner; the fitted edges meet at the corner.
+        let r = raster(50, 30, |c, row| {
+            if (5..45).contains(&c) && (4..24).contains(&row) {
+                0
+            } else {
+                255
+            }
+        });
+        let o = r.ink_outline();
+        assert_eq!(o.loops.len(), 1);
+        assert_eq!(o.loops[0].len(), 4, "{:?}", o.loops[0]);
+        assert!((o.area_mm2() - 200.0).abs() < 1e-9, "area {}", o.area_mm2());
+        for corner in [[12.5, 3.0], [32.5, 3.0], [32.5, -7.0], [12.5, -7.0]] {
+            assert!(
+                o.loops[0]
+                    .iter()
+                    .any(|p| (p[0] - corner[0]).hypot(p[1] - corner[1]) < 1e-9),
+                "{corner:?} in {:?}",
+                o.loops[0]
+            );
+        }
     }
 
     #[test]
@@ -292,12 +522,14 @@ mod against_the_reference {
         let surface = ArtworkSurface::new(raster, 0.05, 0.85, 0.85).unwrap();
         let config = SensorConfig::default();
         let fast = FastFlux::new(&config, 2.0, 16.0).unwrap();
+        let prepared = fast.prepare(&outline);
         let peak = (20..=160)
             .map(|k| fast.uniform_w(0.1 * f64::from(k)).unwrap())
             .fold(0.0, f64::max)
             * 0.85;
         // Poses near the outline: every 40th vertex, and 1.5 mm off it either way.
         let vertices: Vec<[f64; 2]> = outline.loops.iter().flatten().copied().collect();
+        eprintln!("the T's outline: {} vertices", vertices.len());
         assert!(vertices.len() > 8, "{} vertices", vertices.len());
         let step = (vertices.len() / 12).max(1);
         let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
@@ -314,7 +546,7 @@ mod against_the_reference {
                     baseline_rad: b,
                 };
                 let reference = flux(&config, &pose, &surface);
-                let got = fast.flux_w(&pose, &outline, 0.05, 0.85).unwrap();
+                let got = fast.flux_w(&pose, &prepared, 0.05, 0.85).unwrap();
                 let e = (got - reference).abs() / peak;
                 worst = worst.max(e);
                 sum += e;

@@ -68,7 +68,7 @@ impl HeightTable {
         // The emitter's cutoff box holds a wide rim where the cos^m lobe has fallen to
         // almost nothing: trim it to where all but TRIM of the mass lies on each side,
         // and tabulate that box (fewer outline edges per pose, finer cells).
-        let coarse = Self::tabulate(&kernel, full, cells);
+        let coarse = Self::tabulate(&kernel, full, COARSE_CELLS);
         let bounds = coarse.trimmed(TRIM);
         Some(Self::tabulate(&kernel, bounds, cells))
     }
@@ -169,6 +169,7 @@ impl HeightTable {
 
     /// G(u, v), bilinear between rows (zero a row beyond the box) and nodes (clamped
     /// in u: G is the whole row's mass beyond the box, zero before it).
+    #[inline]
     fn g(&self, u: f64, v: f64) -> f64 {
         let [u0, _, v0, _] = self.bounds;
         let n = self.cells;
@@ -177,100 +178,78 @@ impl HeightTable {
         if !(t > 0.0 && t < (n + 1) as f64) {
             return 0.0;
         }
-        let s = ((u - u0) * self.inv_du).clamp(0.0, n as f64);
-        let i = (s as usize).min(n - 1);
-        let fs = s - i as f64;
-        let j = t as usize;
-        let ft = t - j as f64;
+        let s = ((u - u0) * self.inv_du).clamp(0.0, n as f64 - 1e-9);
+        let (i, j) = (s as usize, t as usize);
+        let (fs, ft) = (s - i as f64, t - j as f64);
         let w = n + 1;
-        let (a, b) = (
-            &self.g[j * w + i..j * w + i + 2],
-            &self.g[(j + 1) * w + i..(j + 1) * w + i + 2],
+        let at = j * w + i;
+        // In range: i < n, j ≤ n, so at + w + 1 ≤ (n + 1)(n + 1) + n < g.len().
+        let q = &self.g[at..at + w + 2];
+        let (a0, a1, b0, b1) = (
+            f64::from(q[0]),
+            f64::from(q[1]),
+            f64::from(q[w]),
+            f64::from(q[w + 1]),
         );
-        let lo = f64::from(a[0]) + (f64::from(a[1]) - f64::from(a[0])) * fs;
-        let hi = f64::from(b[0]) + (f64::from(b[1]) - f64::from(b[0])) * fs;
+        let lo = a0 + (a1 - a0) * fs;
+        let hi = b0 + (b1 - b0) * fs;
         lo + (hi - lo) * ft
     }
 
-    /// ∮ G dv along the outline's loops (package frame), edge by edge: G extends
-    /// beyond the box as the whole row's mass to the right (R(v)) and zero to the left,
-    /// and is zero beyond the rows, so an edge outside the box's strip of rows adds
-    /// nothing, an edge in the strip right of the box adds C(v_b) − C(v_a), and only
-    /// the pieces inside the box need quadrature. No loop is clipped; each edge is cut
-    /// at the box's four lines.
-    fn mass_over(&self, edges: &[[[f64; 2]; 2]]) -> f64 {
-        // Gauss-Legendre, 4 nodes on [0, 1], per piece of at most `piece` mm.
-        const X: [f64; 4] = [
-            0.069_431_844_202_973_71,
-            0.330_009_478_207_571_9,
-            0.669_990_521_792_428_1,
-            0.930_568_155_797_026_3,
-        ];
-        const W: [f64; 4] = [
-            0.173_927_422_568_726_9,
-            0.326_072_577_431_273_1,
-            0.326_072_577_431_273_1,
-            0.173_927_422_568_726_9,
-        ];
+    /// ∮ G dv along `edges` (package frame), edge by edge: G extends beyond the box as
+    /// the whole row's mass to the right (R(v)) and zero to the left, and is zero
+    /// beyond the rows, so an edge outside the box's strip of rows adds nothing, an edge
+    /// in the strip right of the box adds C(v_b) − C(v_a), and only the pieces inside
+    /// the box need quadrature (`rule`: Gauss-Legendre nodes and weights on [0, 1]).
+    /// No loop is clipped; each edge is cut at the box's four lines.
+    fn mass_over(&self, edges: &[[[f64; 2]; 2]], rule: &[(f64, f64)]) -> f64 {
         let [u0, u1, _, _] = self.bounds;
         // The strip of rows, with the zero rows half a cell beyond either side.
         let (s0, s1) = (
             self.bounds[2] - 0.5 * self.dv,
             self.bounds[3] + 0.5 * self.dv,
         );
-        let piece = 20.0 * self.du.max(self.dv);
         let mut total = 0.0;
-        {
-            for &[a, b] in edges {
-                let dv = b[1] - a[1];
-                if dv == 0.0 || a[1].max(b[1]) <= s0 || a[1].min(b[1]) >= s1 {
-                    continue;
+        for &[a, b] in edges {
+            let dv = b[1] - a[1];
+            if dv == 0.0 || a[1].max(b[1]) <= s0 || a[1].min(b[1]) >= s1 {
+                continue;
+            }
+            if a[0] <= u0 && b[0] <= u0 {
+                continue;
+            }
+            if a[0] >= u1 && b[0] >= u1 {
+                total += self.c(b[1]) - self.c(a[1]);
+                continue;
+            }
+            // The parameter range inside the strip, then cut at u0 and u1.
+            let du = b[0] - a[0];
+            let (mut t0, mut t1) = ((s0 - a[1]) / dv, (s1 - a[1]) / dv);
+            if t0 > t1 {
+                std::mem::swap(&mut t0, &mut t1);
+            }
+            let (t0, t1) = (t0.max(0.0), t1.min(1.0));
+            let (mut ca, mut cb) = (t0, t1);
+            if du != 0.0 {
+                ca = ((u0 - a[0]) / du).clamp(t0, t1);
+                cb = ((u1 - a[0]) / du).clamp(t0, t1);
+                if ca > cb {
+                    std::mem::swap(&mut ca, &mut cb);
                 }
-                if a[0] <= u0 && b[0] <= u0 {
-                    continue;
+            }
+            // [t0, ca] and [cb, t1] lie beyond the box's sides; [ca, cb] inside.
+            for (ta, tb) in [(t0, ca), (cb, t1)] {
+                if tb > ta && a[0] + 0.5 * (ta + tb) * du >= u1 {
+                    total += self.c(a[1] + tb * dv) - self.c(a[1] + ta * dv);
                 }
-                if a[0] >= u1 && b[0] >= u1 {
-                    total += self.c(b[1]) - self.c(a[1]);
-                    continue;
+            }
+            if cb > ca {
+                let mut sum = 0.0;
+                for &(x, w) in rule {
+                    let t = ca + (cb - ca) * x;
+                    sum += w * self.g(a[0] + t * du, a[1] + t * dv);
                 }
-                // The parameter range inside the strip, then cut at u0 and u1.
-                let du = b[0] - a[0];
-                let (mut t0, mut t1) = ((s0 - a[1]) / dv, (s1 - a[1]) / dv);
-                if t0 > t1 {
-                    std::mem::swap(&mut t0, &mut t1);
-                }
-                let (t0, t1) = (t0.max(0.0), t1.min(1.0));
-                let mut cuts = [t0, t1, t0, t1];
-                if du != 0.0 {
-                    cuts[2] = ((u0 - a[0]) / du).clamp(t0, t1);
-                    cuts[3] = ((u1 - a[0]) / du).clamp(t0, t1);
-                }
-                cuts.sort_by(f64::total_cmp);
-                for w in cuts.windows(2) {
-                    let (ta, tb) = (w[0], w[1]);
-                    if tb <= ta {
-                        continue;
-                    }
-                    let um = a[0] + 0.5 * (ta + tb) * du;
-                    let (va, vb) = (a[1] + ta * dv, a[1] + tb * dv);
-                    if um <= u0 {
-                        continue;
-                    }
-                    if um >= u1 {
-                        total += self.c(vb) - self.c(va);
-                        continue;
-                    }
-                    let len = (tb - ta) * du.hypot(dv);
-                    let pieces = (len / piece).ceil().max(1.0);
-                    let mut sum = 0.0;
-                    for p in 0..pieces as usize {
-                        for (x, wt) in X.iter().zip(W) {
-                            let t = ta + (tb - ta) * (p as f64 + x) / pieces;
-                            sum += wt * self.g(a[0] + t * du, a[1] + t * dv);
-                        }
-                    }
-                    total += sum / pieces * (vb - va);
-                }
+                total += sum * (cb - ca) * dv;
             }
         }
         total
@@ -321,16 +300,210 @@ impl InkOutline {
     }
 }
 
+/// An outline made ready for [`FastFlux`]: per band of table heights, the world cut
+/// into square tiles and, for each tile, the ink clipped to a window around it that
+/// holds every table's box of the band from any face centre in the tile, at any
+/// azimuth. A pose then sees a tile's few edges instead of the whole outline, and a
+/// window without an edge answers f = 0 or 1 at once. Clipping keeps the integral
+/// exact: the kernel is zero beyond the boxes, and a clipped loop's edges along the
+/// window's sides lie beyond them.
+#[derive(Debug, Clone)]
+pub struct PreparedInk {
+    bands: Vec<Band>,
+}
+
+#[derive(Debug, Clone)]
+struct Band {
+    /// World `[x, y]` of tile (0, 0)'s lower-left corner (mm).
+    origin: [f64; 2],
+    /// 1 / the tile's side (mm⁻¹).
+    inv_tile: f64,
+    cols: usize,
+    rows: usize,
+    tiles: Vec<Tile>,
+    edges: Vec<[[f64; 2]; 2]>,
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Tile {
+    Paper,
+    Ink,
+    /// `edges[start..end]`.
+    Edges(u32, u32),
+}
+
+enum Window<'a> {
+    Paper,
+    Ink,
+    Edges(&'a [[[f64; 2]; 2]]),
+}
+
+/// A tile's side as a fraction of its band's reach (smaller tiles: fewer edges per
+/// window, more windows).
+const TILE_FRACTION: f64 = 0.25;
+
+impl PreparedInk {
+    fn new(ink: &InkOutline, reach_mm: &[f64]) -> Self {
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in ink.loops.iter().flatten() {
+            for k in 0..2 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        let bands = reach_mm
+            .iter()
+            .map(|&reach| Band::new(ink, lo, hi, reach))
+            .collect();
+        Self { bands }
+    }
+}
+
+impl Band {
+    fn new(ink: &InkOutline, lo: [f64; 2], hi: [f64; 2], reach: f64) -> Self {
+        let tile_mm = (reach * TILE_FRACTION).max(0.05);
+        if !(lo[0] <= hi[0] && lo[1] <= hi[1]) || reach <= 0.0 {
+            return Self {
+                origin: [0.0; 2],
+                inv_tile: 1.0 / tile_mm,
+                cols: 0,
+                rows: 0,
+                tiles: Vec::new(),
+                edges: Vec::new(),
+            };
+        }
+        // Beyond the outline's bounds by more than the reach, every window is paper.
+        let origin = [lo[0] - reach - tile_mm, lo[1] - reach - tile_mm];
+        let cols = ((hi[0] + reach + tile_mm - origin[0]) / tile_mm).ceil() as usize;
+        let rows = ((hi[1] + reach + tile_mm - origin[1]) / tile_mm).ceil() as usize;
+        let mut tiles = Vec::with_capacity(cols * rows);
+        let mut edges = Vec::new();
+        let mut clipped = Vec::new();
+        for r in 0..rows {
+            for c in 0..cols {
+                let x0 = origin[0] + tile_mm * c as f64 - reach;
+                let y0 = origin[1] + tile_mm * r as f64 - reach;
+                let window = [
+                    x0,
+                    x0 + tile_mm + 2.0 * reach,
+                    y0,
+                    y0 + tile_mm + 2.0 * reach,
+                ];
+                let start = edges.len();
+                let mut inner = false;
+                let mut area = 0.0;
+                for l in &ink.loops {
+                    clip_to_box(l, window, &mut clipped);
+                    let n = clipped.len();
+                    for k in 0..n {
+                        let (a, b): ([f64; 2], [f64; 2]) = (clipped[k], clipped[(k + 1) % n]);
+                        if a == b {
+                            continue;
+                        }
+                        area += 0.5 * (a[0] * b[1] - b[0] * a[1]);
+                        inner |= !on_same_side(a, b, window);
+                        edges.push([a, b]);
+                    }
+                }
+                tiles.push(if inner {
+                    Tile::Edges(start as u32, edges.len() as u32)
+                } else {
+                    edges.truncate(start);
+                    let full = (window[1] - window[0]) * (window[3] - window[2]);
+                    if area > 0.5 * full {
+                        Tile::Ink
+                    } else {
+                        Tile::Paper
+                    }
+                });
+            }
+        }
+        Self {
+            origin,
+            inv_tile: 1.0 / tile_mm,
+            cols,
+            rows,
+            tiles,
+            edges,
+        }
+    }
+
+    fn window(&self, xy: [f64; 2]) -> Window<'_> {
+        let c = ((xy[0] - self.origin[0]) * self.inv_tile).floor();
+        let r = ((xy[1] - self.origin[1]) * self.inv_tile).floor();
+        if !(c >= 0.0 && r >= 0.0 && c < self.cols as f64 && r < self.rows as f64) {
+            return Window::Paper;
+        }
+        match self.tiles[r as usize * self.cols + c as usize] {
+            Tile::Paper => Window::Paper,
+            Tile::Ink => Window::Ink,
+            Tile::Edges(a, b) => Window::Edges(&self.edges[a as usize..b as usize]),
+        }
+    }
+}
+
+/// Whether segment a–b lies along one side of `[x0, x1, y0, y1]` (as clipping puts it).
+fn on_same_side(a: [f64; 2], b: [f64; 2], [x0, x1, y0, y1]: [f64; 4]) -> bool {
+    (a[0] == x0 && b[0] == x0)
+        || (a[0] == x1 && b[0] == x1)
+        || (a[1] == y0 && b[1] == y0)
+        || (a[1] == y1 && b[1] == y1)
+}
+
+/// Sutherland-Hodgman: `poly` clipped to the box `[x0, x1, y0, y1]` into `out` (a
+/// concave loop may come out with edges doubled back along the box's sides; their
+/// integrals cancel).
+fn clip_to_box(poly: &[[f64; 2]], [x0, x1, y0, y1]: [f64; 4], out: &mut Vec<[f64; 2]>) {
+    out.clear();
+    out.extend_from_slice(poly);
+    let mut next = Vec::with_capacity(poly.len() + 8);
+    // Each side: (axis, bound, keep where coordinate >= bound if true).
+    for (axis, bound, above) in [(0, x0, true), (0, x1, false), (1, y0, true), (1, y1, false)] {
+        next.clear();
+        let inside = |p: &[f64; 2]| {
+            if above {
+                p[axis] >= bound
+            } else {
+                p[axis] <= bound
+            }
+        };
+        let n = out.len();
+        for k in 0..n {
+            let (a, b) = (out[(k + n - 1) % n], out[k]);
+            let (ia, ib) = (inside(&a), inside(&b));
+            if ia != ib {
+                let t = (bound - a[axis]) / (b[axis] - a[axis]);
+                let mut p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
+                p[axis] = bound;
+                next.push(p);
+            }
+            if ib {
+                next.push(b);
+            }
+        }
+        std::mem::swap(out, &mut next);
+        if out.is_empty() {
+            return;
+        }
+    }
+}
+
 /// The fast flux for one sensor configuration: kernel tables at heights
-/// `h0, h0 + dh, …` and the uniform flux at a finer step.
+/// `h0, h0·q, h0·q², …` (q = [`TABLE_RATIO`]) and the uniform flux at a fine step.
 #[derive(Clone)]
 pub struct FastFlux {
     h0: f64,
-    dh: f64,
+    /// ln q.
+    log_ratio: f64,
     tables: Vec<Option<HeightTable>>,
     /// The reference's uniform flux at ρ = 1, every `uniform_step` mm from `h0`.
     uniform: Vec<f64>,
     uniform_step: f64,
+    /// Per band of tables (see [`BAND`]): the farthest any used table's box reaches from
+    /// the face centre (mm), whatever the baseline's azimuth.
+    reach_mm: Vec<f64>,
+    /// Gauss-Legendre nodes and weights on [0, 1] for an edge's piece inside a box.
+    rule: Vec<(f64, f64)>,
 }
 
 impl fmt::Debug for FastFlux {
@@ -343,17 +516,23 @@ impl fmt::Debug for FastFlux {
 }
 
 thread_local! {
-    /// A pose's outline edges in the package frame, those that reach the strip.
+    /// A pose's window edges in the package frame, those that reach the strip.
     static SCRATCH: std::cell::RefCell<Vec<[[f64; 2]; 2]>> =
         const { std::cell::RefCell::new(Vec::new()) };
 }
 
 /// The mass left out beyond each side of a table's box, as a fraction of M.
 const TRIM: f64 = 2e-5;
-/// Cells per side of a height's table.
+/// Cells per side of a height's table, and of the first pass that finds its box.
 const CELLS: usize = 160;
-/// Height step of the kernel tables (mm).
-const TABLE_STEP_MM: f64 = 0.5;
+const COARSE_CELLS: usize = 64;
+/// The kernel tables' heights grow by this ratio (h/16 apart: 0.5 mm at 8 mm).
+const TABLE_RATIO: f64 = 1.0 + 1.0 / 16.0;
+/// Gauss-Legendre nodes along an edge's piece inside a table's box (G has kinks where
+/// the cones' rims cross the piece: fewer nodes on shorter pieces cost accuracy).
+const EDGE_NODES: usize = 12;
+/// Tables per band of the prepared ink (each band's windows reach that far).
+const BAND: usize = 8;
 /// Height step of the uniform-flux table (mm).
 const UNIFORM_STEP_MM: f64 = 0.05;
 
@@ -370,10 +549,11 @@ impl FastFlux {
         if !(from_mm.is_finite() && to_mm.is_finite() && 0.0 < from_mm && from_mm < to_mm) {
             return Err(FastFluxError::Heights { from_mm, to_mm });
         }
-        // One table below and two above the range, for the 4-point interpolation.
-        let h0 = (from_mm - TABLE_STEP_MM).max(0.5 * from_mm);
-        let n = ((to_mm - h0) / TABLE_STEP_MM).ceil() as usize + 3;
-        let heights: Vec<f64> = (0..n).map(|k| h0 + TABLE_STEP_MM * k as f64).collect();
+        // One table below and two above the range, for the 4-point interpolation in ln h.
+        let log_ratio = TABLE_RATIO.ln();
+        let h0 = from_mm / TABLE_RATIO;
+        let n = ((to_mm / h0).ln() / log_ratio).ceil() as usize + 3;
+        let heights: Vec<f64> = (0..n).map(|k| h0 * TABLE_RATIO.powi(k as i32)).collect();
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
         let mut tables: Vec<Option<HeightTable>> = vec![None; n];
         std::thread::scope(|scope| {
@@ -393,19 +573,41 @@ impl FastFlux {
             .map(|k| SensorPose::at_height(h0 + UNIFORM_STEP_MM * k as f64))
             .collect();
         let uniform = flux_many(config, &poses, &Uniform(1.0));
+        // Band b answers poses whose four tables start in [b·BAND, (b + 1)·BAND).
+        let reach_mm = (0..n.div_ceil(BAND))
+            .map(|b| {
+                tables[b * BAND..((b + 1) * BAND + 3).min(n)]
+                    .iter()
+                    .flatten()
+                    .map(|t| {
+                        let [u0, u1, v0, v1] = t.bounds;
+                        (u0.abs().max(u1.abs()) + t.du).hypot(v0.abs().max(v1.abs()) + t.dv)
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let rule = crate::integrate::gauss_legendre(EDGE_NODES)
+            .into_iter()
+            .map(|(x, w)| (0.5 * (x + 1.0), 0.5 * w))
+            .collect();
         Ok(Self {
             h0,
-            dh: TABLE_STEP_MM,
+            log_ratio,
             tables,
             uniform,
             uniform_step: UNIFORM_STEP_MM,
+            reach_mm,
+            rule,
         })
     }
 
     /// The heights (mm) the answers hold for.
     pub fn heights_mm(&self) -> [f64; 2] {
         let n = self.tables.len();
-        [self.h0 + self.dh, self.h0 + self.dh * (n - 3) as f64]
+        [
+            self.h0 * TABLE_RATIO,
+            self.h0 * TABLE_RATIO.powi(n as i32 - 3),
+        ]
     }
 
     /// The uniform flux at ρ = 1 (W), Catmull-Rom on the reference's fine table.
@@ -413,53 +615,88 @@ impl FastFlux {
         catmull_rom(&self.uniform, (height_mm - self.h0) / self.uniform_step)
     }
 
+    /// The outline made ready for poses: see [`PreparedInk`].
+    pub fn prepare(&self, ink: &InkOutline) -> PreparedInk {
+        PreparedInk::new(ink, &self.reach_mm)
+    }
+
     /// The fraction f of the kernel's mass over the ink for `pose`; `None` outside the
     /// tables' heights.
-    pub fn ink_fraction(&self, pose: &SensorPose, ink: &InkOutline) -> Option<f64> {
+    pub fn ink_fraction(&self, pose: &SensorPose, ink: &PreparedInk) -> Option<f64> {
+        let (k, local) = self.tables_at(pose.height_mm)?;
+        match ink.bands[(k - 1) / BAND].window(pose.xy_mm) {
+            Window::Paper => Some(0.0),
+            Window::Ink => Some(1.0),
+            Window::Edges(edges) => Some(self.fraction(pose, k, local, edges.iter().copied())),
+        }
+    }
+
+    /// f over an outline not prepared (every edge of every loop seen by every pose: for
+    /// a few large polygons, such as the half-plane of an edge).
+    pub fn ink_fraction_of(&self, pose: &SensorPose, ink: &InkOutline) -> Option<f64> {
+        let (k, local) = self.tables_at(pose.height_mm)?;
+        let edges = ink.loops.iter().flat_map(|l| {
+            let last = l.last().copied();
+            last.into_iter()
+                .chain(l.iter().copied())
+                .zip(l.iter().copied())
+                .map(|(a, b)| [a, b])
+        });
+        Some(self.fraction(pose, k, local, edges))
+    }
+
+    /// The first of the four tables around `height_mm` less one (k − 1 is the first), and
+    /// the interpolation's abscissa among them.
+    fn tables_at(&self, height_mm: f64) -> Option<(usize, f64)> {
         let [lo, hi] = self.heights_mm();
-        if !(pose.height_mm >= lo && pose.height_mm <= hi) {
+        if !(height_mm >= lo && height_mm <= hi) {
             return None;
         }
-        let t = (pose.height_mm - self.h0) / self.dh;
+        let t = (height_mm / self.h0).ln() / self.log_ratio;
         let k = (t.floor() as usize).clamp(1, self.tables.len() - 3);
+        Some((k, t - (k - 1) as f64))
+    }
+
+    /// f from world-frame `edges` at tables k − 1 … k + 2, interpolated at `local`.
+    fn fraction(
+        &self,
+        pose: &SensorPose,
+        k: usize,
+        local: f64,
+        edges: impl Iterator<Item = [[f64; 2]; 2]>,
+    ) -> f64 {
         let used = &self.tables[k - 1..k + 3];
-        // The outline in the package frame, in a buffer kept per thread.
+        // The edges in the package frame, those that reach the strip of rows of some
+        // table used (the rest add nothing), in a buffer kept per thread.
         let (s, c) = (-pose.baseline_rad).sin_cos();
         let [x, y] = pose.xy_mm;
-        // Only edges that reach the strip of rows of some table used can add anything.
         let (mut s0, mut s1) = (f64::INFINITY, f64::NEG_INFINITY);
         for t in used.iter().flatten() {
             s0 = s0.min(t.bounds[2] - t.dv);
             s1 = s1.max(t.bounds[3] + t.dv);
         }
         let f = SCRATCH.with(|scratch| {
-            let mut edges = scratch.borrow_mut();
-            edges.clear();
-            let frame = |p: &[f64; 2]| {
+            let mut frame_edges = scratch.borrow_mut();
+            frame_edges.clear();
+            let frame = |p: [f64; 2]| {
                 let (dx, dy) = (p[0] - x, p[1] - y);
                 [c * dx - s * dy, s * dx + c * dy]
             };
-            for l in &ink.loops {
-                let Some(last) = l.last() else { continue };
-                let mut a = frame(last);
-                for p in l {
-                    let b = frame(p);
-                    if a[1].max(b[1]) > s0 && a[1].min(b[1]) < s1 {
-                        edges.push([a, b]);
-                    }
-                    a = b;
+            for [a, b] in edges {
+                let (a, b) = (frame(a), frame(b));
+                if a[1].max(b[1]) > s0 && a[1].min(b[1]) < s1 {
+                    frame_edges.push([a, b]);
                 }
             }
             let mut f = [0.0; 4];
             for (fk, t) in f.iter_mut().zip(used) {
                 if let Some(t) = t.as_ref().filter(|t| t.mass > 0.0) {
-                    *fk = t.mass_over(&edges) / t.mass;
+                    *fk = t.mass_over(&frame_edges, &self.rule) / t.mass;
                 }
             }
             f
         });
-        let local = t - (k - 1) as f64;
-        Some(lagrange4(&f, local))
+        lagrange4(&f, local)
     }
 
     /// The flux (W) for `pose` over print of `paper` reflectance with `ink` of its
@@ -467,7 +704,7 @@ impl FastFlux {
     pub fn flux_w(
         &self,
         pose: &SensorPose,
-        ink: &InkOutline,
+        ink: &PreparedInk,
         rho_ink: f64,
         rho_paper: f64,
     ) -> Option<f64> {
@@ -550,12 +787,14 @@ mod tests {
 
     /// Against the f64 reference over the same polygon (point-in-polygon reflectance):
     /// at edges, at the head's corners, along and across the baseline, heights 3 to
-    /// 14 mm. Within 0.1 % of the peak flux on average and 0.5 % at worst.
+    /// 37 mm. Within 0.1 % of the peak flux on average and 0.5 % at worst; the prepared
+    /// outline (tiles of clipped windows) gives the unprepared one's answer.
     #[test]
     fn the_edge_integrals_match_the_reference_within_the_stated_bound() {
         let config = SensorConfig::default();
-        let fast = FastFlux::new(&config, 2.0, 16.0).unwrap();
+        let fast = FastFlux::new(&config, 2.0, 40.0).unwrap();
         let ink = t_outline();
+        let prepared = fast.prepare(&ink);
         let print = Print {
             ink: &ink,
             rho_ink: 0.05,
@@ -579,7 +818,7 @@ mod tests {
             (100.0, -7.5),
             (129.0, 12.0),
         ] {
-            for h in [3.0, 5.5, 8.0, 10.25, 14.0] {
+            for h in [3.0, 5.5, 8.0, 10.25, 14.0, 22.0, 37.0] {
                 for b in [0.0, 0.6, std::f64::consts::FRAC_PI_2, 3.0] {
                     let pose = SensorPose {
                         xy_mm: [x, y],
@@ -587,7 +826,10 @@ mod tests {
                         baseline_rad: b,
                     };
                     let reference = flux(&config, &pose, &print);
-                    let got = fast.flux_w(&pose, &ink, 0.05, 0.85).unwrap();
+                    let got = fast.flux_w(&pose, &prepared, 0.05, 0.85).unwrap();
+                    let f = fast.ink_fraction(&pose, &prepared).unwrap();
+                    let direct = fast.ink_fraction_of(&pose, &ink).unwrap();
+                    assert!((f - direct).abs() < 1e-9, "{pose:?}: {f} vs {direct}");
                     let e = (got - reference).abs() / peak;
                     worst = worst.max(e);
                     sum += e;

@@ -1,6 +1,7 @@
-//! The GPU renderer against the CPU reference: throughput vs batch size over the T
-//! target artwork, the CPU reference on all cores at its default and at the GPU's
-//! accuracy, and one seek path end to end (flux and trigger state per pose).
+//! The backends side by side: throughput vs batch size over the T target artwork for
+//! the fast CPU method (`cpu`, all cores) and the GPU renderer (`gpu`), the CPU
+//! reference on all cores at its default and at the GPU's accuracy, and one seek path
+//! end to end (flux and trigger state per pose) on each.
 //!
 //! `cargo bench --bench render` runs the full sizes (1, 64, 4096, 65,536 poses); under
 //! `cargo test --benches` (no `--bench` flag) each routine runs once at small sizes.
@@ -21,7 +22,7 @@ fn artwork() -> ArtworkSurface {
     let inks = Inks::default();
     let get = |n: &str| inks.get(n).unwrap_or_else(|e| panic!("{e}"));
     let raster = render(&TargetDescriptor::teachmover_t(), 300.0).unwrap_or_else(|e| panic!("{e}"));
-    ArtworkSurface::new(raster, get("carbon-black"), get("paper"), 0.5)
+    ArtworkSurface::new(raster, get("carbon-black"), get("paper"), get("paper"))
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -79,6 +80,25 @@ fn throughput(c: &mut Criterion) {
         }
         g.finish();
     }
+    let mut b = FluxBackend::Cpu(Default::default());
+    let scene = b
+        .prepare(Scene::Artwork(art.clone()))
+        .unwrap_or_else(|e| panic!("{e}"));
+    // The tables are built at the first batch: not part of the measurement.
+    let _ = b.flux(&config, &scene, &seek_path(1));
+    let mut g = c.benchmark_group("render/cpu_fast");
+    g.sample_size(10);
+    for &n in sizes {
+        let poses = seek_path(n);
+        g.throughput(Throughput::Elements(n as u64));
+        g.bench_with_input(BenchmarkId::new("flux, T artwork", n), &poses, |bch, p| {
+            bch.iter(|| {
+                b.flux(&config, &scene, black_box(p))
+                    .unwrap_or_else(|e| panic!("{e}"))
+            })
+        });
+    }
+    g.finish();
     let mut g = c.benchmark_group("render/cpu_reference_all_cores");
     g.sample_size(10);
     let n = if full_run() { 64 } else { 2 };
@@ -108,11 +128,16 @@ fn seek(c: &mut Criterion) {
     };
     let mut g = c.benchmark_group("render/seek_path_200_poses");
     g.sample_size(10);
-    for (name, backend) in [("cpu", Some(FluxBackend::Cpu)), ("gpu", gpu())] {
+    for (name, backend) in [
+        ("reference", Some(FluxBackend::Reference)),
+        ("cpu", Some(FluxBackend::Cpu(Default::default()))),
+        ("gpu", gpu()),
+    ] {
         let Some(mut b) = backend else { continue };
         let scene = b
             .prepare(Scene::Artwork(art.clone()))
             .unwrap_or_else(|e| panic!("{e}"));
+        let _ = b.flux(&config, &scene, &seek_path(1));
         g.bench_function(name, |bch| {
             bch.iter(|| {
                 let f = b

@@ -1,7 +1,7 @@
 //! One full simulated initialization (waist, 3 cycles) on the stepped rig: with the
-//! ideal sensor, and with the physical sensor over the 300 dpi T artwork on the GPU
-//! renderer (lavapipe where there is no GPU). The sensor (artwork, uniform table,
-//! pipeline) is made once and handed from run to run, as a study does.
+//! ideal sensor, and with the physical sensor over the 300 dpi T artwork on the fast
+//! CPU method and on the GPU renderer (lavapipe where there is no GPU). The sensor
+//! (artwork, tables, pipeline) is made once and handed from run to run, as a study does.
 
 use std::sync::Arc;
 
@@ -41,18 +41,26 @@ fn sim(c: &mut Criterion) {
     g.bench_function("ideal sensor", |b| {
         b.iter(|| ideal = ideal.take().map(init))
     });
+    let inks = Inks::default();
+    let get = |n: &str| inks.get(n).unwrap_or_else(|e| panic!("{e}"));
+    let raster = render(&target, 300.0).unwrap_or_else(|e| panic!("{e}"));
+    let art = Arc::new(
+        ArtworkSurface::new(raster, get("carbon-black"), get("paper"), get("paper"))
+            .unwrap_or_else(|e| panic!("{e}")),
+    );
+    let physical = |backend: FluxBackend| -> Option<Box<dyn PathSensor>> {
+        let sensor = Sensor::new(SensorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+        let phys = PhysicalSensor::new(sensor, backend, art.clone(), 0.0)
+            .unwrap_or_else(|e| panic!("{e}"));
+        Some(Box::new(phys))
+    };
+    let mut phys = physical(FluxBackend::Cpu(Default::default()));
+    g.bench_function("physical sensor, cpu (edge integrals)", |b| {
+        b.iter(|| phys = phys.take().map(init))
+    });
     match GpuContext::new().and_then(FluxRenderer::new) {
         Ok(r) => {
-            let inks = Inks::default();
-            let get = |n: &str| inks.get(n).unwrap_or_else(|e| panic!("{e}"));
-            let raster = render(&target, 300.0).unwrap_or_else(|e| panic!("{e}"));
-            let art = ArtworkSurface::new(raster, get("carbon-black"), get("paper"), get("paper"))
-                .unwrap_or_else(|e| panic!("{e}"));
-            let sensor = Sensor::new(SensorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
-            let phys =
-                PhysicalSensor::new(sensor, FluxBackend::Gpu(Box::new(r)), Arc::new(art), 0.0)
-                    .unwrap_or_else(|e| panic!("{e}"));
-            let mut phys: Option<Box<dyn PathSensor>> = Some(Box::new(phys));
+            let mut phys = physical(FluxBackend::Gpu(Box::new(r)));
             g.bench_function("physical sensor, gpu renderer", |b| {
                 b.iter(|| phys = phys.take().map(init))
             });

@@ -27,7 +27,7 @@ fn white_sheet() -> Arc<ArtworkSurface> {
 fn over_white_the_physical_sensor_fires_at_the_calibrated_height_within_a_half_step() {
     let arm = ArmConfig::teachmover();
     let sensor = Sensor::new(SensorConfig::default()).unwrap();
-    let phys = PhysicalSensor::new(sensor, FluxBackend::Cpu, white_sheet(), 0.0).unwrap();
+    let phys = PhysicalSensor::new(sensor, FluxBackend::Reference, white_sheet(), 0.0).unwrap();
     let start = Joints::from_deg(-8.0, 38.0, 280.0);
     let mut rig =
         SteppedRig::with_sensor(arm.clone(), Box::new(phys), Actuators::default(), start).unwrap();

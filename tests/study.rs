@@ -116,6 +116,40 @@ fn run_i_is_the_same_in_any_shard() {
     assert_ne!(other.rows[0].draw, whole.rows[0].draw);
 }
 
+/// A study runs on all cores (each thread its own copy of the sensor, taking the next
+/// run when free); its rows are those of the runs made one at a time, each in a shard
+/// of its own: for the ideal sensor, and for the physical one on the fast CPU method.
+#[test]
+fn runs_spread_over_the_cores_are_the_runs_made_one_at_a_time() {
+    let sink = &mut std::io::sink();
+    let physical = {
+        let mut s = small_study(4, 11);
+        let StudySpec::Repeatability(r) = &mut s else {
+            unreachable!()
+        };
+        r.sim.sensor = SensorKind::Physical;
+        r.sim.physical.backend = coincide_run::Backend::Cpu;
+        s
+    };
+    for (spec, runs) in [(small_study(8, 3), 8), (physical, 4)] {
+        let whole = spec.run(Shard::ALL, false, sink, &mut |_, _| {}).unwrap();
+        assert_eq!(whole.rows.len(), runs);
+        for index in 0..runs as u32 {
+            let shard = Shard {
+                index,
+                count: runs as u32,
+            };
+            let one = spec.run(shard, false, sink, &mut |_, _| {}).unwrap();
+            assert_eq!(one.rows, whole.rows[index as usize..=index as usize]);
+        }
+        assert!(
+            whole.rows.iter().all(|r| r.error_um().is_some()),
+            "{:?}",
+            whole.rows
+        );
+    }
+}
+
 /// Runs `coincide study ARGS --out DIR [--shard I/N]` and returns its JSON on stdout.
 fn study(args: &[&str], out: &Path, shard: Option<&str>) -> (u8, String, String) {
     let mut a: Vec<&str> = args.to_vec();

@@ -304,21 +304,31 @@ pub fn render(t: &TargetDescriptor, dpi: f64) -> Result<Raster, ArtworkError> {
         )
         .into());
     }
-    let mut grey = Vec::with_capacity(width as usize * height as usize);
+    // 4 × 4 samples per texel, rows spread over the cores.
     const S: usize = 4;
-    for row in 0..height {
-        for col in 0..width {
-            let mut dark = 0;
-            for sy in 0..S {
-                for sx in 0..S {
-                    let x = top_left[0] + (f64::from(col) + (sx as f64 + 0.5) / S as f64) * p;
-                    let y = top_left[1] - (f64::from(row) + (sy as f64 + 0.5) / S as f64) * p;
-                    dark += usize::from(t.is_dark([x, y]));
+    let printed = t.printed();
+    let mut grey = vec![0u8; width as usize * height as usize];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let rows_per = (height as usize).div_ceil(threads).max(1);
+    std::thread::scope(|scope| {
+        for (part, chunk) in grey.chunks_mut(rows_per * width as usize).enumerate() {
+            scope.spawn(move || {
+                for (i, g) in chunk.iter_mut().enumerate() {
+                    let row = (part * rows_per + i / width as usize) as f64;
+                    let col = (i % width as usize) as f64;
+                    let mut dark = 0;
+                    for sy in 0..S {
+                        for sx in 0..S {
+                            let x = top_left[0] + (col + (sx as f64 + 0.5) / S as f64) * p;
+                            let y = top_left[1] - (row + (sy as f64 + 0.5) / S as f64) * p;
+                            dark += usize::from(printed.is_dark([x, y]));
+                        }
+                    }
+                    *g = (255 * (S * S - dark) / (S * S)) as u8;
                 }
-            }
-            grey.push((255 * (S * S - dark) / (S * S)) as u8);
+            });
         }
-    }
+    });
     Ok(Raster {
         width,
         height,

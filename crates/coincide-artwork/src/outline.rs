@@ -22,6 +22,25 @@ pub const SIMPLIFY_TOLERANCE_MM: f64 = 0.005;
 type Key = (u8, i64, i64);
 
 impl Raster {
+    /// Whether the raster is two-toned: ink (0) and paper (255), with grey only where an
+    /// antialiased edge passes (every grey texel has a full-ink or bare-paper texel
+    /// among its eight neighbours). Its ink outline then stands for it; a photograph or
+    /// a gradient does not pass.
+    pub fn is_two_toned(&self) -> bool {
+        let (w, h) = (self.width as usize, self.height as usize);
+        let saturated = |g: u8| g == 0 || g == 255;
+        (0..h).all(|r| {
+            (0..w).all(|c| {
+                let g = self.grey[r * w + c];
+                saturated(g)
+                    || (r.saturating_sub(1)..(r + 2).min(h)).any(|rr| {
+                        (c.saturating_sub(1)..(c + 2).min(w))
+                            .any(|cc| saturated(self.grey[rr * w + cc]))
+                    })
+            })
+        })
+    }
+
     /// The ink of this raster as closed loops in world coordinates (mm), outside the
     /// image counted as paper; see the module's description.
     pub fn ink_outline(&self) -> InkOutline {
@@ -430,6 +449,23 @@ mod tests {
         assert!((area - (exact - corner_cut)).abs() < 1e-9, "area {area}");
         // The ink is at x 11..13, y 3.5..2.5 (rows go down from y = 5).
         assert!(o.contains([12.0, 3.0]) && !o.contains([14.0, 3.0]));
+    }
+
+    #[test]
+    fn antialiased_print_is_two_toned_and_a_gradient_is_not() {
+        let block = raster(20, 10, |c, _| match c {
+            0..=7 => 0,
+            8 => 100,
+            _ => 255,
+        });
+        assert!(block.is_two_toned());
+        let gradient = raster(20, 10, |c, _| (c * 12) as u8);
+        assert!(!gradient.is_two_toned());
+        assert!(
+            crate::render(&coincide_target::TargetDescriptor::teachmover_t(), 100.0)
+                .unwrap()
+                .is_two_toned()
+        );
     }
 
     #[test]

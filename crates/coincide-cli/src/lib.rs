@@ -214,8 +214,10 @@ pub struct SimArgs {
     /// The sensor [default: physical; the analytic rig has only the ideal one].
     #[arg(long, value_enum)]
     pub sensor: Option<SensorKind>,
-    /// Flux backend of the physical sensor: cpu (reference integrator), gpu (wgpu
-    /// renderer), auto (the GPU where an adapter exists).
+    /// Flux backend of the physical sensor: reference (the f64 adaptive integrator,
+    /// seconds per run), cpu (edge integrals of tabulated kernels, within 0.1 % of the
+    /// reference's peak flux, milliseconds per run), gpu (the wgpu renderer, f32 cells),
+    /// auto (the fastest: cpu).
     #[arg(long, value_enum, default_value = "auto")]
     pub backend: Backend,
     /// Play between each motor and its joint (half-steps) [default: 2 on a stepped rig].

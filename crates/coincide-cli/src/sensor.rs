@@ -107,10 +107,12 @@ pub struct StudyArgs {
     /// Folder for the plot (PNG) and the data (CSV, JSON); created if missing.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Flux backend: cpu = the reference integrator (f64, adaptive, all cores); gpu =
-    /// the wgpu renderer (f32, batched; lavapipe where there is no GPU), within 0.5 % of
-    /// the peak flux of the reference; auto = the GPU where an adapter exists.
-    #[arg(long, value_enum, default_value = "cpu")]
+    /// Flux backend: reference = the f64 adaptive integrator on all cores (accuracy
+    /// first); cpu = edge integrals of tabulated kernels (within 0.1 % of the
+    /// reference's peak flux; the reference where they do not hold); gpu = the wgpu
+    /// renderer (f32, batched; lavapipe where there is no GPU), within 0.5 %; auto = the
+    /// fastest (cpu).
+    #[arg(long, value_enum, default_value = "reference")]
     pub backend: Backend,
 }
 

@@ -79,6 +79,12 @@ pub trait PathSensor: std::fmt::Debug + Send {
     fn signal_v(&self) -> Option<f64> {
         None
     }
+
+    /// A copy that answers as this one does, for another thread's runs (a study spreads
+    /// its runs over the cores); `None` where the sensor cannot be copied (a GPU device).
+    fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
+        None
+    }
 }
 
 /// The report's ideal sensor over a target, as a [`PathSensor`].
@@ -112,6 +118,10 @@ impl PathSensor for IdealPathSensor {
 
     fn evaluations(&self) -> u64 {
         self.evaluations
+    }
+
+    fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
+        Some(Box::new(self.clone()))
     }
 }
 

@@ -1,22 +1,37 @@
-//! The flux backend a command runs on: the CPU reference or the GPU renderer.
+//! The flux backend a command runs on: the CPU reference, the fast CPU method, or the
+//! GPU renderer.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use coincide_artwork::ArtworkSurface;
-use coincide_sensor::{flux_many, EdgeSurface, SensorConfig, SensorPose, Surface, Uniform};
+use coincide_sensor::{
+    flux_many, EdgeSurface, FastFlux, InkOutline, PreparedInk, SensorConfig, SensorPose, Surface,
+    Uniform,
+};
 
 use crate::{AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, Print, RenderError};
 
-/// `--backend cpu|gpu|auto`.
+/// `--backend reference|cpu|gpu|auto`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BackendChoice {
-    /// The CPU reference integrator (double precision, adaptive) on all cores.
+    /// The CPU reference integrator (double precision, adaptive) on all cores:
+    /// accuracy first.
+    Reference,
+    /// The fast method on the CPU (edge integrals of tabulated kernels over the ink's
+    /// outline, [`FastFlux`]); the reference where it does not hold (specular print,
+    /// greyscale artwork), saying so.
     Cpu,
     /// The GPU renderer; fails when there is no adapter.
     Gpu,
-    /// The GPU where an adapter exists, otherwise the CPU reference.
+    /// The fastest available: the fast CPU method (faster per pose than the renderer on
+    /// lavapipe and in the engine's batches of a few hundred poses on a GPU).
     Auto,
 }
+
+/// Face heights the fast method's tables cover (mm); beyond them the reference answers.
+pub const FAST_HEIGHTS_MM: (f64, f64) = (1.0, 64.0);
+/// Poses at or above which the fast method spreads a batch over the cores.
+const PARALLEL_BATCH: usize = 1024;
 
 /// What a backend evaluates the sensor over.
 #[derive(Debug, Clone)]
@@ -31,12 +46,38 @@ const GPU_WIDTH: usize = 63;
 /// Half the side of the texels that stand for the two half-planes of an edge (mm).
 const EDGE_TEXEL_MM: f64 = 1000.0;
 
-/// A scene made ready for a backend: on the GPU, its artwork uploaded once.
+/// A scene made ready for a backend: on the GPU, its artwork uploaded once; for the
+/// fast CPU method, its ink outline traced once.
 #[derive(Debug)]
 pub struct PreparedScene {
     scene: Scene,
     gpu: Option<GpuScene>,
+    cpu: Option<Arc<CpuScene>>,
 }
+
+/// A scene as the fast CPU method sees it.
+#[derive(Debug)]
+enum CpuScene {
+    Uniform(f64),
+    /// The dark half-plane of an edge, as one large square (unprepared).
+    Edge {
+        dark_side: InkOutline,
+        dark: f64,
+        light: f64,
+    },
+    /// Two-toned artwork: its outline, and the outline prepared per sensor's tables.
+    Print {
+        outline: InkOutline,
+        ink: f64,
+        paper: f64,
+        prepared: Mutex<Vec<(Arc<FastFlux>, Arc<PreparedInk>)>>,
+    },
+    /// The fast method does not hold for this scene; why.
+    Reference(String),
+}
+
+/// Half the side of the square that stands for an edge's dark half-plane (mm).
+const HALF_PLANE_MM: f64 = 1.0e4;
 
 #[derive(Debug)]
 struct GpuScene {
@@ -50,6 +91,24 @@ struct GpuScene {
 impl PreparedScene {
     pub fn scene(&self) -> &Scene {
         &self.scene
+    }
+
+    /// Where the fast CPU method hands this scene to the reference: why.
+    pub fn reference_because(&self) -> Option<&str> {
+        match self.cpu.as_deref() {
+            Some(CpuScene::Reference(why)) => Some(why),
+            _ => None,
+        }
+    }
+
+    /// A copy for another thread, sharing the traced outline; `None` on the GPU (the
+    /// artwork lives on its device).
+    pub fn try_clone(&self) -> Option<Self> {
+        self.gpu.is_none().then(|| Self {
+            scene: self.scene.clone(),
+            gpu: None,
+            cpu: self.cpu.clone(),
+        })
     }
 
     fn surface(&self) -> CpuSurface<'_> {
@@ -80,24 +139,56 @@ impl CpuSurface<'_> {
 /// The flux of many poses at once, on the backend chosen.
 #[derive(Debug)]
 pub enum FluxBackend {
-    Cpu,
+    Reference,
+    Cpu(FastCpu),
     Gpu(Box<FluxRenderer>),
 }
 
+/// The fast CPU method: its tables, built once per sensor configuration it is asked
+/// about (a study's sweep asks about a few).
+#[derive(Default, Clone)]
+pub struct FastCpu {
+    tables: Vec<(SensorConfig, Arc<FastFlux>)>,
+}
+
+impl std::fmt::Debug for FastCpu {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FastCpu")
+            .field("configurations", &self.tables.len())
+            .finish()
+    }
+}
+
+/// Tables kept for this many sensor configurations at once.
+const KEPT_CONFIGURATIONS: usize = 4;
+
+impl FastCpu {
+    /// The tables for `config`; `None` where the fast method does not hold for it.
+    fn tables(&mut self, config: &SensorConfig) -> Option<Arc<FastFlux>> {
+        if let Some((_, t)) = self.tables.iter().find(|(c, _)| c == config) {
+            return Some(t.clone());
+        }
+        let t = Arc::new(FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1).ok()?);
+        if self.tables.len() == KEPT_CONFIGURATIONS {
+            self.tables.remove(0);
+        }
+        self.tables.push((config.clone(), t.clone()));
+        Some(t)
+    }
+}
+
 impl FluxBackend {
-    /// Opens the backend `choice` names. `auto` without an adapter falls back to the CPU
-    /// reference; the second value is then the line to tell the user (once).
+    /// Opens the backend `choice` names; the second value is a line to tell the user
+    /// (once) about the choice `auto` made.
     pub fn open(choice: BackendChoice) -> Result<(Self, Option<String>), RenderError> {
         match choice {
-            BackendChoice::Cpu => Ok((FluxBackend::Cpu, None)),
+            BackendChoice::Reference => Ok((FluxBackend::Reference, None)),
+            BackendChoice::Cpu => Ok((FluxBackend::Cpu(FastCpu::default()), None)),
             BackendChoice::Gpu => Ok((Self::gpu()?, None)),
-            BackendChoice::Auto => match Self::gpu() {
-                Ok(b) => Ok((b, None)),
-                Err(e) => Ok((
-                    FluxBackend::Cpu,
-                    Some(format!("--backend auto: using the CPU reference ({e})")),
-                )),
-            },
+            BackendChoice::Auto => Ok((
+                FluxBackend::Cpu(FastCpu::default()),
+                Some("--backend auto: cpu (the edge-integral flux on the CPU)".into()),
+            )),
         }
     }
 
@@ -107,10 +198,20 @@ impl FluxBackend {
         )?)))
     }
 
-    /// `"cpu"` or `"gpu"`.
+    /// A copy for another thread (the fast method's tables shared); `None` on the GPU.
+    pub fn try_clone(&self) -> Option<Self> {
+        match self {
+            FluxBackend::Reference => Some(FluxBackend::Reference),
+            FluxBackend::Cpu(fast) => Some(FluxBackend::Cpu(fast.clone())),
+            FluxBackend::Gpu(_) => None,
+        }
+    }
+
+    /// `"reference"`, `"cpu"` or `"gpu"`.
     pub fn name(&self) -> &'static str {
         match self {
-            FluxBackend::Cpu => "cpu",
+            FluxBackend::Reference => "reference",
+            FluxBackend::Cpu(_) => "cpu",
             FluxBackend::Gpu(_) => "gpu",
         }
     }
@@ -118,24 +219,38 @@ impl FluxBackend {
     /// The adapter in use, on the GPU.
     pub fn adapter(&self) -> Option<&AdapterSummary> {
         match self {
-            FluxBackend::Cpu => None,
+            FluxBackend::Reference | FluxBackend::Cpu(_) => None,
             FluxBackend::Gpu(r) => Some(&r.context().adapter),
         }
     }
 
-    /// How many poses a search round should evaluate at once: one per core on the CPU,
-    /// a dispatch's worth on the GPU.
+    /// How many poses a search round should evaluate at once: one per core for the
+    /// reference, a dispatch's worth on the GPU, a few dozen for the fast method.
     pub fn batch_width(&self) -> usize {
         match self {
-            FluxBackend::Cpu => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            FluxBackend::Reference => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            FluxBackend::Cpu(_) => 32,
             FluxBackend::Gpu(_) => GPU_WIDTH,
         }
     }
 
-    /// Makes `scene` ready: on the GPU, uploads its artwork.
+    /// Makes `scene` ready: on the GPU, uploads its artwork; for the fast CPU method,
+    /// traces its ink outline (or notes why the reference must answer).
     pub fn prepare(&self, scene: Scene) -> Result<PreparedScene, RenderError> {
+        if let FluxBackend::Cpu(_) = self {
+            let cpu = Some(Arc::new(CpuScene::of(&scene)));
+            return Ok(PreparedScene {
+                scene,
+                gpu: None,
+                cpu,
+            });
+        }
         let FluxBackend::Gpu(r) = self else {
-            return Ok(PreparedScene { scene, gpu: None });
+            return Ok(PreparedScene {
+                scene,
+                gpu: None,
+                cpu: None,
+            });
         };
         let gpu = match &scene {
             Scene::Uniform(rho) => GpuScene {
@@ -179,6 +294,7 @@ impl FluxBackend {
         Ok(PreparedScene {
             scene,
             gpu: Some(gpu),
+            cpu: None,
         })
     }
 
@@ -212,7 +328,169 @@ impl FluxBackend {
                 during: "a batch".into(),
                 message: "the scene was prepared for another backend".into(),
             }),
-            (FluxBackend::Cpu, _) => Ok(flux_many(config, poses, scene.surface().as_surface())),
+            (FluxBackend::Cpu(fast), _) => {
+                let Some(cpu) = scene.cpu.as_deref() else {
+                    return Err(RenderError::Gpu {
+                        during: "a batch".into(),
+                        message: "the scene was prepared for another backend".into(),
+                    });
+                };
+                let tables = match cpu {
+                    CpuScene::Reference(_) => None,
+                    _ => fast.tables(config),
+                };
+                let Some(tables) = tables else {
+                    return Ok(flux_many(config, poses, scene.surface().as_surface()));
+                };
+                Ok(cpu.flux(config, &tables, poses, scene.surface().as_surface()))
+            }
+            (FluxBackend::Reference, _) => {
+                Ok(flux_many(config, poses, scene.surface().as_surface()))
+            }
         }
+    }
+
+    /// How this backend evaluates `scene` for `config`, in words (for reports).
+    pub fn method(&mut self, config: &SensorConfig, scene: &PreparedScene) -> String {
+        match self {
+            FluxBackend::Reference => "the reference integrator (f64, adaptive)".into(),
+            FluxBackend::Gpu(_) => "the wgpu renderer (f32 cells)".into(),
+            FluxBackend::Cpu(fast) => match (scene.cpu.as_deref(), fast.tables(config)) {
+                (Some(CpuScene::Reference(why)), _) => {
+                    format!("the reference integrator ({why})")
+                }
+                (_, None) => format!(
+                    "the reference integrator ({})",
+                    FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1)
+                        .err()
+                        .map_or_else(String::new, |e| e.to_string())
+                ),
+                _ => "edge integrals of tabulated kernels (f64)".into(),
+            },
+        }
+    }
+}
+
+impl CpuScene {
+    fn of(scene: &Scene) -> Self {
+        match scene {
+            Scene::Uniform(rho) => CpuScene::Uniform(*rho),
+            Scene::Edge(e) => {
+                // The dark side x < 0 of the edge's frame, counter-clockwise in the world.
+                let (s, c) = e.normal_deg.to_radians().sin_cos();
+                let at = |x: f64, y: f64| [e.point[0] + c * x - s * y, e.point[1] + s * x + c * y];
+                let l = HALF_PLANE_MM;
+                CpuScene::Edge {
+                    dark_side: InkOutline {
+                        loops: vec![vec![
+                            at(-2.0 * l, -l),
+                            at(0.0, -l),
+                            at(0.0, l),
+                            at(-2.0 * l, l),
+                        ]],
+                    },
+                    dark: e.dark,
+                    light: e.light,
+                }
+            }
+            Scene::Artwork(a) => {
+                if a.outside != a.paper {
+                    CpuScene::Reference(format!(
+                        "the surface beyond the artwork, reflectance {}, is not its paper, {}",
+                        a.outside, a.paper
+                    ))
+                } else if !a.raster.is_two_toned() {
+                    CpuScene::Reference(
+                        "the artwork has grey beyond its edges: not two-toned print".into(),
+                    )
+                } else {
+                    CpuScene::Print {
+                        outline: a.raster.ink_outline(),
+                        ink: a.ink,
+                        paper: a.paper,
+                        prepared: Mutex::new(Vec::new()),
+                    }
+                }
+            }
+        }
+    }
+
+    /// The outline prepared for `tables` (made once per tables).
+    fn prepared(&self, tables: &Arc<FastFlux>) -> Option<Arc<PreparedInk>> {
+        let CpuScene::Print {
+            outline, prepared, ..
+        } = self
+        else {
+            return None;
+        };
+        let mut kept = prepared.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, p)) = kept.iter().find(|(t, _)| Arc::ptr_eq(t, tables)) {
+            return Some(p.clone());
+        }
+        let p = Arc::new(tables.prepare(outline));
+        if kept.len() == KEPT_CONFIGURATIONS {
+            kept.remove(0);
+        }
+        kept.push((tables.clone(), p.clone()));
+        Some(p)
+    }
+
+    /// The flux at every pose: the fast method within its tables' heights, the
+    /// reference (over `surface`, the same scene) beyond them; big batches on all cores.
+    fn flux(
+        &self,
+        config: &SensorConfig,
+        tables: &Arc<FastFlux>,
+        poses: &[SensorPose],
+        surface: &(dyn Surface + Sync),
+    ) -> Vec<f64> {
+        let prepared = self.prepared(tables);
+        let one = |p: &SensorPose| -> Option<f64> {
+            match self {
+                CpuScene::Uniform(rho) => Some(tables.uniform_w(p.height_mm)? * rho),
+                CpuScene::Edge {
+                    dark_side,
+                    dark,
+                    light,
+                } => {
+                    let f = tables.ink_fraction_of(p, dark_side)?;
+                    Some(tables.uniform_w(p.height_mm)? * (light + (dark - light) * f))
+                }
+                CpuScene::Print { ink, paper, .. } => {
+                    tables.flux_w(p, prepared.as_deref()?, *ink, *paper)
+                }
+                CpuScene::Reference(_) => None,
+            }
+        };
+        let mut out: Vec<Option<f64>> = vec![None; poses.len()];
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        if poses.len() >= PARALLEL_BATCH && threads > 1 {
+            let chunk = poses.len().div_ceil(threads);
+            std::thread::scope(|scope| {
+                for (o, p) in out.chunks_mut(chunk).zip(poses.chunks(chunk)) {
+                    let one = &one;
+                    scope.spawn(move || {
+                        for (o, p) in o.iter_mut().zip(p) {
+                            *o = one(p);
+                        }
+                    });
+                }
+            });
+        } else {
+            for (o, p) in out.iter_mut().zip(poses) {
+                *o = one(p);
+            }
+        }
+        // Beyond the tables' heights: the reference, in one batch.
+        let beyond: Vec<SensorPose> = poses
+            .iter()
+            .zip(&out)
+            .filter(|(_, o)| o.is_none())
+            .map(|(p, _)| *p)
+            .collect();
+        let mut rest = flux_many(config, &beyond, surface).into_iter();
+        out.into_iter()
+            .map(|o| o.unwrap_or_else(|| rest.next().unwrap_or(0.0)))
+            .collect()
     }
 }

@@ -19,7 +19,7 @@ mod backend;
 mod context;
 mod renderer;
 
-pub use backend::{BackendChoice, FluxBackend, PreparedScene, Scene};
+pub use backend::{BackendChoice, FastCpu, FluxBackend, PreparedScene, Scene, FAST_HEIGHTS_MM};
 pub use context::{AdapterSummary, GpuContext};
 pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 

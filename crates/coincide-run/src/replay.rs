@@ -429,7 +429,7 @@ pub fn resimulate(
     if rec.header.run_json.trim().is_empty() || rec.header.run_json.trim() == "{}" {
         return Err(refuse("the recording has no run description ('/config' attribute 'run_json'), so it cannot be simulated again; replay its observations instead (without --rig)"));
     }
-    let mut spec: RunSpec = parse(rec, "run_json", &rec.header.run_json)?;
+    let mut spec: RunSpec = parse::<RunSpec>(rec, "run_json", &rec.header.run_json)?.upgrade();
     if spec.rig == RigKind::Live {
         return Err(refuse("a run on a robot cannot be simulated again from its configuration (the true start pose is unknown); replay its observations instead (without --rig)"));
     }

@@ -57,10 +57,14 @@ impl PhysicalSpec {
 /// The flux backend as reports name it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BackendReport {
-    /// `cpu` or `gpu`.
+    /// `reference`, `cpu` or `gpu`.
     pub name: String,
     /// The GPU adapter, with `gpu`.
     pub adapter: Option<AdapterSummary>,
+    /// How it evaluated the sensor over the artwork, in words (the fast method names
+    /// where it handed the scene to the reference, and why).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub method: String,
 }
 
 impl BackendReport {
@@ -68,6 +72,7 @@ impl BackendReport {
         Self {
             name: b.name().into(),
             adapter: b.adapter().cloned(),
+            method: String::new(),
         }
     }
 }
@@ -162,9 +167,12 @@ pub fn open_backend(
         let _ = writeln!(notes, "{note}");
     }
     if verbose {
-        let _ = match b.adapter() {
-            Some(a) => writeln!(notes, "backend: gpu on {a}"),
-            None => writeln!(notes, "backend: cpu (the reference integrator)"),
+        let _ = match (&b, b.adapter()) {
+            (_, Some(a)) => writeln!(notes, "backend: gpu on {a}"),
+            (FluxBackend::Reference, _) => {
+                writeln!(notes, "backend: reference (the f64 integrator)")
+            }
+            _ => writeln!(notes, "backend: cpu (the edge-integral flux)"),
         };
     }
     Ok(b)
@@ -245,6 +253,16 @@ pub fn physical_sensor(
             paper_reflectance: paper,
         })?;
     let floor = window.0 + SENSING_MARGIN_MM;
+    let art = Arc::new(art);
+    let scene = backend.prepare(Scene::Artwork(art.clone()))?;
+    let mut backend_report = backend_report;
+    backend_report.method = backend.method(sensor.config(), &scene);
+    if let Some(why) = scene.reference_because() {
+        let _ = writeln!(
+            notes,
+            "backend cpu: the reference integrator answers over this artwork ({why})"
+        );
+    }
     let report = PhysicalReport {
         trigger_height_mm: s.engine.trigger_height_mm,
         d_mm: s.arm.l3_mm + s.engine.trigger_height_mm,
@@ -262,10 +280,11 @@ pub fn physical_sensor(
         config: sensor.config().clone(),
         artwork_sha256,
     };
-    let sensor = coincide_sim::PhysicalSensor::new(
+    let sensor = coincide_sim::PhysicalSensor::with_scene(
         sensor,
         backend,
-        Arc::new(art),
+        art,
+        scene,
         spec.baseline_deg.to_radians(),
     )?;
     Ok(BuiltSensor {

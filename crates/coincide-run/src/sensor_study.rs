@@ -1019,7 +1019,7 @@ mod tests {
             reflectance: 0.85,
             heights_mm: (0..12).map(|i| 1.5 + f64::from(i)).collect(),
             sensor: None,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
         };
         let c = quiet(|n, p| spec.run(false, n, p)).unwrap();
         let s = Sensor::new(SensorConfig::default()).unwrap();
@@ -1069,7 +1069,7 @@ mod tests {
             edge_angle_deg: 0.0,
             emitter: EdgeEmitter::Light,
             sensor: None,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
         };
         let e = quiet(|n, p| spec.run(false, n, p)).unwrap();
         let s = Sensor::new(SensorConfig::default()).unwrap();
@@ -1102,7 +1102,7 @@ mod tests {
             edge_angle_deg: 0.0,
             emitter,
             sensor: None,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
         };
         let turned = quiet(|n, p| spec(EdgeEmitter::Dark, 0.05, 0.85).run(false, n, p)).unwrap();
         let mirrored = quiet(|n, p| spec(EdgeEmitter::Light, 0.85, 0.05).run(false, n, p)).unwrap();
@@ -1136,7 +1136,7 @@ mod tests {
             reflectance,
             heights_mm,
             sensor: None,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
         };
         let scan = ScanSpec {
             artwork: None,
@@ -1150,7 +1150,7 @@ mod tests {
             height_mm: 7.0,
             emitter: ScanEmitter::Ahead,
             sensor: None,
-            backend: Backend::Cpu,
+            backend: Backend::Reference,
         };
         let fine_scan = ScanSpec {
             ink: "carbon-black".into(),

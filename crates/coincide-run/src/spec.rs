@@ -12,8 +12,10 @@ use serde::{Deserialize, Serialize};
 use crate::settings::Settings;
 
 /// The version of [`RunSpec`] this library writes. Version 1 is the layout before the
-/// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged.
-pub const RUN_SPEC_VERSION: u32 = 2;
+/// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged. Before
+/// version 3, backend `cpu` named the reference integrator (now `reference`; `cpu` is
+/// the fast method): [`RunSpec::upgrade`] reads it so.
+pub const RUN_SPEC_VERSION: u32 = 3;
 
 fn version_1() -> u32 {
     1
@@ -81,18 +83,23 @@ impl SensorKind {
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
-    /// The reference integrator (f64, adaptive, all cores).
+    /// The reference integrator (f64, adaptive, all cores): accuracy first, slow.
+    Reference,
+    /// The fast method on the CPU: edge integrals of kernels tabulated per height over
+    /// the ink's outline (f64), within 0.1 % of the reference's peak flux typically; the
+    /// reference where it does not hold (a specular lobe, greyscale artwork).
     Cpu,
-    /// The wgpu renderer (f32, batched; lavapipe where there is no GPU), within 0.5 % of
-    /// the reference's peak flux.
+    /// The wgpu renderer (f32 cells, batched; lavapipe where there is no GPU), within
+    /// 0.5 % of the reference's peak flux.
     Gpu,
-    /// The GPU where an adapter exists, else the CPU reference.
+    /// The fastest available: today `cpu`.
     Auto,
 }
 
 impl Backend {
     pub(crate) fn choice(self) -> coincide_render::BackendChoice {
         match self {
+            Backend::Reference => coincide_render::BackendChoice::Reference,
             Backend::Cpu => coincide_render::BackendChoice::Cpu,
             Backend::Gpu => coincide_render::BackendChoice::Gpu,
             Backend::Auto => coincide_render::BackendChoice::Auto,
@@ -205,6 +212,16 @@ impl Default for RunSpec {
 }
 
 impl RunSpec {
+    /// A description read from an older version in today's terms: before version 3,
+    /// `cpu` was the reference integrator.
+    pub fn upgrade(mut self) -> Self {
+        if self.spec_version < 3 && self.backend == Backend::Cpu {
+            self.backend = Backend::Reference;
+        }
+        self.spec_version = self.spec_version.max(RUN_SPEC_VERSION);
+        self
+    }
+
     /// The start estimate as joints.
     pub fn start(&self) -> Joints {
         let s = self.start_deg;

@@ -23,6 +23,7 @@
 //! specular lobe is not tabulated: [`FastFlux::new`] refuses it.
 
 use std::fmt;
+use std::sync::OnceLock;
 
 use crate::integrate::Kernel;
 use crate::{flux_many, SensorConfig, SensorPose, Uniform};
@@ -307,9 +308,14 @@ impl InkOutline {
 /// window without an edge answers f = 0 or 1 at once. Clipping keeps the integral
 /// exact: the kernel is zero beyond the boxes, and a clipped loop's edges along the
 /// window's sides lie beyond them.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct PreparedInk {
-    bands: Vec<Band>,
+    outline: InkOutline,
+    /// The outline's bounds (mm): lower-left and upper-right corners.
+    lo: [f64; 2],
+    hi: [f64; 2],
+    /// Made at the first pose that needs each.
+    bands: Vec<OnceLock<Band>>,
 }
 
 #[derive(Debug, Clone)]
@@ -343,7 +349,7 @@ enum Window<'a> {
 const TILE_FRACTION: f64 = 0.25;
 
 impl PreparedInk {
-    fn new(ink: &InkOutline, reach_mm: &[f64]) -> Self {
+    fn new(ink: &InkOutline, bands: usize) -> Self {
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
         for p in ink.loops.iter().flatten() {
             for k in 0..2 {
@@ -351,11 +357,17 @@ impl PreparedInk {
                 hi[k] = hi[k].max(p[k]);
             }
         }
-        let bands = reach_mm
-            .iter()
-            .map(|&reach| Band::new(ink, lo, hi, reach))
-            .collect();
-        Self { bands }
+        Self {
+            outline: ink.clone(),
+            lo,
+            hi,
+            bands: (0..bands).map(|_| OnceLock::new()).collect(),
+        }
+    }
+
+    /// Band `b`, made with `reach` (mm) the first time it is asked for.
+    fn band(&self, b: usize, reach: impl FnOnce() -> f64) -> &Band {
+        self.bands[b].get_or_init(|| Band::new(&self.outline, self.lo, self.hi, reach()))
     }
 }
 
@@ -490,18 +502,20 @@ fn clip_to_box(poly: &[[f64; 2]], [x0, x1, y0, y1]: [f64; 4], out: &mut Vec<[f64
 
 /// The fast flux for one sensor configuration: kernel tables at heights
 /// `h0, h0·q, h0·q², …` (q = [`TABLE_RATIO`]) and the uniform flux at a fine step.
-#[derive(Clone)]
 pub struct FastFlux {
+    config: SensorConfig,
     h0: f64,
     /// ln q.
     log_ratio: f64,
-    tables: Vec<Option<HeightTable>>,
-    /// The reference's uniform flux at ρ = 1, every `uniform_step` mm from `h0`.
+    /// Each made the first time a pose needs it (a band's at once, on all cores).
+    tables: Vec<OnceLock<Option<HeightTable>>>,
+    /// The reference's uniform flux at ρ = 1 at heights h0·r^k (r = [`UNIFORM_RATIO`]).
     uniform: Vec<f64>,
-    uniform_step: f64,
+    /// ln r.
+    uniform_log_ratio: f64,
     /// Per band of tables (see [`BAND`]): the farthest any used table's box reaches from
-    /// the face centre (mm), whatever the baseline's azimuth.
-    reach_mm: Vec<f64>,
+    /// the face centre (mm), whatever the baseline's azimuth; made with the band.
+    reach_mm: Vec<OnceLock<f64>>,
     /// Gauss-Legendre nodes and weights on [0, 1] for an edge's piece inside a box.
     rule: Vec<(f64, f64)>,
 }
@@ -533,8 +547,8 @@ const TABLE_RATIO: f64 = 1.0 + 1.0 / 16.0;
 const EDGE_NODES: usize = 12;
 /// Tables per band of the prepared ink (each band's windows reach that far).
 const BAND: usize = 8;
-/// Height step of the uniform-flux table (mm).
-const UNIFORM_STEP_MM: f64 = 0.05;
+/// The uniform-flux table's heights grow by this ratio (h/32 apart).
+const UNIFORM_RATIO: f64 = 1.0 + 1.0 / 32.0;
 
 impl FastFlux {
     /// Tables for face heights `from_mm` to `to_mm` (the range the engine and the
@@ -553,50 +567,26 @@ impl FastFlux {
         let log_ratio = TABLE_RATIO.ln();
         let h0 = from_mm / TABLE_RATIO;
         let n = ((to_mm / h0).ln() / log_ratio).ceil() as usize + 3;
-        let heights: Vec<f64> = (0..n).map(|k| h0 * TABLE_RATIO.powi(k as i32)).collect();
-        let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-        let mut tables: Vec<Option<HeightTable>> = vec![None; n];
-        std::thread::scope(|scope| {
-            for (k, chunk) in tables.chunks_mut(n.div_ceil(threads)).enumerate() {
-                let heights = &heights;
-                scope.spawn(move || {
-                    let first = k * n.div_ceil(threads);
-                    for (i, t) in chunk.iter_mut().enumerate() {
-                        *t = HeightTable::new(config, heights[first + i], CELLS);
-                    }
-                });
-            }
-        });
-        let top = heights[n - 1];
-        let m = ((top - h0) / UNIFORM_STEP_MM).ceil() as usize + 1;
+        // The uniform flux from the reference, Catmull-Rom in ln h.
+        let uniform_log_ratio = UNIFORM_RATIO.ln();
+        let top = h0 * TABLE_RATIO.powi(n as i32);
+        let m = ((top / h0).ln() / uniform_log_ratio).ceil() as usize + 1;
         let poses: Vec<SensorPose> = (0..m)
-            .map(|k| SensorPose::at_height(h0 + UNIFORM_STEP_MM * k as f64))
+            .map(|k| SensorPose::at_height(h0 * UNIFORM_RATIO.powi(k as i32)))
             .collect();
         let uniform = flux_many(config, &poses, &Uniform(1.0));
-        // Band b answers poses whose four tables start in [b·BAND, (b + 1)·BAND).
-        let reach_mm = (0..n.div_ceil(BAND))
-            .map(|b| {
-                tables[b * BAND..((b + 1) * BAND + 3).min(n)]
-                    .iter()
-                    .flatten()
-                    .map(|t| {
-                        let [u0, u1, v0, v1] = t.bounds;
-                        (u0.abs().max(u1.abs()) + t.du).hypot(v0.abs().max(v1.abs()) + t.dv)
-                    })
-                    .fold(0.0, f64::max)
-            })
-            .collect();
         let rule = crate::integrate::gauss_legendre(EDGE_NODES)
             .into_iter()
             .map(|(x, w)| (0.5 * (x + 1.0), 0.5 * w))
             .collect();
         Ok(Self {
+            config: config.clone(),
             h0,
             log_ratio,
-            tables,
+            tables: (0..n).map(|_| OnceLock::new()).collect(),
             uniform,
-            uniform_step: UNIFORM_STEP_MM,
-            reach_mm,
+            uniform_log_ratio,
+            reach_mm: (0..n.div_ceil(BAND)).map(|_| OnceLock::new()).collect(),
             rule,
         })
     }
@@ -610,21 +600,62 @@ impl FastFlux {
         ]
     }
 
-    /// The uniform flux at ρ = 1 (W), Catmull-Rom on the reference's fine table.
+    /// The uniform flux at ρ = 1 (W), Catmull-Rom in ln h on the reference's table.
     pub fn uniform_w(&self, height_mm: f64) -> Option<f64> {
-        catmull_rom(&self.uniform, (height_mm - self.h0) / self.uniform_step)
+        if !(height_mm > 0.0) {
+            return None;
+        }
+        catmull_rom(
+            &self.uniform,
+            (height_mm / self.h0).ln() / self.uniform_log_ratio,
+        )
     }
 
     /// The outline made ready for poses: see [`PreparedInk`].
     pub fn prepare(&self, ink: &InkOutline) -> PreparedInk {
-        PreparedInk::new(ink, &self.reach_mm)
+        PreparedInk::new(ink, self.reach_mm.len())
+    }
+
+    /// Table k, made the first time it is asked for.
+    fn table(&self, k: usize) -> Option<&HeightTable> {
+        self.tables[k]
+            .get_or_init(|| {
+                let h = self.h0 * TABLE_RATIO.powi(k as i32);
+                HeightTable::new(&self.config, h, CELLS)
+            })
+            .as_ref()
+    }
+
+    /// Band b's reach (mm); the first time, its tables are made on all cores.
+    fn reach(&self, b: usize) -> f64 {
+        *self.reach_mm[b].get_or_init(|| {
+            let ks: Vec<usize> = (b * BAND..((b + 1) * BAND + 3).min(self.tables.len())).collect();
+            let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+            std::thread::scope(|scope| {
+                for part in ks.chunks(ks.len().div_ceil(threads)) {
+                    scope.spawn(move || {
+                        for &k in part {
+                            self.table(k);
+                        }
+                    });
+                }
+            });
+            ks.iter()
+                .filter_map(|&k| self.table(k))
+                .map(|t| {
+                    let [u0, u1, v0, v1] = t.bounds;
+                    (u0.abs().max(u1.abs()) + t.du).hypot(v0.abs().max(v1.abs()) + t.dv)
+                })
+                .fold(0.0, f64::max)
+        })
     }
 
     /// The fraction f of the kernel's mass over the ink for `pose`; `None` outside the
     /// tables' heights.
     pub fn ink_fraction(&self, pose: &SensorPose, ink: &PreparedInk) -> Option<f64> {
         let (k, local) = self.tables_at(pose.height_mm)?;
-        match ink.bands[(k - 1) / BAND].window(pose.xy_mm) {
+        let b = (k - 1) / BAND;
+        match ink.band(b, || self.reach(b)).window(pose.xy_mm) {
             Window::Paper => Some(0.0),
             Window::Ink => Some(1.0),
             Window::Edges(edges) => Some(self.fraction(pose, k, local, edges.iter().copied())),
@@ -654,6 +685,8 @@ impl FastFlux {
         }
         let t = (height_mm / self.h0).ln() / self.log_ratio;
         let k = (t.floor() as usize).clamp(1, self.tables.len() - 3);
+        // The band's tables, made on all cores the first time.
+        self.reach((k - 1) / BAND);
         Some((k, t - (k - 1) as f64))
     }
 
@@ -665,7 +698,12 @@ impl FastFlux {
         local: f64,
         edges: impl Iterator<Item = [[f64; 2]; 2]>,
     ) -> f64 {
-        let used = &self.tables[k - 1..k + 3];
+        let used = [
+            self.table(k - 1),
+            self.table(k),
+            self.table(k + 1),
+            self.table(k + 2),
+        ];
         // The edges in the package frame, those that reach the strip of rows of some
         // table used (the rest add nothing), in a buffer kept per thread.
         let (s, c) = (-pose.baseline_rad).sin_cos();
@@ -690,7 +728,7 @@ impl FastFlux {
             }
             let mut f = [0.0; 4];
             for (fk, t) in f.iter_mut().zip(used) {
-                if let Some(t) = t.as_ref().filter(|t| t.mass > 0.0) {
+                if let Some(t) = t.filter(|t| t.mass > 0.0) {
                     *fk = t.mass_over(&frame_edges, &self.rule) / t.mass;
                 }
             }
@@ -845,6 +883,26 @@ mod tests {
             100.0 * mean,
             100.0 * worst
         );
+    }
+
+    /// The uniform flux (every all-paper pose's answer) against the reference itself.
+    #[test]
+    fn the_uniform_flux_interpolates_the_reference_within_2e_5_of_the_peak() {
+        let config = SensorConfig::default();
+        let fast = FastFlux::new(&config, 1.0, 64.0).unwrap();
+        let at = |h: f64| flux(&config, &SensorPose::at_height(h), &Uniform(1.0));
+        let peak = (10..=160)
+            .map(|k| at(0.1 * f64::from(k)))
+            .fold(0.0, f64::max);
+        for h in [1.05, 2.13, 4.4761, 7.99, 8.0, 8.37, 15.05, 33.3, 60.1] {
+            let got = fast.uniform_w(h).unwrap();
+            assert!(
+                (got - at(h)).abs() < 2e-5 * peak,
+                "{h} mm: {got} vs {}",
+                at(h)
+            );
+        }
+        assert!(fast.uniform_w(0.5).is_none() && fast.uniform_w(200.0).is_none());
     }
 
     #[test]

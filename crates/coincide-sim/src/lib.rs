@@ -128,7 +128,7 @@ pub struct PhysicalSensor {
     sensor: Sensor,
     backend: FluxBackend,
     scene: PreparedScene,
-    paper: PaperMap,
+    paper: Arc<PaperMap>,
     table: UniformTable,
     /// Angle from the arm's plane (radially outward) to the package's baseline (rad).
     baseline_offset_rad: f64,
@@ -153,7 +153,19 @@ impl PhysicalSensor {
         artwork: Arc<ArtworkSurface>,
         baseline_offset_rad: f64,
     ) -> Result<Self, RenderError> {
-        let paper = PaperMap::new(&artwork);
+        let scene = backend.prepare(Scene::Artwork(artwork.clone()))?;
+        Self::with_scene(sensor, backend, artwork, scene, baseline_offset_rad)
+    }
+
+    /// [`PhysicalSensor::new`] with `artwork` already prepared for `backend` as `scene`.
+    pub fn with_scene(
+        sensor: Sensor,
+        backend: FluxBackend,
+        artwork: Arc<ArtworkSurface>,
+        scene: PreparedScene,
+        baseline_offset_rad: f64,
+    ) -> Result<Self, RenderError> {
+        let paper = Arc::new(PaperMap::new(&artwork));
         let rho = artwork.paper;
         let mut backend = backend;
         let uniform = backend.prepare(Scene::Uniform(rho))?;
@@ -163,7 +175,6 @@ impl PhysicalSensor {
             .map(|i| SensorPose::at_height(lo + step * i as f64))
             .collect();
         let flux = backend.flux(sensor.config(), &uniform, &poses)?;
-        let scene = backend.prepare(Scene::Artwork(artwork))?;
         Ok(Self {
             sensor,
             backend,
@@ -333,6 +344,25 @@ impl PathSensor for PhysicalSensor {
 
     fn reseed(&mut self, seed: u64) {
         self.sensor.reseed(seed);
+        // A new run: nothing of the last one's signal carries over.
+        self.last_signal_v = None;
+    }
+
+    fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
+        Some(Box::new(Self {
+            sensor: self.sensor.clone(),
+            backend: self.backend.try_clone()?,
+            scene: self.scene.try_clone()?,
+            paper: self.paper.clone(),
+            table: self.table.clone(),
+            baseline_offset_rad: self.baseline_offset_rad,
+            evaluations: 0,
+            dispatches: 0,
+            table_hits: 0,
+            stride: self.stride,
+            last_signal_v: None,
+            dead: self.dead,
+        }))
     }
 
     fn signal_v(&self) -> Option<f64> {

@@ -169,7 +169,8 @@ impl TargetDescriptor {
         (u, v)
     }
 
-    /// Whether the surface at world point `[x, y]` (mm) is printed black.
+    /// Whether the surface at world point `[x, y]` (mm) is printed black (the
+    /// definition; [`TargetDescriptor::printed`] answers the same, faster).
     pub fn is_dark(&self, xy: [f64; 2]) -> bool {
         let (u, v) = self.to_target_frame(xy);
         let k = self.line_b.k_mm;
@@ -186,6 +187,25 @@ impl TargetDescriptor {
         let in_body = (0.0..=width).contains(&phi)
             && (k - self.head.depth_mm..=self.body.outer_radius_mm).contains(&r);
         in_head || in_body
+    }
+
+    /// [`TargetDescriptor::is_dark`] with its trigonometry done once, for the many points
+    /// of a rendering.
+    pub fn printed(&self) -> Printed<'_> {
+        let a = self.line_a.azimuth_deg.to_radians();
+        let (s, c) = a.sin_cos();
+        let width = self.body.width_deg.to_radians();
+        let k = self.line_b.k_mm;
+        let (sin_w, cos_w) = width.sin_cos();
+        Printed {
+            t: self,
+            s,
+            c,
+            sign: self.line_a.body_side.sign(),
+            centre_v: self.line_a.e_mm + k * (0.5 * width).tan(),
+            sin_w,
+            cos_w,
+        }
     }
 
     /// Waist angle (world azimuth, rad) at which a point at `radius_mm` from the waist
@@ -212,6 +232,54 @@ impl TargetDescriptor {
     }
 }
 
+/// A target's ink test made ready for many points: the same answer as
+/// [`TargetDescriptor::is_dark`] at every point (where a point lies within rounding of
+/// the sector's sides or radii, it asks `is_dark` itself), without its per-point
+/// trigonometry.
+#[derive(Debug, Clone, Copy)]
+pub struct Printed<'a> {
+    t: &'a TargetDescriptor,
+    s: f64,
+    c: f64,
+    sign: f64,
+    centre_v: f64,
+    sin_w: f64,
+    cos_w: f64,
+}
+
+impl Printed<'_> {
+    pub fn is_dark(&self, xy: [f64; 2]) -> bool {
+        let t = self.t;
+        let u = xy[0] * self.c + xy[1] * self.s;
+        let v = self.sign * (-xy[0] * self.s + xy[1] * self.c);
+        let k = t.line_b.k_mm;
+        if (k - t.head.depth_mm..=k).contains(&u)
+            && (v - self.centre_v).abs() <= 0.5 * t.head.length_mm
+        {
+            return true;
+        }
+        // The body: angle in [0, width] (width < 90°) ⇔ sin φ ≥ 0 and sin(width − φ) ≥ 0.
+        let (du, dv) = (u, v - t.line_a.e_mm);
+        let r2 = du * du + dv * dv;
+        let (r_lo, r_hi) = (k - t.head.depth_mm, t.body.outer_radius_mm);
+        let margin = 1e-9 * (1.0 + r_hi);
+        if r2 < (r_lo - margin).max(0.0).powi(2) || r2 > (r_hi + margin).powi(2) {
+            return false;
+        }
+        let tol = margin;
+        let (a, b) = (dv, du * self.sin_w - dv * self.cos_w);
+        if a < -tol || b < -tol {
+            return false;
+        }
+        let radius_clear = r2 > (r_lo + margin).powi(2) && r2 < (r_hi - margin).powi(2);
+        if a > tol && b > tol && radius_clear {
+            return true;
+        }
+        // Within rounding of a side or a radius: the defining test decides.
+        t.is_dark(xy)
+    }
+}
+
 fn positive_mm(name: &str, v: f64) -> Result<(), ConfigError> {
     coincide_arm::check_positive(name, v, "mm")
 }
@@ -227,6 +295,54 @@ mod tests {
     fn at(radius: f64, azimuth_deg: f64) -> [f64; 2] {
         let a = azimuth_deg.to_radians();
         [radius * a.cos(), radius * a.sin()]
+    }
+
+    /// The prepared test answers as the definition does: on a fine grid over the whole
+    /// target and at points on its sides and radii, for targets turned, offset and
+    /// mirrored.
+    #[test]
+    fn the_prepared_ink_test_agrees_with_the_definition_everywhere() {
+        let mut targets = vec![t()];
+        let mut turned = t();
+        turned.line_a.azimuth_deg = 33.0;
+        turned.line_a.e_mm = 7.5;
+        turned.line_a.body_side = Side::Cw;
+        turned.body.width_deg = 21.0;
+        targets.push(turned);
+        for target in &targets {
+            let p = target.printed();
+            let (s, c) = target.line_a.azimuth_deg.to_radians().sin_cos();
+            let sign = target.line_a.body_side.sign();
+            let world = |u: f64, v: f64| [u * c - sign * v * s, u * s + sign * v * c];
+            let mut points = Vec::new();
+            for i in 0..600 {
+                for j in 0..400 {
+                    points.push(world(
+                        -10.0 + 0.47 * f64::from(i),
+                        -90.0 + 0.451 * f64::from(j),
+                    ));
+                }
+            }
+            let w = target.body.width_deg.to_radians();
+            let e = target.line_a.e_mm;
+            for r in [
+                80.0,
+                110.0,
+                110.0 + 1e-12,
+                139.0,
+                140.0,
+                200.0,
+                260.0,
+                260.0 - 1e-12,
+            ] {
+                for phi in [0.0, 1e-15, -1e-15, 0.5 * w, w, w + 1e-15, w - 1e-15] {
+                    points.push(world(r * f64::cos(phi), e + r * f64::sin(phi)));
+                }
+            }
+            for xy in points {
+                assert_eq!(p.is_dark(xy), target.is_dark(xy), "{xy:?}");
+            }
+        }
     }
 
     #[test]

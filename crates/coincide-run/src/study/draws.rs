@@ -124,7 +124,84 @@ pub(crate) struct Runner {
     pub(crate) report: SensorReport,
 }
 
+/// One run of a study, as [`run_all`] asks for it: run the draw (with the engine's
+/// start estimate, `None`: the true start), or a row that needs no run.
+pub(crate) enum Job {
+    Run(Draw, Option<Joints>),
+    Row(RunRow),
+}
+
+/// The runs `indices` of a study on all cores: each thread has its own copy of `runner`
+/// and takes the next index when it is free; a run's row depends on its index alone
+/// (its draw and seed), not on which thread ran it or in what order, so the rows are
+/// those of running them one at a time (tested). Serial where the sensor cannot be
+/// copied (the GPU). `progress(done, of)` is called as rows come in.
+pub(crate) fn run_all(
+    runner: &mut Runner,
+    sim: &SimStudy,
+    indices: std::ops::Range<u64>,
+    job: &(dyn Fn(u64) -> Job + Sync),
+    progress: &mut dyn FnMut(u64, u64),
+) -> Vec<RunRow> {
+    let n = indices.end.saturating_sub(indices.start);
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .min(n.max(1) as usize);
+    let mut copies: Vec<Runner> = (1..threads).map_while(|_| runner.try_clone()).collect();
+    let mut rows = Vec::with_capacity(n as usize);
+    if copies.is_empty() {
+        for (k, i) in indices.enumerate() {
+            rows.push(match job(i) {
+                Job::Run(draw, estimate) => runner.run(sim, i, draw, estimate),
+                Job::Row(row) => row,
+            });
+            progress(k as u64 + 1, n);
+        }
+        return rows;
+    }
+    let next = std::sync::atomic::AtomicU64::new(indices.start);
+    let (tx, rx) = std::sync::mpsc::channel::<RunRow>();
+    std::thread::scope(|scope| {
+        for r in copies.iter_mut().chain(std::iter::once(runner)) {
+            let (tx, next) = (tx.clone(), &next);
+            scope.spawn(move || loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if i >= indices.end {
+                    break;
+                }
+                let row = match job(i) {
+                    Job::Run(draw, estimate) => r.run(sim, i, draw, estimate),
+                    Job::Row(row) => row,
+                };
+                if tx.send(row).is_err() {
+                    break;
+                }
+            });
+        }
+        drop(tx);
+        for row in rx {
+            rows.push(row);
+            progress(rows.len() as u64, n);
+        }
+    });
+    rows.sort_by_key(|r| r.index);
+    rows
+}
+
 impl Runner {
+    /// A copy for another thread; `None` where the sensor cannot be copied.
+    fn try_clone(&self) -> Option<Runner> {
+        let sensor = match &self.sensor {
+            Some(s) => Some(s.try_clone()?),
+            None => None,
+        };
+        Some(Runner {
+            sensor,
+            settings: self.settings.clone(),
+            report: self.report.clone(),
+        })
+    }
+
     /// The sensor of `sim` for `settings` (a sweep's value changes them) and `physical`.
     pub(crate) fn new(
         sim: &SimStudy,

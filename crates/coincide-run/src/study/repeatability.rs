@@ -4,7 +4,7 @@
 use coincide_plot::Figure;
 use serde::{Deserialize, Serialize};
 
-use super::draws::{Draw, Runner, SimStudy};
+use super::draws::{run_all, Draw, Job, Runner, SimStudy};
 use super::{Failure, RunRow, Shard, StudyRuns, StudySpec, Summary};
 use crate::sensor::SensorReport;
 use crate::Error;
@@ -43,13 +43,11 @@ impl RepeatabilitySpec {
         let sim = &self.sim;
         let mut runner = Runner::new(sim, sim.settings.clone(), &sim.physical, verbose, notes)?;
         let indices = shard.indices(u64::from(self.runs));
-        let n = indices.end - indices.start;
-        let mut rows = Vec::with_capacity(n as usize);
-        for (k, i) in indices.enumerate() {
+        let job = |i| {
             let draw = Draw::new(sim.seed, i, sim.start(), sim.spread_deg, sim.travel_deg);
-            rows.push(runner.run(sim, i, draw, None));
-            progress(k as u64 + 1, n);
-        }
+            Job::Run(draw, None)
+        };
+        let rows = run_all(&mut runner, sim, indices, &job, progress);
         Ok((rows, Some(runner.report)))
     }
 }

@@ -6,7 +6,7 @@ use coincide_engine::{run as run_engine, AnalyticRig, Engine, IdealSensor};
 use coincide_plot::{Figure, Series};
 use serde::{Deserialize, Serialize};
 
-use super::draws::{Draw, Runner, SimStudy};
+use super::draws::{run_all, Draw, Job, Runner, SimStudy};
 use super::{Failure, RunResult, RunRow, Shard, StudyRuns, StudySpec, Summary};
 use crate::sensor::{PhysicalSpec, SensorReport};
 use crate::{Error, Settings};
@@ -58,9 +58,6 @@ pub struct SweepSpec {
     /// Simulated runs per value.
     pub runs_per_value: u32,
 }
-
-/// A value's runner and nominal start, or why the value cannot run.
-type Setup = Result<(Runner, coincide_arm::Joints), String>;
 
 /// A value's settings, sensor and nominal start.
 struct Point {
@@ -153,67 +150,60 @@ impl SweepSpec {
         let per = u64::from(self.runs_per_value);
         let indices = shard.indices(self.values.len() as u64 * per);
         let n = indices.end - indices.start;
-        let mut rows = Vec::with_capacity(n as usize);
+        let mut rows: Vec<RunRow> = Vec::with_capacity(n as usize);
         let mut sensor = None;
-        // (value index, its runner or why it has none)
-        let mut current: Option<(u64, Setup)> = None;
-        for (k, g) in indices.enumerate() {
-            let (vi, r) = (g / per, g % per);
+        let draw = |r: u64, start| {
+            Draw::new(
+                self.sim.seed,
+                r,
+                start,
+                self.sim.spread_deg,
+                self.sim.travel_deg,
+            )
+        };
+        // Value by value: one runner each, its runs on all cores.
+        let mut g = indices.start;
+        while g < indices.end {
+            let vi = g / per;
+            let end = ((vi + 1) * per).min(indices.end);
             let v = self.values[vi as usize];
-            if current.as_ref().is_none_or(|(i, _)| *i != vi) {
-                let built = self.point(v).and_then(|p| {
-                    Runner::new(&self.sim, p.settings, &p.physical, verbose && k == 0, notes)
-                        .map(|runner| (runner, p.start))
-                        .map_err(|e| format!("{} = {v}: {e}", self.param.label()))
-                });
-                if let (Ok((runner, _)), None) = (&built, &sensor) {
-                    sensor = Some(runner.report.clone());
+            let first = g == indices.start;
+            let built = self.point(v).and_then(|p| {
+                Runner::new(&self.sim, p.settings, &p.physical, verbose && first, notes)
+                    .map(|runner| (runner, p.start))
+                    .map_err(|e| format!("{} = {v}: {e}", self.param.label()))
+            });
+            let done = rows.len() as u64;
+            let mut part = match built {
+                Ok((mut runner, start)) => {
+                    if sensor.is_none() {
+                        sensor = Some(runner.report.clone());
+                    }
+                    let job = |g: u64| Job::Run(draw(g % per, start), None);
+                    run_all(&mut runner, &self.sim, g..end, &job, &mut |k, _| {
+                        progress(done + k, n)
+                    })
                 }
-                current = Some((vi, built));
+                Err(why) => (g..end)
+                    .map(|i| {
+                        progress(done + i - g + 1, n);
+                        RunRow {
+                            index: i,
+                            draw: draw(i % per, self.sim.start()),
+                            value: None,
+                            lowest_face_mm: None,
+                            result: RunResult::failed(&why),
+                        }
+                    })
+                    .collect(),
+            };
+            for row in &mut part {
+                row.value = Some(v);
             }
-            let draw = |start| {
-                Draw::new(
-                    self.sim.seed,
-                    r,
-                    start,
-                    self.sim.spread_deg,
-                    self.sim.travel_deg,
-                )
-            };
-            let mut row = match current.as_mut().map(|(_, b)| b) {
-                Some(Ok((runner, start))) => {
-                    let d = draw(*start);
-                    runner.run(&self.sim, g, d, None)
-                }
-                Some(Err(why)) => RunRow {
-                    index: g,
-                    draw: draw(self.sim.start()),
-                    value: None,
-                    lowest_face_mm: None,
-                    result: RunResult::failed(why),
-                },
-                None => unreachable_row(g),
-            };
-            row.value = Some(v);
-            rows.push(row);
-            progress(k as u64 + 1, n);
+            rows.extend(part);
+            g = end;
         }
         Ok((rows, sensor))
-    }
-}
-
-/// A row for a value that was never set up (cannot happen: `current` is set above).
-fn unreachable_row(index: u64) -> RunRow {
-    RunRow {
-        index,
-        draw: Draw {
-            seed: 0,
-            start_deg: [0.0; 3],
-            travel_deg: [0.0; 3],
-        },
-        value: None,
-        lowest_face_mm: None,
-        result: RunResult::failed("internal: the sweep value was not set up"),
     }
 }
 

@@ -8,7 +8,7 @@ use coincide_arm::Joints;
 pub use coincide_engine::{RegionPoint, StartRegion};
 use serde::{Deserialize, Serialize};
 
-use super::draws::{run_rng, Draw, Runner, SimStudy};
+use super::draws::{run_all, run_rng, Draw, Job, Runner, SimStudy};
 use super::{Failure, RunRow, Shard, StudyRuns, StudySpec};
 use crate::sensor::SensorReport;
 use crate::Error;
@@ -149,21 +149,19 @@ impl ToleranceSpec {
         let nominal = sim.start();
         let estimate = Joints::from_deg(centre[0], centre[1], centre[2]);
         let indices = shard.indices(self.total_runs());
-        let n = indices.end - indices.start;
-        let mut rows = Vec::with_capacity(n as usize);
-        for (k, i) in indices.enumerate() {
+        let job = |i| {
             // The travel and the run's seed as in every study; the start from the region.
             let mut draw = Draw::new(sim.seed, i, nominal, 0.0, sim.travel_deg);
-            let row = match self.point(i) {
+            match self.point(i) {
                 Some((_, start)) => {
                     draw.start_deg = [
                         start.waist_rad.to_degrees(),
                         start.shoulder_rad.to_degrees(),
                         coincide_arm::wrap_360_deg(start.elbow_rad.to_degrees()),
                     ];
-                    runner.run(sim, i, draw, Some(estimate))
+                    Job::Run(draw, Some(estimate))
                 }
-                None => RunRow {
+                None => Job::Row(RunRow {
                     index: i,
                     draw,
                     value: None,
@@ -171,11 +169,10 @@ impl ToleranceSpec {
                     result: super::RunResult::failed(
                         "no pose of the region here (out of reach, or the forearm beyond the region's angle from vertical)",
                     ),
-                },
-            };
-            rows.push(row);
-            progress(k as u64 + 1, n);
-        }
+                }),
+            }
+        };
+        let rows = run_all(&mut runner, sim, indices, &job, progress);
         Ok((rows, Some(runner.report)))
     }
 }

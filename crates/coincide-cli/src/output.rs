@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use coincide_plot::Figure;
+use coincide_plot::{Figure, Histogram};
 
 use crate::CliError;
 
@@ -112,6 +112,20 @@ pub fn write_png(figure: &Figure, dir: &Path) -> Result<PathBuf, CliError> {
     // The PNG encoder picks the format by the extension.
     let tmp = temporary_name(&png).with_extension("png");
     if let Err(e) = coincide_plot::write_png(figure, &tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(CliError::failed(e));
+    }
+    rename(&tmp, &png)?;
+    Ok(png)
+}
+
+/// Draws `histogram` as `dir/<id>.png` (bars, whole counts, zero and mean ± σ marked),
+/// through a temporary name.
+pub fn write_histogram(histogram: &Histogram, dir: &Path) -> Result<PathBuf, CliError> {
+    let png = dir.join(format!("{}.png", histogram.id));
+    refuse_non_regular(&png)?;
+    let tmp = temporary_name(&png).with_extension("png");
+    if let Err(e) = coincide_plot::write_histogram_png(histogram, &tmp) {
         let _ = std::fs::remove_file(&tmp);
         return Err(CliError::failed(e));
     }

@@ -303,14 +303,15 @@ fn report(
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
     let csv = runs_csv(&runs.rows);
+    let mut histograms = Vec::new();
     let (text, json, figures, stem) = match &runs.spec {
         StudySpec::Repeatability(_) => {
             let s = coincide_run::study::repeatability::summarize(runs)?;
-            let figures = coincide_run::study::repeatability::figures(runs);
+            histograms = coincide_run::study::repeatability::histograms(runs);
             (
                 s.to_string(),
                 serde_json::to_value(&s),
-                figures,
+                Vec::new(),
                 "repeatability",
             )
         }
@@ -345,7 +346,11 @@ fn report(
             .map_err(CliError::io("standard output"))?,
     }
     if let Some(dir) = dir {
-        for p in write_outputs(dir, stem, &figures, &csv, &json)? {
+        let mut written = write_outputs(dir, stem, &figures, &csv, &json)?;
+        for h in &histograms {
+            written.push(crate::output::write_histogram(h, dir)?);
+        }
+        for p in written {
             writeln!(err, "wrote {}", p.display()).map_err(CliError::io("standard error"))?;
         }
     }

@@ -7,7 +7,7 @@ use serde::Serialize;
 #[cfg(feature = "png")]
 mod png;
 #[cfg(feature = "png")]
-pub use png::{write_png, PlotError};
+pub use png::{write_histogram_png, write_png, PlotError};
 
 /// One curve: points `(x, y)`; a `None` y is a gap where the model has no answer. A point
 /// alone between gaps is drawn as a marker, so a scatter is points separated by gaps.
@@ -32,45 +32,95 @@ pub struct Figure {
     pub caption: String,
 }
 
-impl Figure {
-    /// A histogram of `values` in `bins` equal bins between their min and max, as the
-    /// staircase outline of the bars (y = runs per bin).
-    pub fn histogram(
+/// A histogram: whole counts of values in equal bins, with the mean and the standard
+/// deviation (n − 1) of the values counted. Drawn as bars on a whole-number count axis,
+/// with zero and the mean ± σ marked ([`write_histogram_png`]); the `coincide view`
+/// pages draw the same data.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Histogram {
+    /// File stem, e.g. `repeatability-x`.
+    pub id: &'static str,
+    pub title: String,
+    /// The values' axis, unit included.
+    pub x_label: &'static str,
+    /// The bins' edges, one more than the bins, increasing.
+    pub edges: Vec<f64>,
+    /// Values per bin (the last bin includes its upper edge).
+    pub counts: Vec<u64>,
+    /// Values counted (the finite ones given).
+    pub n: usize,
+    pub mean: f64,
+    /// Standard deviation (n − 1; 0 for one value).
+    pub std: f64,
+}
+
+impl Histogram {
+    /// The histogram of the finite `values` in `bins` equal bins between their min and
+    /// max (a bin 1 wide around them where they are all equal); `None` without a
+    /// finite value.
+    pub fn of(
         id: &'static str,
         title: String,
         x_label: &'static str,
         values: &[f64],
         bins: usize,
-    ) -> Self {
+    ) -> Option<Self> {
+        let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            return None;
+        }
         let bins = bins.max(1);
-        let min = values.iter().copied().fold(f64::INFINITY, f64::min);
-        let max = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let width = ((max - min) / bins as f64).max(1e-9);
-        let mut counts = vec![0u32; bins];
-        for x in values {
+        let mut min = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if max - min <= 1e-12 * min.abs().max(1.0) {
+            (min, max) = (min - 0.5, max + 0.5);
+        }
+        let width = (max - min) / bins as f64;
+        let mut counts = vec![0u64; bins];
+        for x in &v {
             counts[(((x - min) / width) as usize).min(bins - 1)] += 1;
         }
-        let edge = |i: usize| min + width * i as f64;
-        let mut points = vec![(min, Some(0.0))];
-        for (i, c) in counts.iter().enumerate() {
-            let c = Some(f64::from(*c));
-            points.extend([(edge(i), c), (edge(i + 1), c)]);
-        }
-        points.push((edge(bins), Some(0.0)));
-        Self {
+        let mut edges: Vec<f64> = (0..bins).map(|i| min + width * i as f64).collect();
+        edges.push(max);
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let std = if v.len() > 1 {
+            (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        Some(Self {
             id,
             title,
             x_label,
-            y_label: "runs",
-            series: vec![Series {
-                name: format!("runs per bin ({width:.3} wide)"),
-                points,
-            }],
-            reference_lines: vec![],
-            caption: String::new(),
-        }
+            edges,
+            counts,
+            n: v.len(),
+            mean,
+            std,
+        })
     }
 
+    /// The largest count of a bin.
+    pub fn max_count(&self) -> u64 {
+        self.counts.iter().copied().max().unwrap_or(0)
+    }
+
+    /// The histogram as CSV: one row per bin (`bin_from`, `bin_to`, `runs`).
+    pub fn to_csv(&self) -> String {
+        let mut out = format!(
+            "{},{},runs\n",
+            csv_field(&format!("bin from: {}", self.x_label)),
+            csv_field(&format!("bin to: {}", self.x_label))
+        );
+        for (i, c) in self.counts.iter().enumerate() {
+            out.push_str(&format!("{},{},{c}\n", self.edges[i], self.edges[i + 1]));
+        }
+        out
+    }
+}
+
+impl Figure {
     /// The figure as CSV: one `x` column and one column per series (empty = gap).
     /// All series share the x grid.
     pub fn to_csv(&self) -> String {
@@ -106,23 +156,34 @@ fn csv_field(s: &str) -> String {
 
 #[cfg(test)]
 mod tests {
-    #[test]
-    fn a_histogram_counts_every_value_once() {
-        let v = [0.0, 0.1, 0.2, 0.9, 1.0, 1.0];
-        let f = super::Figure::histogram("h", String::new(), "x", &v, 4);
-        let p = &f.series[0].points;
-        // Outline: a start, two points a bar, an end.
-        assert_eq!(p.len(), 2 + 2 * 4);
-        let bars: Vec<f64> = p[1..p.len() - 1]
-            .iter()
-            .step_by(2)
-            .filter_map(|q| q.1)
-            .collect();
-        assert_eq!(bars, [3.0, 0.0, 0.0, 3.0]);
-        assert_eq!((p[0].0, p[p.len() - 1].0), (0.0, 1.0));
-    }
-
     use super::*;
+
+    #[test]
+    fn a_histogram_has_whole_counts_mean_and_sigma() {
+        let h = Histogram::of(
+            "h",
+            String::new(),
+            "x",
+            &[0.0, 0.1, 0.2, 0.9, 1.0, 1.0, f64::NAN],
+            4,
+        )
+        .unwrap();
+        assert_eq!(h.counts, [3, 0, 0, 3]);
+        assert_eq!(h.edges.len(), 5);
+        assert_eq!((h.edges[0], h.edges[4]), (0.0, 1.0));
+        assert_eq!(h.n, 6);
+        assert!((h.mean - 3.2 / 6.0).abs() < 1e-12);
+        assert!(h.std > 0.0);
+        assert_eq!(h.max_count(), 3);
+        assert!(h.to_csv().ends_with("0.75,1,3\n"), "{}", h.to_csv());
+        // All equal: one bin a unit wide around them.
+        let h = Histogram::of("h", String::new(), "x", &[2.0, 2.0], 3).unwrap();
+        assert_eq!(
+            (h.edges[0], h.edges[3], h.counts.iter().sum::<u64>()),
+            (1.5, 2.5, 2)
+        );
+        assert!(Histogram::of("h", String::new(), "x", &[f64::NAN], 3).is_none());
+    }
 
     #[test]
     fn csv_has_a_header_gaps_and_quoted_labels() {

@@ -1,7 +1,7 @@
 //! `study repeatability`: N initializations from random starts, each after a random
 //! travel (so that backlash shows): the spread of the final wrist and joint errors.
 
-use coincide_plot::Figure;
+use coincide_plot::Histogram;
 use serde::{Deserialize, Serialize};
 
 use super::draws::{Draw, Runner, SimStudy};
@@ -172,28 +172,26 @@ impl std::fmt::Display for RepeatabilitySummary {
     }
 }
 
-/// Histograms of the final wrist error of the runs that finished (none if none did).
-pub fn figures(runs: &StudyRuns) -> Vec<Figure> {
-    let n = runs.rows.iter().filter(|r| r.error_um().is_some()).count();
-    if n == 0 {
-        return Vec::new();
-    }
+/// Histograms of the final wrist error of the runs that finished (none if none did):
+/// whole run counts per bin, with the mean and σ.
+pub fn histograms(runs: &StudyRuns) -> Vec<Histogram> {
     let e: Vec<[f64; 2]> = runs.rows.iter().filter_map(|r| r.error_um()).collect();
+    let n = e.len();
     let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
-    vec![
-        Figure::histogram(
-            "repeatability-x",
-            format!("Final wrist error x, {n} runs"),
-            "x error (µm)",
-            &col(0),
-            20,
-        ),
-        Figure::histogram(
-            "repeatability-y",
-            format!("Final wrist error y, {n} runs"),
-            "y error (µm)",
-            &col(1),
-            20,
-        ),
+    [
+        ("repeatability-x", "x", "x error (µm)"),
+        ("repeatability-y", "y", "y error (µm)"),
     ]
+    .into_iter()
+    .enumerate()
+    .filter_map(|(k, (id, axis, label))| {
+        Histogram::of(
+            id,
+            format!("Final wrist error {axis} (true − fixed point), {n} runs"),
+            label,
+            &col(k),
+            20,
+        )
+    })
+    .collect()
 }

@@ -34,6 +34,7 @@ fn isolated_reads() -> bool {
 mod sensor;
 mod study;
 mod target;
+mod view;
 
 pub use error::CliError;
 
@@ -99,6 +100,11 @@ pub enum Command {
     Target(target::TargetCommand),
     /// Print the active configuration (arm, target, engine) as TOML.
     Config(ConfigArgs),
+    /// Write a page (DIR/index.html, self-contained, opens from file://) that shows a
+    /// recorded run as it happened, its replay (--replay), or a study's distributions,
+    /// failures and curves.
+    #[command(long_about = view::LONG_ABOUT)]
+    View(view::ViewArgs),
 }
 
 /// Where the arm, target and engine settings come from.
@@ -437,6 +443,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         Command::Replay(args) => replay::run(args, ui, out, err),
         Command::Emulate(args) => emulate::run(args, ui, out, err),
         Command::Target(cmd) => target::run(cmd, out, err),
+        Command::View(args) => view::run(args, out, err),
         Command::Config(args) => {
             let s = args.files.load()?;
             write!(out, "{}", s.to_toml()).map_err(CliError::io("standard output"))

@@ -53,7 +53,7 @@ const ISOLATED_READ_LIMIT: std::time::Duration = std::time::Duration::from_secs(
 /// Opens `path` once in a child process (this binary, `replay --check-only`), so that
 /// a damaged file that crashes libhdf5 inside the library (a version-1 file has no
 /// checksums) ends in a clear refusal instead of taking this process down.
-fn isolated_check(path: &std::path::Path) -> Result<(), CliError> {
+pub(crate) fn isolated_check(path: &std::path::Path) -> Result<(), CliError> {
     let exe = std::env::current_exe()
         .map_err(|e| CliError::failed(format!("cannot find the coincide binary: {e}")))?;
     let mut child = std::process::Command::new(exe)

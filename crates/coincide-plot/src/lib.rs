@@ -101,6 +101,37 @@ impl Histogram {
         })
     }
 
+    /// The histogram of whole numbers (half-steps, say): one bin per integer, centred on
+    /// it, where they span at most `max_bins`; otherwise as [`Histogram::of`].
+    pub fn of_integers(
+        id: &'static str,
+        title: String,
+        x_label: &'static str,
+        values: &[i64],
+        max_bins: usize,
+    ) -> Option<Self> {
+        let (lo, hi) = (values.iter().min()?, values.iter().max()?);
+        let v: Vec<f64> = values.iter().map(|x| *x as f64).collect();
+        let span = usize::try_from(hi.abs_diff(*lo)).unwrap_or(usize::MAX);
+        let mut h = Self::of(
+            id,
+            title,
+            x_label,
+            &v,
+            span.saturating_add(1).min(max_bins.max(1)),
+        )?;
+        if span < max_bins {
+            h.edges = (0..=span + 1)
+                .map(|k| *lo as f64 - 0.5 + k as f64)
+                .collect();
+            h.counts = vec![0; span + 1];
+            for x in values {
+                h.counts[usize::try_from(x.abs_diff(*lo)).unwrap_or(0)] += 1;
+            }
+        }
+        Some(h)
+    }
+
     /// The largest count of a bin.
     pub fn max_count(&self) -> u64 {
         self.counts.iter().copied().max().unwrap_or(0)
@@ -183,6 +214,12 @@ mod tests {
             (1.5, 2.5, 2)
         );
         assert!(Histogram::of("h", String::new(), "x", &[f64::NAN], 3).is_none());
+        // Whole numbers: a bin per integer, centred on it.
+        let h = Histogram::of_integers("h", String::new(), "x", &[-1, 2, 2, 0], 20).unwrap();
+        assert_eq!(h.edges, [-1.5, -0.5, 0.5, 1.5, 2.5]);
+        assert_eq!(h.counts, [1, 1, 0, 2]);
+        assert_eq!(h.n, 4);
+        assert!((h.mean - 0.75).abs() < 1e-12);
     }
 
     #[test]

@@ -45,6 +45,23 @@ test-slurm: setup
 	$(CARGO) build --quiet --bin coincide
 	bash scripts/slurm/test-slurm.sh
 
+# The pages of `coincide view` in a real browser: Debian's chromium, headless, driven by
+# playwright-core (tests/browser; no browser download). Every fixture, a diverged replay
+# and three small studies: rendered without console errors, the path, the arm and the
+# series drawn, the slider moving the arm; screenshots in target/browser-test/screenshots.
+# Installs chromium and playwright-core first (scripts/setup-browser.sh).
+.PHONY: test-browser screenshots
+test-browser: setup
+	bash scripts/setup-browser.sh
+	$(CARGO) build --quiet --bin coincide
+	node tests/browser/view.test.mjs
+
+# The same, also writing the README's screenshots to docs/view/.
+screenshots: setup
+	bash scripts/setup-browser.sh
+	$(CARGO) build --quiet --bin coincide
+	SCREENSHOTS_TO=docs/view node tests/browser/view.test.mjs
+
 # The fuzz targets (fuzz/, cargo fuzz on the stable compiler): every kept input and
 # 20,000 new ones per target. `scripts/fuzz.sh campaign` runs the long campaigns.
 .PHONY: fuzz-smoke

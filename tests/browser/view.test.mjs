@@ -130,7 +130,7 @@ async function checkRun(p, page) {
     const atStart = await arm();
     check(p.name, JSON.stringify(atStart) !== JSON.stringify(atEnd), "moving the slider to the start did not move the arm");
     const readout = await page.textContent("#readout");
-    check(p.name, readout.includes("request 0 of") && readout.includes(data.requests[0].phase), `the readout at the start says: ${readout}`);
+    check(p.name, readout.includes("request 0 (of 0 to") && readout.includes(data.requests[0].phase), `the readout at the start says: ${readout}`);
     const now = await page.$eval("#top-now", (c) => [c.getAttribute("cx"), c.getAttribute("cy")]);
     const first = data.requests[0].truth || data.requests[0].estimate;
     check(p.name, Math.abs(Number(now[0]) - first.top[0]) < 1e-6, "the marker from above is not at the first pose");

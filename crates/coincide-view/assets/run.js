@@ -42,7 +42,8 @@ if (D.replay) {
   if (R.estimate_deg) {
     sec.append(el("p", {}, `The engine's estimate there: waist ${fmt(R.estimate_deg[0])}°, shoulder ${fmt(R.estimate_deg[1])}°, elbow ${fmt(R.estimate_deg[2])}°.`));
   }
-  const rows = R.rows.map((r) => el("tr", { class: r.same ? null : "diverged", id: "replay-" + r.index },
+  const rows = R.rows.map((r) => el("tr", { class: r.same ? null : "diverged", id: "replay-" + r.index,
+    title: "show this request", style: "cursor:pointer", onclick: () => { if (r.index < D.requests.length) setFrame(lastFrameOf[r.index]); } },
     el("td", { class: "num" }, r.index), el("td", {}, r.recorded || "—"),
     el("td", {}, r.same ? "the same" : r.new || "—"), el("td", {}, r.same ? "✓" : "✗ differs")));
   sec.append(el("div", { class: "scroll" }, table(["#", "recorded request", "current engine's request", ""], rows, { id: "replay-table" })));
@@ -435,7 +436,7 @@ function setFrame(k) {
   const cyc = ["lift", "step1", "step2", "back_shoulder", "back_elbow"].includes(r.phase) ? `cycle ${r.cycle}` : r.phase === "retreat" || r.phase === "reread" ? `reading ${r.cycle}` : "before the cycles";
   const moving = k < lastFrameOf[f.req] ? " (moving)" : "";
   readout.replaceChildren(
-    el("b", {}, `request ${r.index} of ${D.requests.length - 1}${moving}`), ` · ${cyc} · phase `, el("b", { id: "readout-phase" }, r.phase), ` — ${r.phase_text}`, el("br", {}),
+    el("b", {}, `request ${r.index} (of 0 to ${D.requests.length - 1})${moving}`), ` · ${cyc} · phase `, el("b", { id: "readout-phase" }, r.phase), ` — ${r.phase_text}`, el("br", {}),
     `${r.text}; trigger ${r.fired ? "fired" : "released"}${r.seek ? `, seek ${r.seek}` : ""} · t = ${fmt(r.time_s, 3)} s`,
     p ? ` · joints ${p.joints_deg.map((v) => fmt(v, 2)).join("°, ")}° · face ${fmt(p.face[1], 2)} mm above the surface` : "");
 }

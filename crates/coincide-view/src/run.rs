@@ -14,6 +14,9 @@ use crate::ViewError;
 const MAX_FRAMES_PER_REQUEST: usize = 40;
 /// One pose drawn per this much rotation of the moving joint (deg).
 const FRAME_STEP_DEG: f64 = 0.5;
+/// The most poses drawn in a whole run: a recording of many requests (the schema allows
+/// 100,000) gets fewer per request, so the page stays a few MB.
+const MAX_FRAMES: usize = 20_000;
 
 /// Everything the page of one recorded run shows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -299,8 +302,8 @@ fn joint_name(j: Joint) -> &'static str {
 }
 
 /// Poses along a single-joint motion from `a` to `b` (a lone pose where there is no
-/// `a`), one per [`FRAME_STEP_DEG`] of the largest joint change.
-fn interpolate(arm: &ArmConfig, a: Option<Joints>, b: Joints) -> Vec<Pose> {
+/// `a`), one per [`FRAME_STEP_DEG`] of the largest joint change, at most `most_frames`.
+fn interpolate(arm: &ArmConfig, a: Option<Joints>, b: Joints, most_frames: usize) -> Vec<Pose> {
     let Some(a) = a else {
         return vec![Pose::of(arm, &b)];
     };
@@ -310,7 +313,7 @@ fn interpolate(arm: &ArmConfig, a: Option<Joints>, b: Joints) -> Vec<Pose> {
         .fold(0.0f64, |m, x| m.max(x.abs()))
         .to_degrees();
     // (Less a hair, so that 8° in 0.5° steps is 16 poses, not 17 by rounding.)
-    let n = ((most / FRAME_STEP_DEG - 1e-9).ceil() as usize).clamp(1, MAX_FRAMES_PER_REQUEST);
+    let n = ((most / FRAME_STEP_DEG - 1e-9).ceil() as usize).clamp(1, most_frames.max(1));
     (1..=n)
         .map(|k| {
             let t = k as f64 / n as f64;
@@ -568,6 +571,7 @@ impl RunView {
         let mut requests = Vec::with_capacity(rec.events.len());
         let mut fixes = Vec::new();
         let mut cycles = Vec::new();
+        let per_request = (MAX_FRAMES / rec.events.len().max(1)).clamp(1, MAX_FRAMES_PER_REQUEST);
         let mut previous_truth: Option<Joints> = None;
         let mut previous_estimate: Option<(Joints, Joints)> = None; // (estimate, registers)
         for (i, row) in rec.events.iter().enumerate() {
@@ -582,10 +586,12 @@ impl RunView {
             let estimate = estimates[i];
             // The motion: the truth as it went; the estimate with the offset it had
             // before this request's fix, then where the fix put it.
-            let truth_path = truth.map(|t| interpolate(&arm, previous_truth, t));
+            let truth_path = truth.map(|t| interpolate(&arm, previous_truth, t, per_request));
             let estimate_path = estimate.map(|e| {
                 let mut path = match previous_estimate {
-                    Some((pe, pr)) => interpolate(&arm, Some(pe), registers + (pe - pr)),
+                    Some((pe, pr)) => {
+                        interpolate(&arm, Some(pe), registers + (pe - pr), per_request - 1)
+                    }
                     None => vec![],
                 };
                 let end = Pose::of(&arm, &e);
@@ -911,13 +917,17 @@ mod tests {
         let arm = ArmConfig::teachmover();
         let a = Joints::from_deg(-8.0, 38.0, 277.0);
         let b = Joints::from_deg(-8.0, 30.0, 277.0);
-        let poses = interpolate(&arm, Some(a), b);
+        let poses = interpolate(&arm, Some(a), b, MAX_FRAMES_PER_REQUEST);
         assert_eq!(poses.len(), 16, "one pose per 0.5°");
         assert_eq!(poses.last(), Some(&Pose::of(&arm, &b)));
         assert!((poses[0].joints_deg[1] - 37.5).abs() < 1e-9);
-        assert_eq!(interpolate(&arm, None, b), vec![Pose::of(&arm, &b)]);
+        assert_eq!(interpolate(&arm, None, b, 40), vec![Pose::of(&arm, &b)]);
         // A long motion is capped.
         let c = Joints::from_deg(20.0, 38.0, 277.0);
-        assert_eq!(interpolate(&arm, Some(a), c).len(), MAX_FRAMES_PER_REQUEST);
+        assert_eq!(
+            interpolate(&arm, Some(a), c, MAX_FRAMES_PER_REQUEST).len(),
+            MAX_FRAMES_PER_REQUEST
+        );
+        assert_eq!(interpolate(&arm, Some(a), c, 1).len(), 1);
     }
 }

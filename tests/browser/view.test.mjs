@@ -156,6 +156,12 @@ async function checkRun(p, page) {
     const thresholds = await page.$$eval("#plot-signal line[data-ref]", (ls) => ls.map((l) => l.getAttribute("data-ref")));
     check(p.name, thresholds.length === 2, `signal: the on and off thresholds are not drawn (${thresholds})`);
   }
+  // Against time instead of the request index, and back.
+  await page.click("#x-axis");
+  const byTime = await page.$eval("#plot-register-waist", (svg) => svg.textContent.includes("time since the recording started"));
+  check(p.name, byTime, "the series do not switch to time");
+  check(p.name, (await page.$$eval("#series-grid path[data-series]", (ps) => ps.length)) >= 5, "the series are not drawn against time");
+  await page.click("#x-axis");
   const cycles = await page.$$eval("#cycle-table tbody tr", (rs) => rs.length).catch(() => 0);
   check(p.name, cycles === data.cycles.length, `the cycles' table has ${cycles} rows, ${data.cycles.length} cycles`);
   check(p.name, (await page.$$eval("#hash-table td.hash", (t) => t.filter((c) => /^[0-9a-f]{64}$/.test(c.textContent)).length)) >= 3, "the hashes are not shown");

@@ -311,20 +311,24 @@ app.append(overview);
 
 // ---------------------------------------------------------------- time series
 const plots = [];
-function seriesSection() {
-  const sec = el("section", { id: "series" }, el("h2", {}, "Against the request index"),
-    el("p", { class: "note" }, "One point per request: the value after it. The dotted line is the moment the slider shows; click a plot to go to a request."));
-  const idx = D.requests.map((r) => r.index);
-  const grid = el("div", { class: "grid two" });
+// The series' x: the request index, or the time since the recording started.
+let xByTime = false;
+const xOf = (r) => (xByTime ? r.time_s : r.index);
+function seriesGrid() {
+  plots.length = 0;
+  const idx = D.requests.map(xOf);
+  const xl = xByTime ? "time since the recording started (s)" : "request";
+  const ix = !xByTime;
+  const grid = el("div", { class: "grid two", id: "series-grid" });
   JOINTS.forEach((name, k) => {
-    const p = linePlot({ id: `plot-register-${name}`, title: `${name} register (deg)`, xLabel: "request", yLabel: "deg", integerX: true, height: 200,
+    const p = linePlot({ id: `plot-register-${name}`, title: `${name} register (deg)`, xLabel: xl, yLabel: "deg", integerX: ix, height: 200,
       series: [{ name: `${name} register, from the rig's register zero`, color: JOINT_COLORS[k], step: true, points: D.requests.map((r, i) => [idx[i], r.registers_deg[k]]) }] });
     plots.push(p); grid.append(p.node);
   });
   const faceSeries = [];
   if (D.has_truth) faceSeries.push({ name: "sensor face height, true", color: TRUTH, points: D.requests.map((r, i) => [idx[i], r.truth ? r.truth.face[1] : null]) });
   faceSeries.push({ name: "sensor face height, engine's estimate", color: ESTIMATE, dash: D.has_truth, points: D.requests.map((r, i) => [idx[i], r.estimate ? r.estimate.face[1] : null]) });
-  const fh = linePlot({ id: "plot-face", title: "sensor face height above the surface (mm)", xLabel: "request", yLabel: "mm", integerX: true, height: 200, series: faceSeries,
+  const fh = linePlot({ id: "plot-face", title: "sensor face height above the surface (mm)", xLabel: xl, yLabel: "mm", integerX: ix, height: 200, series: faceSeries,
     hlines: D.trigger.height_mm === null ? [] : [{ y: D.trigger.height_mm, label: `h = ${fmt(D.trigger.height_mm, 1)} mm`, color: "#2ca02c", dash: true, legend: "trigger height h" }] });
   plots.push(fh); grid.append(fh.node);
   const hasSignal = D.requests.some((r) => r.signal_v !== null);
@@ -332,17 +336,36 @@ function seriesSection() {
     const hl = [];
     if (D.trigger.v_on !== null) hl.push({ y: D.trigger.v_on, label: `on ${fmt(D.trigger.v_on, 4)} V`, above: true, color: "#d62728", dash: true, legend: "threshold on: fires above" });
     if (D.trigger.v_off !== null) hl.push({ y: D.trigger.v_off, label: `off ${fmt(D.trigger.v_off, 4)} V`, below: true, color: "#9467bd", dash: true, legend: "threshold off: releases below" });
-    const sp = linePlot({ id: "plot-signal", title: "analog signal (V)", xLabel: "request", yLabel: "V", integerX: true, height: 200, hlines: hl,
+    const sp = linePlot({ id: "plot-signal", title: "analog signal (V)", xLabel: xl, yLabel: "V", integerX: ix, height: 200, hlines: hl,
       series: [{ name: "signal at the last pose the trigger ran on", color: "#17becf", markers: true, points: D.requests.map((r, i) => [idx[i], r.signal_v]) }] });
     plots.push(sp); grid.append(sp.node);
   } else {
     grid.append(el("figure", { id: "plot-signal-none" }, el("h3", {}, "analog signal"), el("p", { class: "note" }, `This recording has no analog signal: the ${D.sensor} sensor${D.rig === "live" ? " on the robot" : ""} reports only its trigger state.`)));
   }
-  const fired = linePlot({ id: "plot-fired", title: "trigger output (1 = fired)", xLabel: "request", yLabel: "fired", integerX: true, integerY: true, height: 160, yDomain: [-0.2, 1.2],
+  const fired = linePlot({ id: "plot-fired", title: "trigger output (1 = fired)", xLabel: xl, yLabel: "fired", integerX: ix, integerY: true, height: 160, yDomain: [-0.2, 1.2],
     series: [{ name: "fired", color: "#d62728", step: true, points: D.requests.map((r, i) => [idx[i], r.fired ? 1 : 0]) }] });
   plots.push(fired); grid.append(fired.node);
-  sec.append(grid);
-  for (const p of plots) p.onPick((x) => { const i = Math.max(0, Math.min(D.requests.length - 1, Math.round(x))); setFrame(lastFrameOf[i]); });
+  // A click goes to the request nearest it.
+  const nearest = (x) => D.requests.reduce((best, r, i) => (Math.abs(xOf(r) - x) < Math.abs(xOf(D.requests[best]) - x) ? i : best), 0);
+  for (const p of plots) p.onPick((x) => setFrame(lastFrameOf[nearest(x)]));
+  return grid;
+}
+function seriesSection() {
+  const sec = el("section", { id: "series" });
+  const heading = el("h2", {}, "Against the request index");
+  let grid = seriesGrid();
+  const toggle = el("button", { id: "x-axis", onclick: () => {
+    xByTime = !xByTime;
+    heading.textContent = xByTime ? "Against time" : "Against the request index";
+    toggle.textContent = xByTime ? "against the request index" : "against time (s)";
+    const g = seriesGrid();
+    grid.replaceWith(g);
+    grid = g;
+    setFrame(Number(slider.value));
+  } }, "against time (s)");
+  sec.append(heading,
+    el("div", { class: "controls" }, el("span", { class: "note" }, "One point per request: the value after it. The dotted line is the moment the slider shows; click a plot to go to a request. Plot"), toggle),
+    grid);
 
   // Table 2-1 for this run.
   sec.append(el("h3", { id: "residuals" }, "Each cycle's step 2 against the fixed point (this run's Table 2-1)"));
@@ -424,7 +447,7 @@ function setFrame(k) {
     topPanel.nowEst.setAttribute("cx", f.estimate.top[0]); topPanel.nowEst.setAttribute("cy", -f.estimate.top[1]);
     topPanel.nowEst.setAttribute("visibility", "visible");
   } else topPanel.nowEst.setAttribute("visibility", "hidden");
-  for (const pl of plots) pl.setCursor(D.requests[f.req].index);
+  for (const pl of plots) pl.setCursor(xOf(D.requests[f.req]));
   const r = D.requests[f.req];
   if (current !== f.req) {
     const old = document.getElementById("request-" + current);

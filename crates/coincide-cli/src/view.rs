@@ -22,17 +22,18 @@ pub(crate) const LONG_ABOUT: &str =
                   in its plane (L1, L2, L3, the sensor face, the work surface), animated over \
                   the run with a slider; the registers (deg), face height (mm), analog signal \
                   (V) with the trigger's thresholds, trigger state and each cycle's residual \
-                  (µm) against the request index; the configuration, the result and the \
+                  (µm) against the request index (or time); the configuration, the result and the \
                   hashes.\n\n\
                   With --replay: the current engine fed the recorded observations, its \
                   requests beside the recorded ones up to and at the first difference.\n\n\
-                  For a study's folder (from `coincide study ... --out DIR`, or `study \
-                  merge`): histograms of the final wrist error (µm) and joint error \
+                  For a study's folder (from `coincide study ... --out DIR`; a sharded \
+                  study: its shards' folders, as `study merge` takes them): histograms of the final wrist error (µm) and joint error \
                   (half-steps) with whole run counts, zero and the mean ± σ marked; the \
                   failures, each with a `coincide init` command line to run it again; a \
                   sweep's curves; a tolerance grid's map.\n\n\
-                  Exit status: 0 page written, 2 bad input (not a recording or a study \
-                  folder, an output folder that cannot be written).";
+                  Exit status: 0 page written, 1 the page could not be written, 2 bad \
+                  input (not a recording or a study folder, an output folder that cannot be \
+                  written).";
 
 #[derive(Debug, Args)]
 pub struct ViewArgs {

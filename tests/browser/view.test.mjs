@@ -229,6 +229,7 @@ for (const p of pages) {
   if (screenshotsTo && shots[p.name]) {
     const [file, selector] = shots[p.name];
     if (selector) await page.locator(selector).scrollIntoViewIfNeeded();
+    else await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: join(screenshotsTo, file), fullPage: false });
     if (p.name === "physical-cpu") {
       await page.locator("#series").scrollIntoViewIfNeeded();

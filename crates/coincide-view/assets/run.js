@@ -357,14 +357,14 @@ function seriesSection() {
   const toggle = el("button", { id: "x-axis", onclick: () => {
     xByTime = !xByTime;
     heading.textContent = xByTime ? "Against time" : "Against the request index";
-    toggle.textContent = xByTime ? "against the request index" : "against time (s)";
+    toggle.textContent = xByTime ? "plot against the request index" : "plot against time (s)";
     const g = seriesGrid();
     grid.replaceWith(g);
     grid = g;
     setFrame(Number(slider.value));
-  } }, "against time (s)");
+  } }, "plot against time (s)");
   sec.append(heading,
-    el("div", { class: "controls" }, el("span", { class: "note" }, "One point per request: the value after it. The dotted line is the moment the slider shows; click a plot to go to a request. Plot"), toggle),
+    el("div", { class: "controls" }, el("span", { class: "note" }, "One point per request: the value after it. The dotted line is the moment the slider shows; click a plot to go to a request."), toggle),
     grid);
 
   // Table 2-1 for this run.

@@ -10,6 +10,10 @@ use coincide_render::{BackendChoice, FluxBackend, PreparedScene, Scene};
 use coincide_sensor::{EdgeSurface, Sensor, SensorConfig, SensorPose};
 use coincide_target::TargetDescriptor;
 
+/// A path of poses by its parameter (mm), and a scan of it: from, to, step (mm).
+type Path = dyn Fn(f64) -> SensorPose;
+type Scan = (f64, f64, f64);
+
 /// The agreement asked for in trigger heights and switch points (mm).
 const TOLERANCE_MM: f64 = 0.01;
 
@@ -209,7 +213,7 @@ fn switch_points_over_the_t_artwork_agree_with_the_reference_within_a_hundredth_
         height_mm: 8.0,
         baseline_rad: 0.0,
     };
-    let cases: [(&str, &dyn Fn(f64) -> SensorPose, (f64, f64, f64)); 2] = [
+    let cases: [(&str, &Path, Scan); 2] = [
         ("line B", &across_b, (150.0, 136.0, 0.25)),
         ("line A", &across_a, (-8.0, 8.0, 0.25)),
     ];

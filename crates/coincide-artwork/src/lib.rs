@@ -10,7 +10,9 @@
 #![warn(unreachable_pub)]
 
 mod outline;
+mod summed;
 pub use outline::{INK_THRESHOLD, SIMPLIFY_TOLERANCE_MM};
+pub use summed::SummedArtwork;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -599,3 +599,68 @@ mod against_the_reference {
         assert!(worst <= 5e-3, "worst error {:.4} % of peak", 100.0 * worst);
     }
 }
+
+/// The cell method over print that is not two-toned, against the f64 reference over the
+/// same raster: the T with a shaded, textured background and grey ink.
+#[cfg(test)]
+mod cells_against_the_reference {
+    use coincide_sensor::{flux, FastFlux, SensorConfig, SensorPose};
+    use coincide_target::TargetDescriptor;
+
+    use crate::{render, ArtworkSurface, SummedArtwork};
+
+    #[test]
+    fn greyscale_print_by_cells_gives_the_reference_flux_within_the_stated_bound() {
+        let mut raster = render(&TargetDescriptor::teachmover_t(), 150.0).unwrap();
+        let w = raster.width as usize;
+        for (k, g) in raster.grey.iter_mut().enumerate() {
+            let (c, r) = ((k % w) as f64, (k / w) as f64);
+            // A shading across the sheet and a 3 mm texture, ink lifted to grey.
+            let shade =
+                0.8 + 0.2 * (c / w as f64) * (0.6 + 0.4 * (0.37 * c).sin() * (0.29 * r).cos());
+            *g = (40.0 + f64::from(*g) * 215.0 / 255.0 * shade)
+                .round()
+                .clamp(0.0, 255.0) as u8;
+        }
+        assert!(!raster.is_two_toned());
+        let surface = ArtworkSurface::new(raster, 0.05, 0.85, 0.85).unwrap();
+        let summed = SummedArtwork::new(&surface);
+        let config = SensorConfig::default();
+        let fast = FastFlux::new(&config, 2.0, 16.0).unwrap();
+        let peak = (20..=160)
+            .map(|k| fast.uniform_w(0.1 * f64::from(k)).unwrap())
+            .fold(0.0, f64::max)
+            * 0.85;
+        let (mut worst, mut sum, mut n) = (0.0f64, 0.0, 0);
+        for (x, y, h, b) in [
+            (140.5, -12.0, 7.0, 0.0),
+            (141.5, -20.0, 8.0, 1.2),
+            (200.0, 0.5, 8.0, 0.0),
+            (200.0, -1.5, 6.0, 2.0),
+            (139.0, 60.0, 10.0, -0.7),
+            (112.0, -30.0, 5.0, 3.0),
+            (180.0, 20.0, 12.0, 0.3),
+            (230.0, -10.0, 4.5, 1.0),
+        ] {
+            let pose = SensorPose {
+                xy_mm: [x, y],
+                height_mm: h,
+                baseline_rad: b,
+            };
+            let reference = flux(&config, &pose, &surface);
+            let got = fast.flux_over_cells(&pose, &summed).unwrap();
+            let e = (got - reference).abs() / peak;
+            worst = worst.max(e);
+            sum += e;
+            n += 1;
+        }
+        let mean = sum / f64::from(n);
+        eprintln!(
+            "greyscale T by cells, {n} poses: mean {:.4} %, worst {:.4} % of peak",
+            100.0 * mean,
+            100.0 * worst
+        );
+        assert!(mean <= 1e-3, "mean error {:.4} % of peak", 100.0 * mean);
+        assert!(worst <= 5e-3, "worst error {:.4} % of peak", 100.0 * worst);
+    }
+}

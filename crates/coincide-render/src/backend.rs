@@ -3,7 +3,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use coincide_artwork::ArtworkSurface;
+use coincide_artwork::{ArtworkSurface, SummedArtwork};
 use coincide_sensor::{
     flux_many, EdgeSurface, FastFlux, InkOutline, PreparedInk, SensorConfig, SensorPose, Surface,
     Uniform,
@@ -18,8 +18,8 @@ pub enum BackendChoice {
     /// accuracy first.
     Reference,
     /// The fast method on the CPU (edge integrals of tabulated kernels over the ink's
-    /// outline, [`FastFlux`]); the reference where it does not hold (specular print,
-    /// greyscale artwork), saying so.
+    /// outline, [`FastFlux`]; the cell method over artwork that is not two-toned); the
+    /// reference where neither holds (specular print), saying so.
     Cpu,
     /// The GPU renderer; fails when there is no adapter.
     Gpu,
@@ -65,6 +65,8 @@ enum CpuScene {
         dark: f64,
         light: f64,
     },
+    /// Greyscale artwork (not two-toned): the cell method over its summed-area table.
+    Cells(SummedArtwork),
     /// Two-toned artwork: its outline, and the outline prepared per sensor's tables.
     Print {
         outline: InkOutline,
@@ -72,8 +74,6 @@ enum CpuScene {
         paper: f64,
         prepared: Mutex<Vec<(Arc<FastFlux>, Arc<PreparedInk>)>>,
     },
-    /// The fast method does not hold for this scene; why.
-    Reference(String),
 }
 
 /// Half the side of the square that stands for an edge's dark half-plane (mm).
@@ -91,14 +91,6 @@ struct GpuScene {
 impl PreparedScene {
     pub fn scene(&self) -> &Scene {
         &self.scene
-    }
-
-    /// Where the fast CPU method hands this scene to the reference: why.
-    pub fn reference_because(&self) -> Option<&str> {
-        match self.cpu.as_deref() {
-            Some(CpuScene::Reference(why)) => Some(why),
-            _ => None,
-        }
     }
 
     /// A copy for another thread, sharing the traced outline; `None` on the GPU (the
@@ -235,7 +227,7 @@ impl FluxBackend {
     }
 
     /// Makes `scene` ready: on the GPU, uploads its artwork; for the fast CPU method,
-    /// traces its ink outline (or notes why the reference must answer).
+    /// traces its ink outline (or, for greyscale artwork, sums it for the cell method).
     pub fn prepare(&self, scene: Scene) -> Result<PreparedScene, RenderError> {
         if let FluxBackend::Cpu(_) = self {
             let cpu = Some(Arc::new(CpuScene::of(&scene)));
@@ -335,11 +327,7 @@ impl FluxBackend {
                         message: "the scene was prepared for another backend".into(),
                     });
                 };
-                let tables = match cpu {
-                    CpuScene::Reference(_) => None,
-                    _ => fast.tables(config),
-                };
-                let Some(tables) = tables else {
+                let Some(tables) = fast.tables(config) else {
                     return Ok(flux_many(config, poses, scene.surface().as_surface()));
                 };
                 Ok(cpu.flux(config, &tables, poses, scene.surface().as_surface()))
@@ -356,15 +344,15 @@ impl FluxBackend {
             FluxBackend::Reference => "the reference integrator (f64, adaptive)".into(),
             FluxBackend::Gpu(_) => "the wgpu renderer (f32 cells)".into(),
             FluxBackend::Cpu(fast) => match (scene.cpu.as_deref(), fast.tables(config)) {
-                (Some(CpuScene::Reference(why)), _) => {
-                    format!("the reference integrator ({why})")
-                }
                 (_, None) => format!(
                     "the reference integrator ({})",
                     FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1)
                         .err()
                         .map_or_else(String::new, |e| e.to_string())
                 ),
+                (Some(CpuScene::Cells(_)), _) => {
+                    "the cell method over the artwork's summed-area table (it is not two-toned print on its paper)".into()
+                }
                 _ => "edge integrals of tabulated kernels (f64)".into(),
             },
         }
@@ -394,15 +382,10 @@ impl CpuScene {
                 }
             }
             Scene::Artwork(a) => {
-                if a.outside != a.paper {
-                    CpuScene::Reference(format!(
-                        "the surface beyond the artwork, reflectance {}, is not its paper, {}",
-                        a.outside, a.paper
-                    ))
-                } else if !a.raster.is_two_toned() {
-                    CpuScene::Reference(
-                        "the artwork has grey beyond its edges: not two-toned print".into(),
-                    )
+                // Two-toned print on a sheet that reaches beyond it: edge integrals; any
+                // other artwork: the cell method.
+                if a.outside != a.paper || !a.raster.is_two_toned() {
+                    CpuScene::Cells(SummedArtwork::new(a))
                 } else {
                     CpuScene::Print {
                         outline: a.raster.ink_outline(),
@@ -459,7 +442,7 @@ impl CpuScene {
                 CpuScene::Print { ink, paper, .. } => {
                     tables.flux_w(p, prepared.as_deref()?, *ink, *paper)
                 }
-                CpuScene::Reference(_) => None,
+                CpuScene::Cells(summed) => tables.flux_over_cells(p, summed),
             }
         };
         let mut out: Vec<Option<f64>> = vec![None; poses.len()];

@@ -257,11 +257,8 @@ pub fn physical_sensor(
     let scene = backend.prepare(Scene::Artwork(art.clone()))?;
     let mut backend_report = backend_report;
     backend_report.method = backend.method(sensor.config(), &scene);
-    if let Some(why) = scene.reference_because() {
-        let _ = writeln!(
-            notes,
-            "backend cpu: the reference integrator answers over this artwork ({why})"
-        );
+    if backend.name() == "cpu" && !backend_report.method.starts_with("edge integrals") {
+        let _ = writeln!(notes, "backend cpu: {}", backend_report.method);
     }
     let report = PhysicalReport {
         trigger_height_mm: s.engine.trigger_height_mm,

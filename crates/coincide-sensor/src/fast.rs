@@ -25,6 +25,9 @@
 use std::fmt;
 use std::sync::OnceLock;
 
+mod cells;
+pub use cells::BoxMean;
+
 use crate::integrate::Kernel;
 use crate::{flux_many, SensorConfig, SensorPose, Uniform};
 
@@ -509,6 +512,8 @@ pub struct FastFlux {
     log_ratio: f64,
     /// Each made the first time a pose needs it (a band's at once, on all cores).
     tables: Vec<OnceLock<Option<HeightTable>>>,
+    /// The cell method's cells per table, made the first time they are asked for.
+    cell_tables: Vec<OnceLock<Option<cells::CellTable>>>,
     /// The reference's uniform flux at ρ = 1 at heights h0·r^k (r = [`UNIFORM_RATIO`]).
     uniform: Vec<f64>,
     /// ln r.
@@ -584,6 +589,7 @@ impl FastFlux {
             h0,
             log_ratio,
             tables: (0..n).map(|_| OnceLock::new()).collect(),
+            cell_tables: (0..n).map(|_| OnceLock::new()).collect(),
             uniform,
             uniform_log_ratio,
             reach_mm: (0..n.div_ceil(BAND)).map(|_| OnceLock::new()).collect(),
@@ -602,7 +608,7 @@ impl FastFlux {
 
     /// The uniform flux at ρ = 1 (W), Catmull-Rom in ln h on the reference's table.
     pub fn uniform_w(&self, height_mm: f64) -> Option<f64> {
-        if !(height_mm > 0.0) {
+        if height_mm.is_nan() || height_mm <= 0.0 {
             return None;
         }
         catmull_rom(
@@ -623,6 +629,13 @@ impl FastFlux {
                 let h = self.h0 * TABLE_RATIO.powi(k as i32);
                 HeightTable::new(&self.config, h, CELLS)
             })
+            .as_ref()
+    }
+
+    /// Table k's cells for the cell method.
+    fn cell_table(&self, k: usize) -> Option<&cells::CellTable> {
+        self.cell_tables[k]
+            .get_or_init(|| self.table(k).map(cells::CellTable::new))
             .as_ref()
     }
 

@@ -23,7 +23,7 @@ pub use config::{
     Aperture, Calibration, Electronics, Emitter, Geometry, Optics, Receiver, SensorConfig, Specular,
 };
 pub use electronics::{Sensor, Trigger};
-pub use fast::{FastFlux, FastFluxError, InkOutline, PreparedInk};
+pub use fast::{BoxMean, FastFlux, FastFluxError, InkOutline, PreparedInk};
 pub use integrate::{
     brute_force_flux, flux, flux_many, flux_many_with, flux_with, footprint_mm, IntegratorSettings,
     PreparedPose,

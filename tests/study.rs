@@ -150,6 +150,32 @@ fn runs_spread_over_the_cores_are_the_runs_made_one_at_a_time() {
     }
 }
 
+/// On the GPU a study's runs share the one device in lockstep (each round every run's
+/// pending batch in one dispatch); their rows are those of the runs made one at a time.
+#[test]
+fn runs_sharing_the_gpu_in_lockstep_are_the_runs_made_one_at_a_time() {
+    if let Err(e) = coincide_render::FluxBackend::open(coincide_render::BackendChoice::Gpu) {
+        eprintln!("\n*** lockstep study skipped: no GPU adapter ({e}) ***\n");
+        return;
+    }
+    let sink = &mut std::io::sink();
+    let mut spec = small_study(4, 11);
+    let StudySpec::Repeatability(r) = &mut spec else {
+        unreachable!()
+    };
+    r.sim.sensor = SensorKind::Physical;
+    r.sim.physical.backend = coincide_run::Backend::Gpu;
+    let whole = spec.run(Shard::ALL, false, sink, &mut |_, _| {}).unwrap();
+    assert_eq!(whole.rows.len(), 4);
+    for index in 0..4 {
+        let one = spec
+            .run(Shard { index, count: 4 }, false, sink, &mut |_, _| {})
+            .unwrap();
+        assert_eq!(one.rows, whole.rows[index as usize..=index as usize]);
+    }
+    assert!(whole.rows.iter().all(|r| r.error_um().is_some()), "{:?}", whole.rows);
+}
+
 /// Runs `coincide study ARGS --out DIR [--shard I/N]` and returns its JSON on stdout.
 fn study(args: &[&str], out: &Path, shard: Option<&str>) -> (u8, String, String) {
     let mut a: Vec<&str> = args.to_vec();

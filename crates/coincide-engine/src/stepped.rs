@@ -85,6 +85,14 @@ pub trait PathSensor: std::fmt::Debug + Send {
     fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
         None
     }
+
+    /// `clients` sensors that answer as this one does, for as many threads, sharing one
+    /// evaluation in lockstep (a GPU answering every thread's pending batch in one
+    /// dispatch); this sensor back where it cannot be shared.
+    fn lockstep(
+        self: Box<Self>,
+        clients: usize,
+    ) -> Result<Vec<Box<dyn PathSensor>>, Box<dyn PathSensor>>;
 }
 
 /// The report's ideal sensor over a target, as a [`PathSensor`].
@@ -122,6 +130,13 @@ impl PathSensor for IdealPathSensor {
 
     fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
         Some(Box::new(self.clone()))
+    }
+
+    fn lockstep(
+        self: Box<Self>,
+        _clients: usize,
+    ) -> Result<Vec<Box<dyn PathSensor>>, Box<dyn PathSensor>> {
+        Err(self)
     }
 }
 

@@ -9,7 +9,9 @@ use coincide_sensor::{
     Uniform,
 };
 
-use crate::{AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, Print, RenderError};
+use crate::{
+    AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, LockstepClient, Print, RenderError,
+};
 
 /// `--backend reference|cpu|gpu|auto`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -53,6 +55,8 @@ pub struct PreparedScene {
     scene: Scene,
     gpu: Option<GpuScene>,
     cpu: Option<Arc<CpuScene>>,
+    /// Its index in a [`crate::Lockstep`] backend's scenes.
+    lockstep: Option<usize>,
 }
 
 /// A scene as the fast CPU method sees it.
@@ -100,7 +104,18 @@ impl PreparedScene {
             scene: self.scene.clone(),
             gpu: None,
             cpu: self.cpu.clone(),
+            lockstep: self.lockstep,
         })
+    }
+
+    /// Scene `index` of a [`crate::Lockstep`] backend (`scene` as it was prepared).
+    pub fn in_lockstep(index: usize, scene: Scene) -> Self {
+        Self {
+            scene,
+            gpu: None,
+            cpu: None,
+            lockstep: Some(index),
+        }
     }
 
     fn surface(&self) -> CpuSurface<'_> {
@@ -134,6 +149,8 @@ pub enum FluxBackend {
     Reference,
     Cpu(FastCpu),
     Gpu(Box<FluxRenderer>),
+    /// A handle on a backend shared by a study's threads in lockstep.
+    Lockstep(LockstepClient),
 }
 
 /// The fast CPU method: its tables, built once per sensor configuration it is asked
@@ -195,7 +212,7 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference => Some(FluxBackend::Reference),
             FluxBackend::Cpu(fast) => Some(FluxBackend::Cpu(fast.clone())),
-            FluxBackend::Gpu(_) => None,
+            FluxBackend::Gpu(_) | FluxBackend::Lockstep(_) => None,
         }
     }
 
@@ -205,6 +222,7 @@ impl FluxBackend {
             FluxBackend::Reference => "reference",
             FluxBackend::Cpu(_) => "cpu",
             FluxBackend::Gpu(_) => "gpu",
+            FluxBackend::Lockstep(c) => c.name,
         }
     }
 
@@ -213,6 +231,7 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference | FluxBackend::Cpu(_) => None,
             FluxBackend::Gpu(r) => Some(&r.context().adapter),
+            FluxBackend::Lockstep(c) => c.adapter.as_ref(),
         }
     }
 
@@ -222,7 +241,7 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference => std::thread::available_parallelism().map_or(1, |n| n.get()),
             FluxBackend::Cpu(_) => 32,
-            FluxBackend::Gpu(_) => GPU_WIDTH,
+            FluxBackend::Gpu(_) | FluxBackend::Lockstep(_) => GPU_WIDTH,
         }
     }
 
@@ -235,13 +254,21 @@ impl FluxBackend {
                 scene,
                 gpu: None,
                 cpu,
+                lockstep: None,
             });
         }
         let FluxBackend::Gpu(r) = self else {
+            if let FluxBackend::Lockstep(_) = self {
+                return Err(RenderError::Gpu {
+                    during: "preparing a scene".into(),
+                    message: "a lockstep backend takes its scenes when it is made".into(),
+                });
+            }
             return Ok(PreparedScene {
                 scene,
                 gpu: None,
                 cpu: None,
+                lockstep: None,
             });
         };
         let gpu = match &scene {
@@ -287,6 +314,7 @@ impl FluxBackend {
             scene,
             gpu: Some(gpu),
             cpu: None,
+            lockstep: None,
         })
     }
 
@@ -335,6 +363,13 @@ impl FluxBackend {
             (FluxBackend::Reference, _) => {
                 Ok(flux_many(config, poses, scene.surface().as_surface()))
             }
+            (FluxBackend::Lockstep(c), _) => match scene.lockstep {
+                Some(index) => c.flux(index, config, poses),
+                None => Err(RenderError::Gpu {
+                    during: "a batch".into(),
+                    message: "the scene was prepared for another backend".into(),
+                }),
+            },
         }
     }
 
@@ -343,6 +378,7 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference => "the reference integrator (f64, adaptive)".into(),
             FluxBackend::Gpu(_) => "the wgpu renderer (f32 cells)".into(),
+            FluxBackend::Lockstep(c) => c.method(config, scene.lockstep.unwrap_or(usize::MAX)),
             FluxBackend::Cpu(fast) => match (scene.cpu.as_deref(), fast.tables(config)) {
                 (_, None) => format!(
                     "the reference integrator ({})",

@@ -17,7 +17,7 @@ use std::sync::Arc;
 
 use coincide_artwork::ArtworkSurface;
 use coincide_engine::{FacePose, PathSensor, RigError};
-use coincide_render::{FluxBackend, PreparedScene, RenderError, Scene};
+use coincide_render::{FluxBackend, Lockstep, PreparedScene, RenderError, Scene};
 use coincide_sensor::{footprint_mm, Sensor, SensorPose};
 
 /// Poses evaluated per batch while looking for the state change of a seek.
@@ -346,6 +346,37 @@ impl PathSensor for PhysicalSensor {
         self.sensor.reseed(seed);
         // A new run: nothing of the last one's signal carries over.
         self.last_signal_v = None;
+    }
+
+    fn lockstep(
+        self: Box<Self>,
+        clients: usize,
+    ) -> Result<Vec<Box<dyn PathSensor>>, Box<dyn PathSensor>> {
+        if !matches!(self.backend, FluxBackend::Gpu(_)) || clients < 2 {
+            return Err(self);
+        }
+        let me = *self;
+        let scene = me.scene.scene().clone();
+        let (_, handles) = Lockstep::new(me.backend, vec![me.scene], clients);
+        Ok(handles
+            .into_iter()
+            .map(|h| -> Box<dyn PathSensor> {
+                Box::new(Self {
+                    sensor: me.sensor.clone(),
+                    backend: FluxBackend::Lockstep(h),
+                    scene: PreparedScene::in_lockstep(0, scene.clone()),
+                    paper: me.paper.clone(),
+                    table: me.table.clone(),
+                    baseline_offset_rad: me.baseline_offset_rad,
+                    evaluations: 0,
+                    dispatches: 0,
+                    table_hits: 0,
+                    stride: me.stride,
+                    last_signal_v: None,
+                    dead: me.dead,
+                })
+            })
+            .collect())
     }
 
     fn try_clone(&self) -> Option<Box<dyn PathSensor>> {

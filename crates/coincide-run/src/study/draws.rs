@@ -134,8 +134,9 @@ pub(crate) enum Job {
 /// The runs `indices` of a study on all cores: each thread has its own copy of `runner`
 /// and takes the next index when it is free; a run's row depends on its index alone
 /// (its draw and seed), not on which thread ran it or in what order, so the rows are
-/// those of running them one at a time (tested). Serial where the sensor cannot be
-/// copied (the GPU). `progress(done, of)` is called as rows come in.
+/// those of running them one at a time (tested). Where the sensor cannot be copied (the
+/// GPU) it is shared in lockstep by [`LOCKSTEP_SLOTS`] threads instead, one backend call
+/// a round for all of them. `progress(done, of)` is called as rows come in.
 pub(crate) fn run_all(
     runner: &mut Runner,
     sim: &SimStudy,
@@ -148,6 +149,13 @@ pub(crate) fn run_all(
         .map_or(1, |t| t.get())
         .min(n.max(1) as usize);
     let mut copies: Vec<Runner> = (1..threads).map_while(|_| runner.try_clone()).collect();
+    let mut lockstep = false;
+    if copies.is_empty() && n > 1 {
+        // A sensor that cannot be copied (the GPU) may still be shared in lockstep: many
+        // runs at once, their pending batches answered together each round.
+        copies = runner.lockstep((n as usize).min(LOCKSTEP_SLOTS));
+        lockstep = !copies.is_empty();
+    }
     let mut rows = Vec::with_capacity(n as usize);
     if copies.is_empty() {
         for (k, i) in indices.enumerate() {
@@ -164,17 +172,24 @@ pub(crate) fn run_all(
     std::thread::scope(|scope| {
         for r in copies.iter_mut().chain(std::iter::once(runner)) {
             let (tx, next) = (tx.clone(), &next);
-            scope.spawn(move || loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= indices.end {
-                    break;
+            scope.spawn(move || {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= indices.end {
+                        break;
+                    }
+                    let row = match job(i) {
+                        Job::Run(draw, estimate) => r.run(sim, i, draw, estimate),
+                        Job::Row(row) => row,
+                    };
+                    if tx.send(row).is_err() {
+                        break;
+                    }
                 }
-                let row = match job(i) {
-                    Job::Run(draw, estimate) => r.run(sim, i, draw, estimate),
-                    Job::Row(row) => row,
-                };
-                if tx.send(row).is_err() {
-                    break;
+                // In lockstep a thread whose runs are over leaves the round at once (its share
+                // dropped), or the others would wait for it.
+                if lockstep {
+                    r.sensor = None;
                 }
             });
         }
@@ -188,7 +203,35 @@ pub(crate) fn run_all(
     rows
 }
 
+/// Runs a study keeps going at once on a backend shared in lockstep.
+const LOCKSTEP_SLOTS: usize = 32;
+
 impl Runner {
+    /// `slots − 1` more runners sharing this one's sensor in lockstep (this one takes
+    /// the last share); none where the sensor cannot be shared.
+    fn lockstep(&mut self, slots: usize) -> Vec<Runner> {
+        let Some(sensor) = self.sensor.take() else {
+            return Vec::new();
+        };
+        match sensor.lockstep(slots) {
+            Ok(mut shares) => {
+                self.sensor = shares.pop();
+                shares
+                    .into_iter()
+                    .map(|s| Runner {
+                        sensor: Some(s),
+                        settings: self.settings.clone(),
+                        report: self.report.clone(),
+                    })
+                    .collect()
+            }
+            Err(sensor) => {
+                self.sensor = Some(sensor);
+                Vec::new()
+            }
+        }
+    }
+
     /// A copy for another thread; `None` where the sensor cannot be copied.
     fn try_clone(&self) -> Option<Runner> {
         let sensor = match &self.sensor {

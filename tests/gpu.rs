@@ -354,3 +354,313 @@ fn sensor_curve_on_gpu_and_cpu_agree_and_the_json_names_the_backend() {
     };
     assert_eq!(fired(&cpu), fired(&gpu));
 }
+
+// The edge-integral method (the GPU's method over two-toned print, uniform planes and
+// edges) against the fast method on the CPU (the same tables, f64) and the reference.
+
+/// The T target at 300 dpi in carbon black on paper, paper beyond it: two-toned.
+fn t_artwork() -> std::sync::Arc<ArtworkSurface> {
+    let inks = Inks::default();
+    std::sync::Arc::new(
+        ArtworkSurface::new(
+            render(&TargetDescriptor::teachmover_t(), 300.0).unwrap(),
+            inks.get("carbon-black").unwrap(),
+            inks.get("paper").unwrap(),
+            inks.get("paper").unwrap(),
+        )
+        .unwrap(),
+    )
+}
+
+/// Face centres over the T's outline: its sharpest corners, the middles of its longest
+/// edges, and points 1.5 mm either side of them.
+fn outline_points(art: &ArtworkSurface) -> Vec<[f64; 2]> {
+    let outline = art.raster.ink_outline();
+    let mut corners: Vec<(f64, [f64; 2])> = Vec::new();
+    let mut edges: Vec<(f64, [f64; 2], [f64; 2])> = Vec::new();
+    for l in &outline.loops {
+        let n = l.len();
+        for k in 0..n {
+            let (a, b, c) = (l[(k + n - 1) % n], l[k], l[(k + 1) % n]);
+            let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - b[0], c[1] - b[1]]);
+            let turn = (u[0] * v[1] - u[1] * v[0]).atan2(u[0] * v[0] + u[1] * v[1]);
+            corners.push((turn.abs(), b));
+            let len = v[0].hypot(v[1]);
+            edges.push((len, b, [v[0] / len, v[1] / len]));
+        }
+    }
+    corners.sort_by(|a, b| b.0.total_cmp(&a.0));
+    edges.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let mut points: Vec<[f64; 2]> = Vec::new();
+    for (_, p) in corners.iter().take(8) {
+        if points
+            .iter()
+            .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > 3.0)
+        {
+            points.push(*p);
+        }
+    }
+    for (len, a, d) in edges.iter().take(3) {
+        let m = [a[0] + 0.5 * len * d[0], a[1] + 0.5 * len * d[1]];
+        // The normal: ink on the left of the direction of travel.
+        for off in [-1.5, 0.0, 1.5] {
+            points.push([m[0] - off * d[1], m[1] + off * d[0]]);
+        }
+    }
+    points
+}
+
+const EDGE_HEIGHTS_MM: [f64; 7] = [3.0, 5.5, 8.0, 10.25, 14.0, 22.0, 37.0];
+const AZIMUTHS_RAD: [f64; 5] = [0.0, 0.6, std::f64::consts::FRAC_PI_2, 3.0, 4.4];
+
+/// (mean, worst) |a − b| as fractions of `peak`.
+fn errors(a: &[f64], b: &[f64], peak: f64) -> (f64, f64) {
+    let e: Vec<f64> = a.iter().zip(b).map(|(a, b)| (a - b).abs() / peak).collect();
+    (
+        e.iter().sum::<f64>() / e.len() as f64,
+        e.iter().copied().fold(0.0, f64::max),
+    )
+}
+
+/// The peak flux over paper from 2 to 16 mm.
+fn paper_peak(config: &SensorConfig, paper: f64) -> f64 {
+    flux_many(config, &heights(2.0, 16.0, 0.1), &Uniform(paper))
+        .into_iter()
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn the_edge_method_over_the_t_matches_the_cpu_fast_method_and_the_reference() {
+    let Some(r) = gpu_renderer("edge method over the T") else {
+        return;
+    };
+    let mut gpu = gpu_backend(r);
+    let mut cpu = FluxBackend::Cpu(Default::default());
+    let config = SensorConfig::default();
+    let art = t_artwork();
+    let gpu_scene = gpu.prepare(Scene::Artwork(art.clone())).unwrap();
+    let cpu_scene = cpu.prepare(Scene::Artwork(art.clone())).unwrap();
+    assert!(
+        gpu.method(&config, &gpu_scene).contains("edge integrals"),
+        "{}",
+        gpu.method(&config, &gpu_scene)
+    );
+    let points = outline_points(&art);
+    assert!(points.len() >= 10, "{points:?}");
+    let mut poses = Vec::new();
+    for (i, p) in points.iter().enumerate() {
+        for (j, h) in EDGE_HEIGHTS_MM.iter().enumerate() {
+            for (k, b) in AZIMUTHS_RAD.iter().enumerate() {
+                poses.push((
+                    (i + j + k) % 3 == 0,
+                    SensorPose {
+                        xy_mm: *p,
+                        height_mm: *h,
+                        baseline_rad: *b,
+                    },
+                ));
+            }
+        }
+    }
+    let all: Vec<SensorPose> = poses.iter().map(|(_, p)| *p).collect();
+    let peak = paper_peak(&config, art.paper);
+    let g = gpu.flux(&config, &gpu_scene, &all).unwrap();
+    let c = cpu.flux(&config, &cpu_scene, &all).unwrap();
+    let (mean_c, worst_c) = errors(&g, &c, peak);
+    // A third of the poses against the reference (it takes milliseconds a pose).
+    let some: Vec<SensorPose> = poses.iter().filter(|(s, _)| *s).map(|(_, p)| *p).collect();
+    let g_some: Vec<f64> = poses
+        .iter()
+        .zip(&g)
+        .filter(|((s, _), _)| *s)
+        .map(|(_, f)| *f)
+        .collect();
+    let reference = flux_many(&config, &some, &*art);
+    let (mean_r, worst_r) = errors(&g_some, &reference, peak);
+    eprintln!(
+        "edge method over the T, {} poses vs cpu fast: mean {mean_c:.2e}, worst {worst_c:.2e} of peak; {} poses vs reference: mean {mean_r:.2e}, worst {worst_r:.2e} of peak",
+        all.len(),
+        some.len()
+    );
+    assert!(worst_c <= 1e-4, "vs cpu fast: worst {worst_c:.3e} of peak");
+    assert!(mean_r <= 1e-3, "vs reference: mean {mean_r:.3e} of peak");
+    assert!(worst_r <= 5e-3, "vs reference: worst {worst_r:.3e} of peak");
+    // The poses see ink and paper both.
+    let (lo, hi) = c
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(lo, hi), f| (lo.min(*f), hi.max(*f)));
+    assert!(hi > 0.5 * peak && lo < 0.3 * hi, "{lo:e} .. {hi:e}");
+}
+
+#[test]
+fn the_edge_method_on_planes_and_edges_matches_the_cpu_fast_method_at_any_height() {
+    let Some(r) = gpu_renderer("edge method, planes and edges") else {
+        return;
+    };
+    let mut gpu = gpu_backend(r);
+    let mut cpu = FluxBackend::Cpu(Default::default());
+    let mut tilted = SensorConfig::default();
+    tilted.optics.tilt_deg = [6.0, -4.0];
+    for config in [SensorConfig::default(), tilted] {
+        let peak = paper_peak(&config, 0.85);
+        // Beyond the tables' heights (below 1 mm, above 64 mm) the reference answers on
+        // both backends.
+        let mut poses = heights(0.4, 70.0, 0.3);
+        poses.push(SensorPose::at_height(0.0));
+        for scene in [
+            Scene::Uniform(0.85),
+            Scene::Edge(EdgeSurface {
+                point: [1.5, -0.7],
+                normal_deg: 30.0,
+                dark: 0.05,
+                light: 0.85,
+            }),
+        ] {
+            let moved: Vec<SensorPose> = poses
+                .iter()
+                .enumerate()
+                .map(|(i, p)| SensorPose {
+                    xy_mm: [1.5 + 0.4 * (i % 21) as f64 - 4.0, -0.7],
+                    baseline_rad: 0.37 * i as f64,
+                    ..*p
+                })
+                .collect();
+            let gs = gpu.prepare(scene.clone()).unwrap();
+            let cs = cpu.prepare(scene.clone()).unwrap();
+            assert!(gpu.method(&config, &gs).contains("edge integrals"));
+            let g = gpu.flux(&config, &gs, &moved).unwrap();
+            let c = cpu.flux(&config, &cs, &moved).unwrap();
+            let (mean, worst) = errors(&g, &c, peak);
+            eprintln!(
+                "edge method, {:?}, tilt {:?}: mean {mean:.2e}, worst {worst:.2e} of peak vs cpu fast",
+                match scene {
+                    Scene::Uniform(_) => "uniform",
+                    _ => "edge",
+                },
+                config.optics.tilt_deg
+            );
+            assert!(worst <= 1e-4, "worst {worst:.3e} of peak");
+        }
+    }
+}
+
+#[test]
+fn the_edge_method_handles_edges_far_from_the_origin_and_deep_on_either_side() {
+    let Some(r) = gpu_renderer("edge method, far edges") else {
+        return;
+    };
+    let mut gpu = gpu_backend(r);
+    let config = SensorConfig::default();
+    let edge = EdgeSurface {
+        point: [400.0, -250.0],
+        normal_deg: -75.0,
+        dark: 0.05,
+        light: 0.85,
+    };
+    let (s, c) = edge.normal_deg.to_radians().sin_cos();
+    let poses: Vec<SensorPose> = (0..=60)
+        .map(|i| {
+            let d = -150.0 + 5.0 * f64::from(i) + if i == 30 { 0.4 } else { 0.0 };
+            SensorPose {
+                xy_mm: [
+                    edge.point[0] + d * c - 90.0 * s,
+                    edge.point[1] + d * s + 90.0 * c,
+                ],
+                height_mm: 5.0 + f64::from(i % 7) * 6.0,
+                baseline_rad: 0.1 * f64::from(i),
+            }
+        })
+        .collect();
+    let scene = gpu.prepare(Scene::Edge(edge)).unwrap();
+    let g = gpu.flux(&config, &scene, &poses).unwrap();
+    let reference = flux_many(&config, &poses, &edge);
+    let (mean, worst) = errors(&g, &reference, paper_peak(&config, 0.85));
+    eprintln!("edge far away: mean {mean:.2e}, worst {worst:.2e} of peak vs reference");
+    assert!(mean <= 1e-3 && worst <= 5e-3, "{mean:.3e} {worst:.3e}");
+}
+
+#[test]
+fn greyscale_artwork_and_specular_print_keep_the_cell_method() {
+    let Some(r) = gpu_renderer("cell method kept") else {
+        return;
+    };
+    let mut gpu = gpu_backend(r);
+    let config = SensorConfig::default();
+    let mut glossy = SensorConfig::default();
+    glossy.optics.specular.reflectance = 0.05;
+    let art = t_artwork();
+    let scene = gpu.prepare(Scene::Artwork(art.clone())).unwrap();
+    let method = gpu.method(&glossy, &scene);
+    assert!(
+        method.contains("cells") && method.contains("specular"),
+        "{method}"
+    );
+    // A grey ramp: not two-toned.
+    let mut raster = art.raster.clone();
+    let w = raster.width as usize;
+    for (i, g) in raster.grey.iter_mut().enumerate() {
+        *g = ((i % w) * 255 / w) as u8;
+    }
+    let grey = std::sync::Arc::new(ArtworkSurface::new(raster, 0.05, 0.85, 0.85).unwrap());
+    let scene = gpu.prepare(Scene::Artwork(grey.clone())).unwrap();
+    let method = gpu.method(&config, &scene);
+    assert!(
+        method.contains("cells") && method.contains("two-toned"),
+        "{method}"
+    );
+    let poses = vec![SensorPose {
+        xy_mm: [
+            grey.raster.top_left_mm[0] + 30.0,
+            grey.raster.top_left_mm[1] - 30.0,
+        ],
+        height_mm: 7.0,
+        baseline_rad: 0.3,
+    }];
+    let g = gpu.flux(&config, &scene, &poses).unwrap();
+    let c = flux_many(&config, &poses, &*grey);
+    let peak = paper_peak(&config, 0.85);
+    assert!(
+        (g[0] - c[0]).abs() < TOLERANCE_OF_PEAK * peak,
+        "{g:?} {c:?}"
+    );
+}
+
+#[test]
+fn a_batch_of_300000_edge_method_poses_comes_back_in_order() {
+    let Some(r) = gpu_renderer("300,000-pose edge-method batch") else {
+        return;
+    };
+    let mut gpu = gpu_backend(r);
+    let config = SensorConfig::default();
+    let scene = gpu.prepare(Scene::Uniform(0.85)).unwrap();
+    // Several dispatches, each of more than one row of workgroups.
+    let poses: Vec<SensorPose> = (0..300_000)
+        .map(|i| SensorPose::at_height(3.0 + f64::from(i % 512) * 0.05))
+        .collect();
+    let all = gpu.flux(&config, &scene, &poses).unwrap();
+    assert_eq!(all.len(), poses.len());
+    for i in [
+        0usize, 1, 511, 4097, 65_535, 131_073, 262_143, 262_144, 299_999,
+    ] {
+        let one = gpu.flux(&config, &scene, &poses[i..=i]).unwrap()[0];
+        assert!(
+            (all[i] - one).abs() <= 1e-6 * one,
+            "pose {i}: {} vs {one}",
+            all[i]
+        );
+        let same = i % 512 + 512 * ((i / 512 + 1) % (poses.len() / 512));
+        assert!((all[i] - all[same]).abs() <= 1e-6 * one, "{i} vs {same}");
+    }
+}
+
+#[test]
+fn an_edge_shader_that_does_not_compile_is_an_error_not_a_panic() {
+    let Some(r) = gpu_renderer("edge shader failure") else {
+        return;
+    };
+    let broken = coincide_render::EDGE_FLUX_WGSL.replace("fn edge_flux_main", "fn edge_flux_main(");
+    match coincide_render::EdgeFlux::with_source(r.context(), &broken) {
+        Err(RenderError::Shader { message }) => assert!(!message.is_empty()),
+        other => panic!("expected a shader error, got {other:?}"),
+    }
+}

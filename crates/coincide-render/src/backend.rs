@@ -1,5 +1,6 @@
 //! The flux backend a command runs on: the CPU reference, the fast CPU method, or the
-//! GPU renderer.
+//! GPU (the edge-integral method where the fast method holds, the cell renderer
+//! elsewhere).
 
 use std::sync::{Arc, Mutex};
 
@@ -9,6 +10,7 @@ use coincide_sensor::{
     Uniform,
 };
 
+use crate::edge::{EdgeScene, GpuInk};
 use crate::{AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, Print, RenderError};
 
 /// `--backend reference|cpu|gpu|auto`.
@@ -21,7 +23,10 @@ pub enum BackendChoice {
     /// outline, [`FastFlux`]); the reference where it does not hold (specular print,
     /// greyscale artwork), saying so.
     Cpu,
-    /// The GPU renderer; fails when there is no adapter.
+    /// The GPU: the fast method's edge integrals in WGSL (f32) where the fast method
+    /// holds (uniform print, edges, two-toned artwork, Lambertian print, its tables'
+    /// heights; the CPU reference beyond them), the cell renderer elsewhere (greyscale
+    /// artwork, specular print); fails when there is no adapter.
     Gpu,
     /// The fastest available: the fast CPU method (faster per pose than the renderer on
     /// lavapipe and in the engine's batches of a few hundred poses on a GPU).
@@ -86,6 +91,11 @@ struct GpuScene {
     /// For an edge: the point on it and its normal's azimuth; poses are taken into the
     /// frame where the edge is the line x = 0 with the light side toward +x.
     edge_frame: Option<([f64; 2], f64)>,
+    /// The scene as the fast method sees it: the edge-integral method where it holds,
+    /// the cells where it says the reference (why).
+    fast: CpuScene,
+    /// The print's ink on the device, per prepared outline (per sensor's tables).
+    inks: Mutex<Vec<(Arc<PreparedInk>, GpuInk)>>,
 }
 
 impl PreparedScene {
@@ -164,7 +174,7 @@ const KEPT_CONFIGURATIONS: usize = 4;
 
 impl FastCpu {
     /// The tables for `config`; `None` where the fast method does not hold for it.
-    fn tables(&mut self, config: &SensorConfig) -> Option<Arc<FastFlux>> {
+    pub(crate) fn tables(&mut self, config: &SensorConfig) -> Option<Arc<FastFlux>> {
         if let Some((_, t)) = self.tables.iter().find(|(c, _)| c == config) {
             return Some(t.clone());
         }
@@ -252,11 +262,15 @@ impl FluxBackend {
                 cpu: None,
             });
         };
+        let fast = CpuScene::of(&scene);
+        let inks = Mutex::new(Vec::new());
         let gpu = match &scene {
             Scene::Uniform(rho) => GpuScene {
                 artwork: r.blank()?,
                 print: Print::uniform(*rho),
                 edge_frame: None,
+                fast,
+                inks,
             },
             Scene::Edge(e) => GpuScene {
                 // Two columns of huge texels: dark for x < 0, light for x ≥ 0, exactly
@@ -274,6 +288,8 @@ impl FluxBackend {
                     outside: e.light,
                 },
                 edge_frame: Some((e.point, e.normal_deg.to_radians())),
+                fast,
+                inks,
             },
             Scene::Artwork(a) => GpuScene {
                 artwork: r.upload(
@@ -289,6 +305,8 @@ impl FluxBackend {
                     outside: a.outside,
                 },
                 edge_frame: None,
+                fast,
+                inks,
             },
         };
         Ok(PreparedScene {
@@ -306,24 +324,12 @@ impl FluxBackend {
         poses: &[SensorPose],
     ) -> Result<Vec<f64>, RenderError> {
         match (self, &scene.gpu) {
-            (FluxBackend::Gpu(r), Some(g)) => match g.edge_frame {
-                None => r.flux(config, &g.artwork, g.print, poses),
-                Some((point, normal)) => {
-                    let (s, c) = normal.sin_cos();
-                    let moved: Vec<SensorPose> = poses
-                        .iter()
-                        .map(|p| {
-                            let (dx, dy) = (p.xy_mm[0] - point[0], p.xy_mm[1] - point[1]);
-                            SensorPose {
-                                xy_mm: [c * dx + s * dy, -s * dx + c * dy],
-                                height_mm: p.height_mm,
-                                baseline_rad: p.baseline_rad - normal,
-                            }
-                        })
-                        .collect();
-                    r.flux(config, &g.artwork, g.print, &moved)
+            (FluxBackend::Gpu(r), Some(g)) => {
+                if let Some(flux) = g.edge_flux(r, config, scene, poses)? {
+                    return Ok(flux);
                 }
-            },
+                g.cell_flux(r, config, poses)
+            }
             (FluxBackend::Gpu(_), None) => Err(RenderError::Gpu {
                 during: "a batch".into(),
                 message: "the scene was prepared for another backend".into(),
@@ -354,7 +360,26 @@ impl FluxBackend {
     pub fn method(&mut self, config: &SensorConfig, scene: &PreparedScene) -> String {
         match self {
             FluxBackend::Reference => "the reference integrator (f64, adaptive)".into(),
-            FluxBackend::Gpu(_) => "the wgpu renderer (f32 cells)".into(),
+            FluxBackend::Gpu(r) => {
+                let cells = |why: &str| format!("the wgpu renderer (f32 cells: {why})");
+                match scene.gpu.as_ref().map(|g| &g.fast) {
+                    None => "the wgpu renderer (f32 cells)".into(),
+                    Some(CpuScene::Reference(why)) => cells(why),
+                    Some(_) => match r.edge_method() {
+                        Err(e) => cells(&e.to_string()),
+                        Ok((_, edge)) => match edge.tables(config) {
+                            Some(_) => {
+                                "edge integrals of tabulated kernels (f32, on the GPU)".into()
+                            }
+                            None => cells(
+                                &FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1)
+                                    .err()
+                                    .map_or_else(String::new, |e| e.to_string()),
+                            ),
+                        },
+                    },
+                }
+            }
             FluxBackend::Cpu(fast) => match (scene.cpu.as_deref(), fast.tables(config)) {
                 (Some(CpuScene::Reference(why)), _) => {
                     format!("the reference integrator ({why})")
@@ -368,6 +393,98 @@ impl FluxBackend {
                 _ => "edge integrals of tabulated kernels (f64)".into(),
             },
         }
+    }
+}
+
+impl GpuScene {
+    /// The cell renderer's flux (an edge's poses moved into its frame).
+    fn cell_flux(
+        &self,
+        r: &mut FluxRenderer,
+        config: &SensorConfig,
+        poses: &[SensorPose],
+    ) -> Result<Vec<f64>, RenderError> {
+        match self.edge_frame {
+            None => r.flux(config, &self.artwork, self.print, poses),
+            Some((point, normal)) => {
+                let (s, c) = normal.sin_cos();
+                let moved: Vec<SensorPose> = poses
+                    .iter()
+                    .map(|p| {
+                        let (dx, dy) = (p.xy_mm[0] - point[0], p.xy_mm[1] - point[1]);
+                        SensorPose {
+                            xy_mm: [c * dx + s * dy, -s * dx + c * dy],
+                            height_mm: p.height_mm,
+                            baseline_rad: p.baseline_rad - normal,
+                        }
+                    })
+                    .collect();
+                r.flux(config, &self.artwork, self.print, &moved)
+            }
+        }
+    }
+
+    /// The edge-integral method's flux, the reference beyond its tables' heights;
+    /// `None` where the method does not hold (the cells answer).
+    fn edge_flux(
+        &self,
+        r: &mut FluxRenderer,
+        config: &SensorConfig,
+        scene: &PreparedScene,
+        poses: &[SensorPose],
+    ) -> Result<Option<Vec<f64>>, RenderError> {
+        if let CpuScene::Reference(_) = self.fast {
+            return Ok(None);
+        }
+        let (ctx, edge) = r.edge_method()?;
+        let Some(tables) = edge.tables(config) else {
+            return Ok(None);
+        };
+        let got = match (&self.fast, &scene.scene) {
+            (CpuScene::Uniform(rho), _) => {
+                edge.flux(ctx, &tables, EdgeScene::Uniform(*rho), poses)?
+            }
+            (CpuScene::Edge { .. }, Scene::Edge(e)) => {
+                edge.flux(ctx, &tables, EdgeScene::Edge(*e), poses)?
+            }
+            (CpuScene::Print { ink, paper, .. }, _) => {
+                let Some(prepared) = self.fast.prepared(&tables) else {
+                    return Ok(None);
+                };
+                let mut inks = self.inks.lock().unwrap_or_else(|e| e.into_inner());
+                let i = match inks.iter().position(|(p, _)| Arc::ptr_eq(p, &prepared)) {
+                    Some(i) => i,
+                    None => {
+                        if inks.len() == KEPT_CONFIGURATIONS {
+                            inks.remove(0);
+                        }
+                        inks.push((prepared.clone(), GpuInk::default()));
+                        inks.len() - 1
+                    }
+                };
+                let print = EdgeScene::Print {
+                    ink: &prepared,
+                    gpu: &mut inks[i].1,
+                    rho_ink: *ink,
+                    rho_paper: *paper,
+                };
+                edge.flux(ctx, &tables, print, poses)?
+            }
+            _ => return Ok(None),
+        };
+        // Beyond the tables' heights: the reference, in one batch.
+        let beyond: Vec<SensorPose> = poses
+            .iter()
+            .zip(&got)
+            .filter(|(_, o)| o.is_none())
+            .map(|(p, _)| *p)
+            .collect();
+        let mut rest = flux_many(config, &beyond, scene.surface().as_surface()).into_iter();
+        Ok(Some(
+            got.into_iter()
+                .map(|o| o.unwrap_or_else(|| rest.next().unwrap_or(0.0)))
+                .collect(),
+        ))
     }
 }
 

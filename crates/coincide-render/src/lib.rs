@@ -17,10 +17,12 @@
 
 mod backend;
 mod context;
+mod edge;
 mod renderer;
 
 pub use backend::{BackendChoice, FastCpu, FluxBackend, PreparedScene, Scene, FAST_HEIGHTS_MM};
 pub use context::{AdapterSummary, GpuContext};
+pub use edge::{EdgeFlux, EDGE_FLUX_WGSL};
 pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 
 /// What went wrong on the GPU side.

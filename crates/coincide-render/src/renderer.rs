@@ -4,7 +4,7 @@ use std::sync::mpsc;
 
 use coincide_sensor::{PreparedPose, SensorConfig, SensorPose};
 
-use crate::{GpuContext, RenderError};
+use crate::{EdgeFlux, GpuContext, RenderError};
 
 /// The WGSL source of the flux shader.
 pub const FLUX_WGSL: &str = include_str!("shaders/flux.wgsl");
@@ -77,6 +77,8 @@ pub struct FluxRenderer {
     layout: wgpu::BindGroupLayout,
     settings: RenderSettings,
     buffers: Option<Buffers>,
+    /// The edge-integral method on the same device, compiled the first time it is used.
+    edge: Option<EdgeFlux>,
 }
 
 /// Buffers reused from batch to batch, grown when a batch needs more.
@@ -171,11 +173,27 @@ impl FluxRenderer {
             layout,
             settings: RenderSettings::default(),
             buffers: None,
+            edge: None,
         })
     }
 
     pub fn context(&self) -> &GpuContext {
         &self.ctx
+    }
+
+    /// The edge-integral method on this renderer's device (compiled the first time),
+    /// with the device.
+    pub fn edge_method(&mut self) -> Result<(&GpuContext, &mut EdgeFlux), RenderError> {
+        if self.edge.is_none() {
+            self.edge = Some(EdgeFlux::new(&self.ctx)?);
+        }
+        match &mut self.edge {
+            Some(e) => Ok((&self.ctx, e)),
+            None => Err(RenderError::Gpu {
+                during: "compiling the edge-integral shader".into(),
+                message: "the pipeline was not created".into(),
+            }),
+        }
     }
 
     pub fn settings(&self) -> RenderSettings {

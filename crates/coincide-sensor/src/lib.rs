@@ -23,7 +23,10 @@ pub use config::{
     Aperture, Calibration, Electronics, Emitter, Geometry, Optics, Receiver, SensorConfig, Specular,
 };
 pub use electronics::{Sensor, Trigger};
-pub use fast::{FastFlux, FastFluxError, InkOutline, PreparedInk};
+pub use fast::{
+    FastFlux, FastFluxError, FastFluxLayout, InkBand, InkOutline, InkTile, KernelTable,
+    PreparedInk, TablesAt,
+};
 pub use integrate::{
     brute_force_flux, flux, flux_many, flux_many_with, flux_with, footprint_mm, IntegratorSettings,
     PreparedPose,

@@ -1,15 +1,20 @@
 //! The backends side by side: throughput vs batch size over the T target artwork for
-//! the fast CPU method (`cpu`, all cores) and the GPU renderer (`gpu`), the CPU
-//! reference on all cores at its default and at the GPU's accuracy, and one seek path
-//! end to end (flux and trigger state per pose) on each.
+//! the fast CPU method (`cpu_fast`, all cores), the GPU backend (`gpu`: over two-toned
+//! artwork, the edge-integral method), the GPU's cell method (`gpu_cells`, the
+//! renderer the GPU backend keeps for greyscale artwork), the CPU reference on all
+//! cores at its default and at the GPU's accuracy, and one seek path end to end (flux
+//! and trigger state per pose) on each.
 //!
-//! `cargo bench --bench render` runs the full sizes (1, 64, 4096, 65,536 poses); under
+//! `cargo bench --bench render` runs the full sizes (1, 64, 4096, 65,536 poses; the
+//! cells to 4096: on lavapipe one dispatch of 65,536 poses of cells takes about a
+//! minute, past the device's 60 s timeout, and from 1024 poses on each pose is one
+//! workgroup already, so the time per pose no longer changes with the batch); under
 //! `cargo test --benches` (no `--bench` flag) each routine runs once at small sizes.
 
 use std::hint::black_box;
 
 use coincide_artwork::{render, ArtworkSurface, Inks};
-use coincide_render::{FluxBackend, FluxRenderer, GpuContext, Scene};
+use coincide_render::{FluxBackend, FluxRenderer, GpuContext, Print, Scene};
 use coincide_sensor::{flux_many_with, IntegratorSettings, Sensor, SensorConfig, SensorPose};
 use coincide_target::TargetDescriptor;
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
@@ -41,14 +46,18 @@ fn seek_path(n: usize) -> Vec<SensorPose> {
         .collect()
 }
 
-fn gpu() -> Option<FluxBackend> {
+fn renderer() -> Option<FluxRenderer> {
     match GpuContext::new().and_then(FluxRenderer::new) {
-        Ok(r) => Some(FluxBackend::Gpu(Box::new(r))),
+        Ok(r) => Some(r),
         Err(e) => {
             eprintln!("\n*** render benches: no GPU adapter ({e}); GPU benches skipped ***\n");
             None
         }
     }
+}
+
+fn gpu() -> Option<FluxBackend> {
+    renderer().map(|r| FluxBackend::Gpu(Box::new(r)))
 }
 
 fn throughput(c: &mut Criterion) {
@@ -66,6 +75,9 @@ fn throughput(c: &mut Criterion) {
         let scene = b
             .prepare(Scene::Artwork(art.clone()))
             .unwrap_or_else(|e| panic!("{e}"));
+        eprintln!("render/gpu: {}", b.method(&config, &scene));
+        // The tables are built and uploaded at the first batch: not measured.
+        let _ = b.flux(&config, &scene, &seek_path(1));
         let mut g = c.benchmark_group("render/gpu");
         g.sample_size(10);
         for &n in sizes {
@@ -74,6 +86,32 @@ fn throughput(c: &mut Criterion) {
             g.bench_with_input(BenchmarkId::new("flux, T artwork", n), &poses, |bch, p| {
                 bch.iter(|| {
                     b.flux(&config, &scene, black_box(p))
+                        .unwrap_or_else(|e| panic!("{e}"))
+                })
+            });
+        }
+        g.finish();
+    }
+    if let Some(mut r) = renderer() {
+        // The cell method itself (64 × 64 cells per pose, exact texel means), as the
+        // GPU backend runs it over greyscale artwork.
+        let a = &art.raster;
+        let texture = r
+            .upload(a.width, a.height, &a.grey, a.top_left_mm, a.mm_per_px)
+            .unwrap_or_else(|e| panic!("{e}"));
+        let print = Print {
+            ink: art.ink,
+            paper: art.paper,
+            outside: art.outside,
+        };
+        let mut g = c.benchmark_group("render/gpu_cells");
+        g.sample_size(10);
+        for &n in sizes.iter().filter(|&&n| n <= 4096) {
+            let poses = seek_path(n);
+            g.throughput(Throughput::Elements(n as u64));
+            g.bench_with_input(BenchmarkId::new("flux, T artwork", n), &poses, |bch, p| {
+                bch.iter(|| {
+                    r.flux(&config, &texture, print, black_box(p))
                         .unwrap_or_else(|e| panic!("{e}"))
                 })
             });

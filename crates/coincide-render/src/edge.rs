@@ -30,6 +30,8 @@ const WORKGROUP: usize = 64;
 const DISPATCH_X: usize = 2048;
 /// Poses per dispatch.
 const CHUNK: usize = 1 << 18;
+/// Gauss-Legendre nodes per edge piece: the shader's `NODES` (FastFlux's rule).
+const NODES: usize = 12;
 /// Tables kept on the device for this many sensor configurations at once.
 const KEPT_CONFIGURATIONS: usize = 4;
 
@@ -213,6 +215,15 @@ impl EdgeFlux {
             return Ok(i);
         }
         let layout = fast.layout();
+        if layout.rule.len() != NODES {
+            return Err(RenderError::Gpu {
+                during: "uploading the kernel tables".into(),
+                message: format!(
+                    "the edge-integral shader takes {NODES} nodes per edge; these tables use {}",
+                    layout.rule.len()
+                ),
+            });
+        }
         let n = layout.cells;
         let stride = HEADER + (n + 2) * (n + 1) + 2 * (n + 2);
         let uniform_base = 2 * layout.rule.len();

@@ -1,18 +1,31 @@
 //! The offscreen wgpu renderer: the physical sensor of `coincide-sensor` evaluated over
-//! printed artwork on the GPU, in f32, many poses per dispatch.
+//! printed artwork on the GPU, in f32, many poses per dispatch, by one of two methods.
 //!
-//! A compute quadrature over the emitter's footprint (ARCHITECTURE.md says why not a
-//! rasterization from the receiver's viewpoint): each pose's footprint box is split into
-//! `cells × cells` cells; the kernel is taken at each cell's centre and the reflectance
-//! is the cell's exact mean over the artwork's texels. The geometry of each pose comes
-//! from [`coincide_sensor::PreparedPose`], the same code the CPU reference uses.
+//! **Edge integrals** ([`EdgeFlux`], `shaders/edge_flux.wgsl`): over two-toned print,
+//! uniform planes and straight edges with Lambertian print, the GPU runs the fast CPU
+//! method ([`coincide_sensor::FastFlux`]) in f32, one invocation per pose: the CPU's own
+//! kernel tables (G = ∫K du per height, package frame) and prepared ink (tiles of
+//! clipped outline edges) uploaded band by band as storage buffers, the pose's edges
+//! into the package frame, C(v) right of each table's box and 12 Gauss-Legendre nodes
+//! inside it, at four tables, Lagrange in ln h, times the uniform flux (Catmull-Rom in
+//! ln h). The host finds each pose's tables in f64; poses beyond the tables' heights go
+//! to the CPU reference, as on the `cpu` backend. Tested within 1e-4 of the peak flux of
+//! the CPU's f64 answer (measured 7e-7 over the T target), and so within the CPU
+//! method's bound of the reference (0.1 % of the peak typically, 0.5 % anywhere).
 //!
-//! Error bound (tested on every run against the CPU reference): within 0.5 % of the
+//! **Cells** ([`FluxRenderer`], `shaders/flux.wgsl`), for greyscale artwork and
+//! specular print: a compute quadrature over the emitter's footprint (ARCHITECTURE.md
+//! says why not a rasterization from the receiver's viewpoint): each pose's footprint
+//! box is split into `cells × cells` cells; the kernel is taken at each cell's centre
+//! and the reflectance is the cell's exact mean over the artwork's texels. The geometry
+//! of each pose comes from [`coincide_sensor::PreparedPose`], the same code the CPU
+//! reference uses. Error bound (tested against the CPU reference): within 0.5 % of the
 //! peak flux on uniform planes from 2 to 30 mm, across straight edges and over the T
 //! target artwork, at the default 64 × 64 cells; trigger heights within 0.01 mm.
 //!
-//! [`FluxBackend`] chooses between this renderer and the CPU reference
-//! (`--backend cpu|gpu|auto`).
+//! [`FluxBackend`] chooses between the CPU reference, the fast CPU method and the GPU
+//! (`--backend reference|cpu|gpu|auto`); on the GPU, [`FluxBackend::method`] says which
+//! method a scene gets.
 #![warn(unreachable_pub)]
 
 mod backend;

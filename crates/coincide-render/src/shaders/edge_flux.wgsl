@@ -17,7 +17,7 @@
 struct Globals {
     // ρ ink, ρ paper, 0, 0
     print: vec4<f32>,
-    // poses in this dispatch, workgroups along x, rule nodes, mode (0: uniform, 1: the
+    // poses in this dispatch, workgroups along x, rule nodes (= NODES), mode (0: uniform, 1: the
     // edges edge_range for every pose, 2: tiled ink, per pose its band's tiles)
     work: vec4<u32>,
     // uniform flux base, its length, first table's base, floats per table
@@ -52,6 +52,9 @@ struct Band {
 @group(0) @binding(6) var<storage, read_write> flux_out: array<f32>;
 
 const HEADER: u32 = 12u;
+// Gauss-Legendre nodes along an edge's piece inside a box (FastFlux's rule; the host
+// refuses tables with another).
+const NODES: u32 = 12u;
 
 // One table as the loops read it.
 struct Table {
@@ -115,53 +118,48 @@ fn table_g(t: Table, u: f32, v: f32) -> f32 {
     return mix(lo, hi, ft);
 }
 
-// ∫ G dv along one package-frame edge a → b (FastFlux's HeightTable::mass_over, per edge).
+// ∫ G dv along one package-frame edge a → b (FastFlux's HeightTable::mass_over, per
+// edge), with few branches (a SIMD lane's branches cost its neighbours too): within the
+// strip of rows, x(t) is monotone, so the piece right of the box is one interval
+// [r0, r1] (C answers there) and the piece inside it one interval [ca, cb] (quadrature).
 fn edge_mass(t: Table, a: vec2<f32>, b: vec2<f32>) -> f32 {
     let half = 0.5 / t.inv_dv;
     let s0 = t.v0 - half;
     let s1 = t.v1 + half;
     let dv = b.y - a.y;
-    if dv == 0.0 || max(a.y, b.y) <= s0 || min(a.y, b.y) >= s1 {
+    if dv == 0.0 || max(a.y, b.y) <= s0 || min(a.y, b.y) >= s1 || max(a.x, b.x) <= t.u0 {
         return 0.0;
-    }
-    if a.x <= t.u0 && b.x <= t.u0 {
-        return 0.0;
-    }
-    if a.x >= t.u1 && b.x >= t.u1 {
-        return table_c(t, b.y) - table_c(t, a.y);
     }
     let du = b.x - a.x;
-    var t0 = (s0 - a.y) / dv;
-    var t1 = (s1 - a.y) / dv;
-    if t0 > t1 {
-        let swap = t0;
-        t0 = t1;
-        t1 = swap;
-    }
-    t0 = max(t0, 0.0);
-    t1 = min(t1, 1.0);
-    var ca = t0;
-    var cb = t1;
+    let p0 = (s0 - a.y) / dv;
+    let p1 = (s1 - a.y) / dv;
+    let t0 = max(min(p0, p1), 0.0);
+    let t1 = min(max(p0, p1), 1.0);
+    // Where x crosses u0 and u1 (for du = 0, wholly on one side or inside).
+    var c0 = select(t1, t0, a.x >= t.u0);
+    var c1 = select(t1, t0, a.x >= t.u1);
     if du != 0.0 {
-        ca = clamp((t.u0 - a.x) / du, t0, t1);
-        cb = clamp((t.u1 - a.x) / du, t0, t1);
-        if ca > cb {
-            let swap = ca;
-            ca = cb;
-            cb = swap;
-        }
+        c0 = clamp((t.u0 - a.x) / du, t0, t1);
+        c1 = clamp((t.u1 - a.x) / du, t0, t1);
     }
+    // Rightward (du > 0), right of u1 is [c1, t1]; leftward, [t0, c1]; du = 0: [c1, t1],
+    // all of it or nothing as c1 says (t0 right of u1, t1 not).
+    let rightward = du >= 0.0;
+    let r0 = select(t0, c1, rightward);
+    let r1 = select(c1, t1, rightward);
     var total = 0.0;
-    // [t0, ca] and [cb, t1] lie beyond the box's sides; right of it, C answers.
-    if ca > t0 && a.x + 0.5 * (t0 + ca) * du >= t.u1 {
-        total += table_c(t, a.y + ca * dv) - table_c(t, a.y + t0 * dv);
+    if r1 > r0 {
+        total = table_c(t, a.y + r1 * dv) - table_c(t, a.y + r0 * dv);
     }
-    if t1 > cb && a.x + 0.5 * (cb + t1) * du >= t.u1 {
-        total += table_c(t, a.y + t1 * dv) - table_c(t, a.y + cb * dv);
+    let ca = min(c0, c1);
+    var cb = max(c0, c1);
+    if du == 0.0 {
+        // Inside the box: [t0, t1]; beyond it: nothing.
+        cb = select(ca, t1, a.x > t.u0 && a.x < t.u1);
     }
     if cb > ca {
         var sum = 0.0;
-        for (var q = 0u; q < g.work.z; q++) {
+        for (var q = 0u; q < NODES; q++) {
             let x = tables[2u * q];
             let w = tables[2u * q + 1u];
             let p = ca + (cb - ca) * x;

@@ -173,7 +173,11 @@ fn runs_sharing_the_gpu_in_lockstep_are_the_runs_made_one_at_a_time() {
             .unwrap();
         assert_eq!(one.rows, whole.rows[index as usize..=index as usize]);
     }
-    assert!(whole.rows.iter().all(|r| r.error_um().is_some()), "{:?}", whole.rows);
+    assert!(
+        whole.rows.iter().all(|r| r.error_um().is_some()),
+        "{:?}",
+        whole.rows
+    );
 }
 
 /// Runs `coincide study ARGS --out DIR [--shard I/N]` and returns its JSON on stdout.

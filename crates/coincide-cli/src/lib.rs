@@ -222,8 +222,10 @@ pub struct SimArgs {
     pub sensor: Option<SensorKind>,
     /// Flux backend of the physical sensor: reference (the f64 adaptive integrator,
     /// seconds per run), cpu (edge integrals of tabulated kernels, within 0.1 % of the
-    /// reference's peak flux, milliseconds per run), gpu (the wgpu renderer, f32 cells),
-    /// auto (the fastest: cpu).
+    /// reference's peak flux, milliseconds per run; cells over greyscale artwork), gpu (the
+    /// wgpu renderer: the same edge integrals in f32, cells over greyscale or specular
+    /// print; lavapipe where there is no GPU; a study's runs share it in lockstep), auto
+    /// (the fastest: cpu).
     #[arg(long, value_enum, default_value = "auto")]
     pub backend: Backend,
     /// Play between each motor and its joint (half-steps) [default: 2 on a stepped rig].

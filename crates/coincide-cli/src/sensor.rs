@@ -109,9 +109,10 @@ pub struct StudyArgs {
     pub out: Option<PathBuf>,
     /// Flux backend: reference = the f64 adaptive integrator on all cores (accuracy
     /// first); cpu = edge integrals of tabulated kernels (within 0.1 % of the
-    /// reference's peak flux; the reference where they do not hold); gpu = the wgpu
-    /// renderer (f32, batched; lavapipe where there is no GPU), within 0.5 %; auto = the
-    /// fastest (cpu).
+    /// reference's peak flux; cells over greyscale artwork; the reference for a specular
+    /// lobe); gpu = the wgpu renderer (the same edge integrals in f32, cells over
+    /// greyscale or specular print; lavapipe where there is no GPU), within 0.5 %; auto =
+    /// the fastest (cpu).
     #[arg(long, value_enum, default_value = "reference")]
     pub backend: Backend,
 }

@@ -87,10 +87,12 @@ pub enum Backend {
     Reference,
     /// The fast method on the CPU: edge integrals of kernels tabulated per height over
     /// the ink's outline (f64), within 0.1 % of the reference's peak flux typically; the
-    /// reference where it does not hold (a specular lobe, greyscale artwork).
+    /// reference where it does not hold (a specular lobe); the cell method over greyscale
+    /// artwork.
     Cpu,
-    /// The wgpu renderer (f32 cells, batched; lavapipe where there is no GPU), within
-    /// 0.5 % of the reference's peak flux.
+    /// The wgpu renderer (lavapipe where there is no GPU): the same edge integrals in f32,
+    /// the cell method over greyscale or specular print; within 0.5 % of the reference's
+    /// peak flux.
     Gpu,
     /// The fastest available: today `cpu`.
     Auto,

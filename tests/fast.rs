@@ -141,6 +141,31 @@ fn trigger_heights_over_paper_agree_with_the_reference_within_a_hundredth_of_a_m
     }
 }
 
+/// Both ends of the detection window over paper (the near end sets the sensing floor
+/// the engine keeps step 2 above), on the fast method and on the reference.
+#[test]
+fn the_detection_window_agrees_with_the_reference_within_a_hundredth_of_a_millimetre() {
+    let mut b = open(BackendChoice::Cpu);
+    let s = Sensor::new(SensorConfig::default()).unwrap();
+    for rho in [0.75, 0.85, 0.95] {
+        let reference = s.window_mm(rho).unwrap();
+        let scene = b.prepare(Scene::Uniform(rho)).unwrap();
+        let width = b.batch_width();
+        let fast = s
+            .window_over(&SensorPose::at_height(0.0), width, |p| {
+                b.flux(s.config(), &scene, p)
+            })
+            .unwrap()
+            .unwrap();
+        eprintln!("window over ρ {rho}: reference {reference:?}, cpu {fast:?} mm");
+        assert!(
+            (fast.0 - reference.0).abs() < TOLERANCE_MM
+                && (fast.1 - reference.1).abs() < TOLERANCE_MM,
+            "ρ {rho}: reference {reference:?}, cpu {fast:?}"
+        );
+    }
+}
+
 /// Across a straight edge (carbon black on paper), the emitter on the light side and on
 /// the dark side, at heights the engine's steps 1 and 2 use: where the signal crosses the
 /// on and the off thresholds.

@@ -14,6 +14,8 @@ const POSE_FLOATS: usize = 44;
 /// Workgroups a dispatch aims for, so that one pose still fills a GPU: a pose is split
 /// into row tiles when a batch is small.
 const TARGET_WORKGROUPS: usize = 1024;
+/// Cells one dispatch evaluates at most (poses × cells²).
+const CELLS_PER_DISPATCH: usize = 1 << 24;
 /// Workgroups along x in one dispatch (the rest along y).
 const DISPATCH_X: u32 = 32_768;
 
@@ -279,7 +281,9 @@ impl FluxRenderer {
     }
 
     /// The flux (W) at every pose over `artwork` printed with `print`, in the order of
-    /// `poses`: one dispatch per 65,536 poses.
+    /// `poses`: one dispatch per 2^24 cells (4,096 poses at the default
+    /// 64 × 64 cells, 65,536 at 16 × 16), so that no dispatch runs into the device's
+    /// timeout on a slow adapter (65,536 poses of 64² cells take 68 s on lavapipe).
     pub fn flux(
         &mut self,
         config: &SensorConfig,
@@ -288,7 +292,9 @@ impl FluxRenderer {
         poses: &[SensorPose],
     ) -> Result<Vec<f64>, RenderError> {
         let mut out = Vec::with_capacity(poses.len());
-        for chunk in poses.chunks(65_536) {
+        let cells = (self.settings.cells as usize).max(1);
+        let per_dispatch = (CELLS_PER_DISPATCH / (cells * cells)).clamp(1, 65_536);
+        for chunk in poses.chunks(per_dispatch) {
             out.extend(self.flux_chunk(config, artwork, print, chunk)?);
         }
         Ok(out)

@@ -44,7 +44,7 @@ pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     /// No adapter (or none matching the request): the CPU reference still works.
-    #[error("no GPU adapter: {why} (use --backend cpu for the CPU reference; on a machine without a GPU, install Mesa's Vulkan driver, mesa-vulkan-drivers, for lavapipe)")]
+    #[error("no GPU adapter: {why} (use --backend cpu or --backend reference on the CPU; on a machine without a GPU, install Mesa's Vulkan driver, mesa-vulkan-drivers, for lavapipe)")]
     NoAdapter {
         /// The adapter asked for by `WGPU_ADAPTER_NAME`, if any.
         wanted: Option<String>,

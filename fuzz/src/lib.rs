@@ -201,6 +201,45 @@ pub fn artwork(data: &[u8]) {
         assert!((0.0..=1.0).contains(&r), "reflectance {r}");
     }
     let _ = SensorPose::at_height(8.0);
+    // What the fast backends make of any artwork: the two-tone test, the ink's outline
+    // (closed loops of finite points within the image, its area at most the image's),
+    // the summed-area table's box means (reflectances).
+    let raster = &surface.raster;
+    let _ = raster.is_two_toned();
+    let outline = raster.ink_outline();
+    let [x0, y1] = raster.top_left_mm;
+    let (x1, y0) = (x0 + w * mm, y1 - h * mm);
+    for l in &outline.loops {
+        assert!(l.len() >= 3, "a loop of {} points", l.len());
+        for p in l {
+            assert!(
+                p[0].is_finite() && p[1].is_finite(),
+                "a point {p:?} of the outline"
+            );
+            assert!(
+                p[0] >= x0 - 5.0 * mm
+                    && p[0] <= x1 + 5.0 * mm
+                    && p[1] >= y0 - 5.0 * mm
+                    && p[1] <= y1 + 5.0 * mm,
+                "outline point {p:?} beyond the image [{x0}, {x1}] × [{y0}, {y1}]"
+            );
+        }
+    }
+    let area = outline.area_mm2();
+    assert!(
+        area.is_finite() && area.abs() <= (x1 - x0 + 10.0 * mm) * (y1 - y0 + 10.0 * mm),
+        "outline area {area}"
+    );
+    let summed = coincide_artwork::SummedArtwork::new(&surface);
+    use coincide_sensor::BoxMean;
+    for b in [
+        [x0, x1, y0, y1],
+        [x0 - 1.0, x0 + 0.3, y0, y0 + 0.7],
+        [0.3 * x1, 0.6 * x1, 0.5 * y0, 0.2 * y0],
+    ] {
+        let r = summed.box_mean(b);
+        assert!((0.0..=1.0 + 1e-12).contains(&r), "box mean {r} over {b:?}");
+    }
 }
 
 #[cfg(test)]

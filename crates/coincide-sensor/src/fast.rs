@@ -347,6 +347,8 @@ enum Window<'a> {
     Edges(&'a [[[f64; 2]; 2]]),
 }
 
+/// Tiles along the longer side of a band at most.
+const MAX_TILES_PER_SIDE: usize = 1024;
 /// A tile's side as a fraction of its band's reach (smaller tiles: fewer edges per
 /// window, more windows).
 const TILE_FRACTION: f64 = 0.25;
@@ -376,7 +378,12 @@ impl PreparedInk {
 
 impl Band {
     fn new(ink: &InkOutline, lo: [f64; 2], hi: [f64; 2], reach: f64) -> Self {
-        let tile_mm = (reach * TILE_FRACTION).max(0.05);
+        // Tiles a fraction of the reach, but never more than MAX_TILES_PER_SIDE across
+        // the outline (artwork metres wide at a coarse resolution stays bounded).
+        let extent = (hi[0] - lo[0]).max(hi[1] - lo[1]) + 2.0 * reach;
+        let tile_mm = (reach * TILE_FRACTION)
+            .max(0.05)
+            .max(extent / MAX_TILES_PER_SIDE as f64);
         if !(lo[0] <= hi[0] && lo[1] <= hi[1]) || reach <= 0.0 {
             return Self {
                 origin: [0.0; 2],
@@ -1054,6 +1061,37 @@ mod tests {
             100.0 * mean,
             100.0 * worst
         );
+    }
+
+    /// Artwork 50 m across (a coarse scan of a floor) keeps its tiles bounded, and the
+    /// prepared outline still gives the unprepared one's answer.
+    #[test]
+    fn a_huge_outline_is_cut_into_a_bounded_number_of_tiles() {
+        let config = SensorConfig::default();
+        let fast = FastFlux::new(&config, 4.0, 12.0).unwrap();
+        let ink = InkOutline {
+            loops: vec![vec![
+                [0.0, 0.0],
+                [50_000.0, 0.0],
+                [50_000.0, 50_000.0],
+                [0.0, 50_000.0],
+            ]],
+        };
+        let prepared = fast.prepare(&ink);
+        let pose = SensorPose {
+            xy_mm: [20_000.5, 0.7],
+            height_mm: 8.0,
+            baseline_rad: 0.4,
+        };
+        let f = fast.ink_fraction(&pose, &prepared).unwrap();
+        let direct = fast.ink_fraction_of(&pose, &ink).unwrap();
+        assert!(
+            (f - direct).abs() < 1e-9 && f > 0.05 && f < 0.95,
+            "{f} vs {direct}"
+        );
+        for b in prepared.bands.iter().filter_map(|b| b.get()) {
+            assert!(b.cols <= MAX_TILES_PER_SIDE + 2 && b.rows <= MAX_TILES_PER_SIDE + 2);
+        }
     }
 
     /// The uniform flux (every all-paper pose's answer) against the reference itself.

@@ -20,8 +20,8 @@ mod rig;
 mod stepped;
 
 pub use engine::{
-    Action, ConfigErrorText, EdgeReport, Engine, EngineConfig, EngineError, Observation, Outcome,
-    Phase, Request, Seek, SeekOutcome, Until,
+    Action, ConfigErrorText, EdgeModel, EdgeReport, Engine, EngineConfig, EngineError, Observation,
+    Outcome, Phase, Request, Seek, SeekOutcome, Until,
 };
 pub use model::{from_vertical_rad, CycleState, Geometry, ModelError};
 pub use region::{RegionPoint, StartRegion};

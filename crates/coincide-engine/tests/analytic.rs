@@ -347,3 +347,95 @@ fn precise_waist_narrows_the_spread_from_a_misplaced_line_a() {
         "precise {precise} rad vs plain {plain} rad"
     );
 }
+
+/// A sensor that switches off the report's lines: it fires 0.6 mm above the trigger
+/// height, releases 0.8 mm before W reaches line A and 1.2 mm (along the arm's plane)
+/// outside line B. On the analytic rig that is the ideal sensor over a target whose
+/// line A is 0.8 mm further toward the free side and whose line B is 1.2 cos δ mm
+/// further out, seen by an engine that is told the nominal target.
+fn run_offset_sensor(model: coincide_engine::EdgeModel) -> (Run, ArmConfig) {
+    let arm = ArmConfig::teachmover();
+    let mut shifted = TargetDescriptor::teachmover_t();
+    shifted.line_a.e_mm -= 0.8;
+    shifted.line_b.k_mm += 1.2 * DELTA.to_radians().cos();
+    let config = EngineConfig {
+        edge_model: model,
+        ..EngineConfig::default()
+    };
+    let sensor = IdealSensor::new(config.trigger_height_mm + 0.6);
+    let start = default_start();
+    let mut rig = AnalyticRig::new(arm.clone(), shifted, sensor, start);
+    let nominal = TargetDescriptor::teachmover_t();
+    let mut engine = Engine::new(arm.clone(), &nominal, config, start).unwrap();
+    let mut events = Vec::new();
+    let result = run(&mut engine, &mut rig, |e| events.push(e.clone()));
+    (Run { result, events }, arm)
+}
+
+fn offset_model() -> coincide_engine::EdgeModel {
+    coincide_engine::EdgeModel {
+        source: "test".into(),
+        waist_offset_deg: Some(DELTA),
+        trigger_height_offset_mm: 0.6,
+        face_heights_mm: vec![4.0, 12.0],
+        line_a_mm: vec![0.8, 0.8],
+        line_b_mm: vec![1.2, 1.2],
+    }
+}
+
+#[test]
+fn with_the_edge_model_the_reported_pose_is_where_an_offset_sensor_really_ends() {
+    let (without, arm) = run_offset_sensor(coincide_engine::EdgeModel::none());
+    let (with, _) = run_offset_sensor(offset_model());
+    let err = |r: &Run| {
+        let truth = arm.wrist(&r.final_truth());
+        let said = r.outcome().wrist;
+        let waist_mm = (r.final_truth().waist_rad - r.outcome().pose.waist_rad) * truth.radial_mm;
+        [
+            truth.radial_mm - said.radial_mm,
+            truth.height_mm - said.height_mm,
+            waist_mm,
+        ]
+    };
+    let (e0, e1) = (err(&without), err(&with));
+    eprintln!("without the model: {e0:?} mm; with it: {e1:?} mm");
+    // Without it the engine is off by about the offsets it does not know.
+    assert!(
+        e0[0].abs() > 0.5 && e0[1].abs() > 0.3 && e0[2].abs() > 0.5,
+        "{e0:?}"
+    );
+    // With it, by the analytic rig's root finding and the cycles' convergence only.
+    for (i, e) in e1.iter().enumerate() {
+        assert!(e.abs() < 2e-3, "component {i}: {e} mm");
+    }
+}
+
+#[test]
+fn an_all_zero_edge_model_changes_nothing_in_any_request_or_result() {
+    let zero = coincide_engine::EdgeModel {
+        trigger_height_offset_mm: 0.0,
+        line_a_mm: vec![0.0, 0.0],
+        line_b_mm: vec![0.0, 0.0],
+        ..offset_model()
+    };
+    for start in [default_start(), Joints::from_deg(-12.0, 36.0, 276.0)] {
+        let plain = run_from(start, EngineConfig::default());
+        let zeroed = run_from(
+            start,
+            EngineConfig {
+                edge_model: zero.clone(),
+                ..EngineConfig::default()
+            },
+        );
+        assert_eq!(plain.events.len(), zeroed.events.len());
+        for (a, b) in plain.events.iter().zip(&zeroed.events) {
+            assert_eq!(a.request, b.request);
+            assert_eq!(a.observation, b.observation);
+            assert_eq!(a.truth, b.truth);
+        }
+        let (a, b) = (plain.outcome(), zeroed.outcome());
+        assert_eq!(a.pose, b.pose);
+        assert_eq!(a.offsets, b.offsets);
+        assert_eq!(a.wrist, b.wrist);
+    }
+}

@@ -63,6 +63,10 @@ pub struct EngineConfig {
     /// how far above it may fire (mm): what "not fired" and "fired" tell the engine
     /// about the face's height, with an uncertain start.
     pub trigger_margin_mm: f64,
+    /// Where the sensor switches relative to the report's ideal sensor, per kind of fix
+    /// (see [`crate::EdgeModel`]); applied at each fix and in the final pose. The
+    /// default, all zero, is the ideal sensor's.
+    pub edge_model: crate::EdgeModel,
 }
 
 impl Default for EngineConfig {
@@ -87,6 +91,7 @@ impl Default for EngineConfig {
             start_uncertainty_deg: [0.0; 3],
             start_region: crate::StartRegion::default(),
             trigger_margin_mm: 0.3,
+            edge_model: crate::EdgeModel::none(),
         }
     }
 }
@@ -192,6 +197,7 @@ impl EngineConfig {
             ),
         ];
         self.start_region.validate()?;
+        self.edge_model.validate(self.waist_offset_deg)?;
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 let why = if name == "engine.min_clearance_mm" {

@@ -21,10 +21,12 @@ use crate::model::{from_vertical_rad, Geometry};
 
 mod belief;
 mod config;
+mod edge;
 mod error;
 mod protocol;
 
 pub use config::EngineConfig;
+pub use edge::EdgeModel;
 pub use error::{ConfigErrorText, EngineError};
 pub use protocol::{
     Action, EdgeReport, Observation, Outcome, Phase, Request, Seek, SeekOutcome, Until,
@@ -163,9 +165,12 @@ impl Engine {
         &self.config
     }
 
-    /// The wrist height at which the sensor fires, D = L3 + h.
+    /// The wrist height at which the sensor fires, D = L3 + h, with the edge model's
+    /// trigger-height offset (zero for the ideal sensor).
     pub fn d_mm(&self) -> f64 {
-        self.arm.l3_mm + self.config.trigger_height_mm
+        self.arm.l3_mm
+            + self.config.trigger_height_mm
+            + self.config.edge_model.trigger_height_offset_mm
     }
 
     /// The tolerance B_o on the forearm's angle from vertical (rad), with the clearance.
@@ -204,9 +209,18 @@ impl Engine {
         wrap_pi(waist_rad - self.line_a_azimuth_rad)
     }
 
-    /// The model geometry at the arm's current waist angle.
+    /// The model geometry at the arm's current waist angle, with line B where the
+    /// sensor releases at the face height of `pose` (the edge model's offset; zero for
+    /// the ideal sensor).
     fn geometry_at(&self, pose: &Joints) -> Geometry {
-        let k = self.k_mm / self.waist_from_line_a(pose.waist_rad).cos();
+        let face = self.arm.sensor_face(pose).height_mm;
+        self.geometry_with_face(pose, face)
+    }
+
+    /// [`Engine::geometry_at`] with line B's offset taken at the face height `face_mm`.
+    fn geometry_with_face(&self, pose: &Joints, face_mm: f64) -> Geometry {
+        let k = self.k_mm / self.waist_from_line_a(pose.waist_rad).cos()
+            + self.config.edge_model.line_b_at(face_mm);
         Geometry::new(&self.arm, k, self.d_mm())
     }
 
@@ -342,7 +356,10 @@ impl Engine {
                     .target
                     .line_a_azimuth_at_radius(radius)
                     .unwrap_or(self.line_a_azimuth_rad);
-                self.fix(Joint::Waist, azimuth)?;
+                // A real sensor releases before W reaches the line (the edge model).
+                let face = self.arm.sensor_face(&pose).height_mm;
+                let short = self.config.edge_model.line_a_at(face) / radius;
+                self.fix(Joint::Waist, azimuth - self.side.sign() * short)?;
                 self.spread.waist_rad = 0.0;
                 let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
@@ -777,10 +794,24 @@ impl Engine {
     fn after_step2(&mut self, phase: Phase) -> Result<(), EngineError> {
         self.found(phase)?;
         let pose = self.pose()?;
-        let g = self.geometry_at(&pose);
-        let b = g
+        let mut g = self.geometry_at(&pose);
+        let mut b = g
             .step2(pose.shoulder_rad)
             .map_err(|source| EngineError::Model { phase, source })?;
+        if !self.config.edge_model.line_b_mm.is_empty() {
+            // Line B's offset at the face height where W is on it: twice, from the
+            // estimate's height (it moves by the offset's slope times the change).
+            for _ in 0..2 {
+                let at = Joints {
+                    elbow_rad: b,
+                    ..pose
+                };
+                g = self.geometry_at(&at);
+                b = g
+                    .step2(pose.shoulder_rad)
+                    .map_err(|source| EngineError::Model { phase, source })?;
+            }
+        }
         if self.uncertain() {
             // Line B's crossing from every consistent shoulder angle, and 2 mm of the
             // sensor's edge offset along the arm's plane.
@@ -800,13 +831,20 @@ impl Engine {
     fn finish(&mut self) -> Result<Action, EngineError> {
         let registers = self.last()?.registers;
         let pose_now = self.pose()?;
-        let g = self.geometry_at(&pose_now);
-        let fixed = g
-            .fixed_point(self.b_r())
-            .map_err(|source| EngineError::Model {
-                phase: Phase::Step2(self.config.cycles),
-                source,
-            })?;
+        let model_error = |source| EngineError::Model {
+            phase: Phase::Step2(self.config.cycles),
+            source,
+        };
+        let mut g = self.geometry_at(&pose_now);
+        let mut fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
+        if !self.config.edge_model.line_b_mm.is_empty() {
+            // Line B where the sensor releases at the fixed point's own face height.
+            for _ in 0..3 {
+                let face = fixed.y_g_mm - self.arm.l3_mm;
+                g = self.geometry_with_face(&pose_now, face);
+                fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
+            }
+        }
         let pose = Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad);
         self.finished = true;
         self.awaiting = None;

@@ -5,7 +5,7 @@
 
 use std::ffi::OsString;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use coincide_run::{
@@ -275,6 +275,14 @@ pub struct SimArgs {
     /// uncertain start the engine stops when the signal does not rise.
     #[arg(long)]
     pub dead_sensor: bool,
+    /// Edge compensation: where the physical sensor switches relative to the report's
+    /// ideal sensor (its trigger height over this paper, its release before line A and
+    /// line B), applied by the engine at each fix and in the final pose. `model`: computed
+    /// from the sensor model for this sensor, artwork and paper (milliseconds on the cpu
+    /// backend); `none`: the ideal sensor assumed (the uncompensated procedure); or a
+    /// calibration FILE written by `coincide calibrate`.
+    #[arg(long, value_name = "model|none|FILE", default_value = "model")]
+    pub compensation: String,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -294,7 +302,10 @@ impl SimArgs {
             Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
             None => None,
         };
+        let mut settings = self.engine.settings()?;
+        let compensation = parse_compensation(&self.compensation, &mut settings)?;
         Ok(RunSpec {
+            compensation,
             sensor: self.sensor.unwrap_or(SensorKind::Physical),
             backend: self.backend,
             start_deg,
@@ -310,10 +321,29 @@ impl SimArgs {
             artwork,
             inks,
             dead_sensor: self.dead_sensor,
-            settings: self.engine.settings()?,
+            settings,
             ..RunSpec::default()
         })
     }
+}
+
+/// `--compensation model|none|FILE`: a calibration file's edge model goes into the
+/// engine's settings as given.
+pub fn parse_compensation(
+    text: &str,
+    settings: &mut coincide_run::Settings,
+) -> Result<coincide_run::Compensation, Error> {
+    use coincide_run::Compensation;
+    Ok(match text.trim() {
+        "model" => Compensation::Model,
+        "none" => Compensation::None,
+        path => {
+            let file = coincide_run::compensation::CalibrationFile::read(Path::new(path))?;
+            settings.engine.edge_model = file.edge_model;
+            settings.validate_engine()?;
+            Compensation::Given
+        }
+    })
 }
 
 /// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.

@@ -414,6 +414,7 @@ pub fn stepped_rig(
     Ok(match spec.sensor {
         SensorKind::Ideal => {
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
+            crate::compensation::apply(spec.compensation, None, &mut s, &target)?;
             let report = SensorReport::ideal(&s);
             let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
             (rig, report, s)
@@ -421,6 +422,13 @@ pub fn stepped_rig(
         SensorKind::Physical => {
             let mut built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
             s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(built.sensing_floor_mm);
+            // The model is of the sensor as configured, before any fault.
+            crate::compensation::apply(
+                spec.compensation,
+                Some(&mut built.sensor),
+                &mut s,
+                &target,
+            )?;
             built.sensor.set_dead(spec.dead_sensor);
             let rig =
                 SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)

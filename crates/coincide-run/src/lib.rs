@@ -15,6 +15,8 @@
 //!   run that failed.
 #![warn(unreachable_pub)]
 
+pub mod calibrate;
+pub mod compensation;
 mod error;
 mod execute;
 mod replay;
@@ -26,6 +28,7 @@ mod spec;
 pub mod study;
 mod text;
 
+pub use compensation::Compensation;
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
 pub use replay::{

@@ -41,6 +41,9 @@ pub struct PhysicalSpec {
     /// A tilt of the package (deg, about and across the baseline), with the thresholds
     /// of the untilted calibration.
     pub tilt_deg: Option<[f64; 2]>,
+    /// Where the engine's edge model comes from.
+    #[serde(default = "crate::Compensation::absent")]
+    pub compensation: crate::Compensation,
 }
 
 impl PhysicalSpec {

@@ -15,7 +15,7 @@ use crate::settings::Settings;
 /// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged. Before
 /// version 3, backend `cpu` named the reference integrator (now `reference`; `cpu` is
 /// the fast method): [`RunSpec::upgrade`] reads it so.
-pub const RUN_SPEC_VERSION: u32 = 3;
+pub const RUN_SPEC_VERSION: u32 = 4;
 
 fn version_1() -> u32 {
     1
@@ -166,6 +166,10 @@ pub struct RunSpec {
     pub dead_sensor: bool,
     /// The live link, with `rig = live`.
     pub live: Option<LiveSpec>,
+    /// Where the engine's edge model comes from (version 4; before it, the settings'
+    /// edge model, which did not exist: none).
+    #[serde(default = "crate::Compensation::absent")]
+    pub compensation: crate::Compensation,
     pub settings: Settings,
 }
 
@@ -208,6 +212,7 @@ impl Default for RunSpec {
             inks: None,
             dead_sensor: false,
             live: None,
+            compensation: crate::Compensation::Model,
             settings: Settings::default(),
         }
     }
@@ -258,6 +263,7 @@ impl RunSpec {
             ink: self.ink.clone(),
             inks: self.inks.clone(),
             artwork: self.artwork.clone(),
+            compensation: self.compensation,
             baseline_deg: self.baseline_deg,
             backend: self.backend,
             paper_reflectance: None,

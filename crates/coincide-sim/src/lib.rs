@@ -263,6 +263,32 @@ impl PhysicalSensor {
         trigger.update(v) != fired
     }
 
+    /// The first change along `path` of a sensor that was `fired`, without noise and
+    /// with every pose evaluated (one batch): the mean sensor, for the edge model. It
+    /// draws no noise, so the runs after it are those without it.
+    pub fn first_change_noiseless(
+        &mut self,
+        fired: bool,
+        path: &[FacePose],
+    ) -> Result<Option<usize>, RenderError> {
+        // Not the rig's work: its counters and last signal are left as they were.
+        let saved = (
+            self.last_signal_v,
+            self.evaluations,
+            self.dispatches,
+            self.table_hits,
+        );
+        let flux = self.flux(path);
+        let found = flux.map(|f| f.iter().position(|f| self.changes(fired, *f)));
+        (
+            self.last_signal_v,
+            self.evaluations,
+            self.dispatches,
+            self.table_hits,
+        ) = saved;
+        found
+    }
+
     /// A fault: the sensor sees no light (dead, unplugged, its window covered); the
     /// signal stays at the dark level and it never fires.
     pub fn set_dead(&mut self, dead: bool) {

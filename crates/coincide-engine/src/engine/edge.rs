@@ -42,6 +42,18 @@ pub struct EdgeModel {
     /// Line B, found by the elbow turning inward until the sensor releases: W's radial
     /// distance outside line B (mm, along the arm's plane) at the release.
     pub line_b_mm: Vec<f64>,
+    /// How finely the rig's seeks stop (half-steps; 0: continuously, as the analytic
+    /// rig's). A seek stops at the first step whose state changed, so the switch lies
+    /// on average half a step before it: the engine takes it there, and reports the
+    /// final pose from its fixes (the registers past the switch included) rather than
+    /// as the model's fixed point.
+    pub seek_step_half_steps: f64,
+    /// After line A the waist turns back δ and this much more, then forward again by
+    /// this; each back rotation B_r of the elbow likewise (deg; 0: straight back, as
+    /// the report). The joint's play is then taken up the same way as when it was
+    /// fixed, so its register means what it meant at the fix (the next step 1 relies on
+    /// the elbow's).
+    pub takeup_deg: f64,
 }
 
 impl Default for EdgeModel {
@@ -63,14 +75,18 @@ impl EdgeModel {
             face_heights_mm: Vec::new(),
             line_a_mm: Vec::new(),
             line_b_mm: Vec::new(),
+            seek_step_half_steps: 0.0,
+            takeup_deg: 0.0,
         }
     }
 
-    /// Whether every offset is zero.
+    /// Whether every offset is zero and the procedure is the report's.
     pub fn is_zero(&self) -> bool {
         self.trigger_height_offset_mm == 0.0
             && self.line_a_mm.iter().all(|x| *x == 0.0)
             && self.line_b_mm.iter().all(|x| *x == 0.0)
+            && self.seek_step_half_steps == 0.0
+            && self.takeup_deg == 0.0
     }
 
     /// W's distance short of line A at the release, with the face at `face_mm`.
@@ -135,6 +151,22 @@ impl EdgeModel {
                 format!("must lie in [−{MAX_OFFSET_MM}, {MAX_OFFSET_MM}] mm"),
             ));
         }
+        for (name, v, hi) in [
+            (
+                "engine.edge_model.seek_step_half_steps",
+                self.seek_step_half_steps,
+                100.0,
+            ),
+            ("engine.edge_model.takeup_deg", self.takeup_deg, 10.0),
+        ] {
+            if !(v.is_finite() && (0.0..=hi).contains(&v)) {
+                return Err(ConfigError::out_of_range(
+                    name,
+                    v,
+                    format!("must lie in [0, {hi}]"),
+                ));
+            }
+        }
         if let Some(d) = self.waist_offset_deg {
             if self.line_b_mm.iter().any(|x| *x != 0.0) && (d - waist_offset_deg).abs() > 1e-6 {
                 return Err(ConfigError::out_of_range(
@@ -182,6 +214,8 @@ mod tests {
             face_heights_mm: vec![6.0, 8.0, 10.0],
             line_a_mm: vec![1.0, 2.0, 4.0],
             line_b_mm: vec![-1.0, 0.0, 1.0],
+            seek_step_half_steps: 1.0,
+            takeup_deg: 1.0,
         }
     }
 

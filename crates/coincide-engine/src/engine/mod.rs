@@ -69,6 +69,9 @@ pub struct Engine {
     /// At the start of an uncertain descent: the signal (V) and the estimate's face
     /// height (mm), to tell a silent sensor from a high start.
     descent_start: Option<(f64, f64)>,
+    /// The waist's take-up move after line A is still to come (the edge model's).
+    takeup_pending: bool,
+    takeup_joint: Joint,
 }
 
 /// What an answer to an edge seek leads to.
@@ -158,6 +161,8 @@ impl Engine {
             descents: 0,
             fired_face_mm: None,
             descent_start: None,
+            takeup_pending: false,
+            takeup_joint: Joint::Waist,
         })
     }
 
@@ -275,6 +280,15 @@ impl Engine {
             Some((j, reading)) if j == joint => reading,
             _ => self.last()?.registers.get(joint),
         };
+        // A stepped seek stops at the first step past the switch: on average the switch
+        // lies half a step back along the seek (the edge model says how fine a step is).
+        let step = self.config.edge_model.seek_step_half_steps;
+        let reg = match self.last_seek {
+            Some(seek) if step > 0.0 && seek.joint == joint => {
+                reg - seek.delta_rad.signum() * 0.5 * step / self.arm.half_steps_per_rad.get(joint)
+            }
+            _ => reg,
+        };
         self.offset.set(joint, ws_rad - reg);
         Ok(())
     }
@@ -361,8 +375,23 @@ impl Engine {
                 let short = self.config.edge_model.line_a_at(face) / radius;
                 self.fix(Joint::Waist, azimuth - self.side.sign() * short)?;
                 self.spread.waist_rad = 0.0;
-                let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
+                // Back δ, and the take-up beyond it, to come forward again over it.
+                let takeup = self.config.edge_model.takeup_deg.to_radians();
+                self.takeup_pending = takeup > 0.0;
+                self.takeup_joint = Joint::Waist;
+                let delta =
+                    -self.side.sign() * (self.config.waist_offset_deg.to_radians() + takeup);
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
+            }
+            Phase::WaistOffset | Phase::BackElbow(_) if self.takeup_pending => {
+                // Forward again over the take-up, the way the joint was fixed.
+                self.takeup_pending = false;
+                let takeup = self.config.edge_model.takeup_deg.to_radians();
+                let forward = match self.takeup_joint {
+                    Joint::Waist => self.side.sign() * takeup,
+                    _ => -takeup,
+                };
+                self.motion(phase, self.takeup_joint, forward)
             }
             Phase::WaistOffset => self.lift_then(Phase::Lift(0), Phase::Step1(0)),
             Phase::Lift(c) => self.step1(Phase::Step1(c)),
@@ -377,7 +406,12 @@ impl Engine {
                 }
                 self.motion(Phase::BackShoulder(c + 1), Joint::Shoulder, self.a_r())
             }
-            Phase::BackShoulder(c) => self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r()),
+            Phase::BackShoulder(c) => {
+                let takeup = self.config.edge_model.takeup_deg.to_radians();
+                self.takeup_pending = takeup > 0.0;
+                self.takeup_joint = Joint::Elbow;
+                self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r() + takeup)
+            }
             Phase::BackElbow(c) => self.lift_then(Phase::Lift(c), Phase::Step1(c)),
             Phase::Retreat(n) => self.reread(n),
             Phase::Reread(_) => Err(EngineError::Protocol("a reread outside an edge reading")),
@@ -845,7 +879,14 @@ impl Engine {
                 fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
             }
         }
-        let pose = Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad);
+        // The model's fixed point, which the cycles converge to; a compensating engine
+        // reports its fixes instead, which are the fixed point to within the cycles'
+        // convergence and include what the last seeks overshot their switch points.
+        let pose = if self.config.edge_model.seek_step_half_steps > 0.0 {
+            pose_now
+        } else {
+            Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad)
+        };
         self.finished = true;
         self.awaiting = None;
         Ok(Action::Done(Outcome {

@@ -255,17 +255,28 @@ impl Runner {
     ) -> Result<Self, Error> {
         let mut settings = settings;
         let (sensor, report): (Box<dyn PathSensor>, SensorReport) = match sim.sensor {
-            crate::SensorKind::Ideal => (
-                Box::new(IdealPathSensor::new(
-                    IdealSensor::new(settings.engine.trigger_height_mm),
-                    settings.target.clone(),
-                )),
-                SensorReport::ideal(&settings),
-            ),
+            crate::SensorKind::Ideal => {
+                let printed = settings.target.clone();
+                crate::compensation::apply(physical.compensation, None, &mut settings, &printed)?;
+                (
+                    Box::new(IdealPathSensor::new(
+                        IdealSensor::new(settings.engine.trigger_height_mm),
+                        settings.target.clone(),
+                    )),
+                    SensorReport::ideal(&settings),
+                )
+            }
             crate::SensorKind::Physical => {
-                let b = physical_sensor(physical, &settings, &settings.target, verbose, notes)?;
+                let mut b = physical_sensor(physical, &settings, &settings.target, verbose, notes)?;
                 settings.engine.sensing_floor_mm =
                     settings.engine.sensing_floor_mm.max(b.sensing_floor_mm);
+                let printed = settings.target.clone();
+                crate::compensation::apply(
+                    physical.compensation,
+                    Some(&mut b.sensor),
+                    &mut settings,
+                    &printed,
+                )?;
                 (
                     Box::new(b.sensor),
                     SensorReport::Physical(Box::new(b.report)),

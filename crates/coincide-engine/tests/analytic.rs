@@ -380,6 +380,9 @@ fn offset_model() -> coincide_engine::EdgeModel {
         face_heights_mm: vec![4.0, 12.0],
         line_a_mm: vec![0.8, 0.8],
         line_b_mm: vec![1.2, 1.2],
+        // The analytic rig's seeks are continuous; it has no play.
+        seek_step_half_steps: 0.0,
+        takeup_deg: 0.0,
     }
 }
 

@@ -341,3 +341,41 @@ fn too_small_a_retreat_is_named() {
     };
     assert!(e.to_string().contains("edge_retreat_deg"), "{e}");
 }
+
+/// The joints' errors (true − reported, half-steps) of a run with the ideal sensor.
+fn joint_errors(actuators: Actuators, config: EngineConfig) -> [f64; 3] {
+    let (out, _, rig) = run_stepped_with(actuators, config);
+    let out = out.unwrap();
+    let arm = ArmConfig::teachmover();
+    let truth = rig.truth_pose();
+    [Joint::Waist, Joint::Shoulder, Joint::Elbow]
+        .map(|j| (truth.get(j) - out.pose.get(j)) * arm.half_steps_per_rad.get(j))
+}
+
+#[test]
+fn taking_up_the_play_and_half_a_step_leave_no_backlash_in_the_reported_pose() {
+    let play = Actuators {
+        backlash_half_steps: [4, 4, 4],
+        ..Actuators::default()
+    };
+    let plain = joint_errors(play.clone(), EngineConfig::default());
+    let stepped = EngineConfig {
+        edge_model: coincide_engine::EdgeModel {
+            seek_step_half_steps: 1.0,
+            takeup_deg: 1.0,
+            ..coincide_engine::EdgeModel::none()
+        },
+        ..EngineConfig::default()
+    };
+    let compensated = joint_errors(play, stepped.clone());
+    let without_play = joint_errors(Actuators::default(), stepped);
+    eprintln!("report's procedure {plain:?}, compensated {compensated:?}, no play {without_play:?}");
+    // The report's procedure turns the waist straight back δ: its play is lost there.
+    assert!(plain[0].abs() >= 3.0, "{plain:?}");
+    for (e, f) in compensated.iter().zip(without_play) {
+        // The same as without play, to a fraction of a half-step (the play only delays
+        // the seeks' starts), and within the half-step a seek stops in.
+        assert!((e - f).abs() < 0.25, "{compensated:?} vs {without_play:?}");
+        assert!(e.abs() <= 1.0, "{compensated:?}");
+    }
+}

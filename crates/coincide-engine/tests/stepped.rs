@@ -358,7 +358,7 @@ fn taking_up_the_play_and_half_a_step_leave_no_backlash_in_the_reported_pose() {
         backlash_half_steps: [4, 4, 4],
         ..Actuators::default()
     };
-    let plain = joint_errors(play.clone(), EngineConfig::default());
+    let plain = joint_errors(play, EngineConfig::default());
     let stepped = EngineConfig {
         edge_model: coincide_engine::EdgeModel {
             seek_step_half_steps: 1.0,

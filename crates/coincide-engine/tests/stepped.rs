@@ -369,7 +369,9 @@ fn taking_up_the_play_and_half_a_step_leave_no_backlash_in_the_reported_pose() {
     };
     let compensated = joint_errors(play, stepped.clone());
     let without_play = joint_errors(Actuators::default(), stepped);
-    eprintln!("report's procedure {plain:?}, compensated {compensated:?}, no play {without_play:?}");
+    eprintln!(
+        "report's procedure {plain:?}, compensated {compensated:?}, no play {without_play:?}"
+    );
     // The report's procedure turns the waist straight back δ: its play is lost there.
     assert!(plain[0].abs() >= 3.0, "{plain:?}");
     for (e, f) in compensated.iter().zip(without_play) {

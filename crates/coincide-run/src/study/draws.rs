@@ -121,6 +121,9 @@ impl Draw {
 pub(crate) struct Runner {
     sensor: Option<Box<dyn PathSensor>>,
     pub(crate) settings: Settings,
+    /// The settings without edge compensation, where the study runs every draw both
+    /// ways (side by side).
+    plain: Option<Settings>,
     pub(crate) report: SensorReport,
 }
 
@@ -221,6 +224,7 @@ impl Runner {
                     .map(|s| Runner {
                         sensor: Some(s),
                         settings: self.settings.clone(),
+                        plain: self.plain.clone(),
                         report: self.report.clone(),
                     })
                     .collect()
@@ -241,19 +245,24 @@ impl Runner {
         Some(Runner {
             sensor,
             settings: self.settings.clone(),
+            plain: self.plain.clone(),
             report: self.report.clone(),
         })
     }
 
-    /// The sensor of `sim` for `settings` (a sweep's value changes them) and `physical`.
+    /// The sensor of `sim` for `settings` (a sweep's value changes them) and `physical`,
+    /// the engine's edge model as `physical.compensation` says; with `compare`, every
+    /// draw is run without compensation too (where there is one to compare).
     pub(crate) fn new(
         sim: &SimStudy,
         settings: Settings,
         physical: &PhysicalSpec,
+        compare: bool,
         verbose: bool,
         notes: &mut dyn std::io::Write,
     ) -> Result<Self, Error> {
         let mut settings = settings;
+        let mut plain = None;
         let (sensor, report): (Box<dyn PathSensor>, SensorReport) = match sim.sensor {
             crate::SensorKind::Ideal => {
                 let printed = settings.target.clone();
@@ -271,6 +280,11 @@ impl Runner {
                 settings.engine.sensing_floor_mm =
                     settings.engine.sensing_floor_mm.max(b.sensing_floor_mm);
                 let printed = settings.target.clone();
+                if compare && physical.compensation != crate::Compensation::None {
+                    let mut s = settings.clone();
+                    s.engine.edge_model = coincide_engine::EdgeModel::none();
+                    plain = Some(s);
+                }
                 crate::compensation::apply(
                     physical.compensation,
                     Some(&mut b.sensor),
@@ -286,14 +300,13 @@ impl Runner {
         Ok(Self {
             sensor: Some(sensor),
             settings,
+            plain,
             report,
         })
     }
 
-    /// Runs the initialization of `draw` on the stepped rig: the rig starts `travel`
-    /// before the start pose and moves there, then the engine runs from `estimate`
-    /// (`None`: the true start, a perfect operator). The row keeps the lowest face height
-    /// the arm reached and whether it touched the surface.
+    /// Runs the initialization of `draw` (see [`Runner::run_with`]), and again without
+    /// compensation where this runner compares.
     pub(crate) fn run(
         &mut self,
         sim: &SimStudy,
@@ -301,7 +314,27 @@ impl Runner {
         draw: Draw,
         estimate: Option<Joints>,
     ) -> RunRow {
-        let s = &self.settings;
+        let settings = self.settings.clone();
+        let plain = self.plain.clone();
+        let mut row = self.run_with(&settings, sim, index, draw.clone(), estimate);
+        if let Some(p) = plain {
+            row.uncompensated = Some(self.run_with(&p, sim, index, draw, estimate).result);
+        }
+        row
+    }
+
+    /// Runs the initialization of `draw` on the stepped rig: the rig starts `travel`
+    /// before the start pose and moves there, then the engine runs from `estimate`
+    /// (`None`: the true start, a perfect operator). The row keeps the lowest face height
+    /// the arm reached and whether it touched the surface.
+    fn run_with(
+        &mut self,
+        s: &Settings,
+        sim: &SimStudy,
+        index: u64,
+        draw: Draw,
+        estimate: Option<Joints>,
+    ) -> RunRow {
         let Some(mut sensor) = self.sensor.take() else {
             return row(
                 index,
@@ -417,5 +450,6 @@ fn row(
         value: None,
         lowest_face_mm,
         result: result.unwrap_or_else(|failed| failed),
+        uncompensated: None,
     }
 }

@@ -192,6 +192,35 @@ pub struct RunRow {
     pub lowest_face_mm: Option<f64>,
     #[serde(flatten)]
     pub result: RunResult,
+    /// The same draw run again without edge compensation, where the study compares
+    /// (the physical sensor with a compensation other than `none`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncompensated: Option<RunResult>,
+}
+
+impl RunResult {
+    /// The wrist error (µm), for a run that finished.
+    pub fn error_um(&self) -> Option<[f64; 2]> {
+        match self {
+            RunResult::Ok {
+                error_x_um,
+                error_y_um,
+                ..
+            } => Some([*error_x_um, *error_y_um]),
+            RunResult::Failed { .. } => None,
+        }
+    }
+
+    /// The joint errors (half-steps), for a run that finished.
+    pub fn joint_error_half_steps(&self) -> Option<[i64; 3]> {
+        match self {
+            RunResult::Ok {
+                joint_error_half_steps,
+                ..
+            } => Some(*joint_error_half_steps),
+            RunResult::Failed { .. } => None,
+        }
+    }
 }
 
 impl RunRow {
@@ -258,7 +287,7 @@ impl std::fmt::Display for Failure {
 /// Every run as a CSV table: inputs, status, results, error message.
 pub fn runs_csv(rows: &[RunRow]) -> String {
     let mut c = String::from(
-        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,lowest_face_mm,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,contact,error\n",
+        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,lowest_face_mm,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,contact,error,uncompensated_status,uncompensated_error_x_um,uncompensated_error_y_um\n",
     );
     for r in rows {
         let d = &r.draw;
@@ -275,16 +304,23 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
             d.travel_deg[2],
             r.lowest_face_mm.map_or(String::new(), |h| h.to_string())
         );
+        let tail = match &r.uncompensated {
+            None => ",,".to_string(),
+            Some(u) => match u.error_um() {
+                Some([x, y]) => format!("ok,{x},{y}"),
+                None => "failed,,".to_string(),
+            },
+        };
         match &r.result {
             RunResult::Ok {
                 error_x_um,
                 error_y_um,
                 joint_error_half_steps: [w, s, e],
             } => c.push_str(&format!(
-                "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},false,\n"
+                "{head},ok,{error_x_um},{error_y_um},{w},{s},{e},false,,{tail}\n"
             )),
             RunResult::Failed { error, contact, .. } => c.push_str(&format!(
-                "{head},failed,,,,,,{contact},\"{}\"\n",
+                "{head},failed,,,,,,{contact},\"{}\",{tail}\n",
                 error.replace('"', "\"\"").replace('\n', " ")
             )),
         }

@@ -41,7 +41,14 @@ impl RepeatabilitySpec {
         progress: &mut dyn FnMut(u64, u64),
     ) -> Result<(Vec<RunRow>, Option<SensorReport>), Error> {
         let sim = &self.sim;
-        let mut runner = Runner::new(sim, sim.settings.clone(), &sim.physical, verbose, notes)?;
+        let mut runner = Runner::new(
+            sim,
+            sim.settings.clone(),
+            &sim.physical,
+            true,
+            verbose,
+            notes,
+        )?;
         let indices = shard.indices(u64::from(self.runs));
         let job = |i| {
             let draw = Draw::new(sim.seed, i, sim.start(), sim.spread_deg, sim.travel_deg);
@@ -76,10 +83,13 @@ pub struct RepeatabilitySummary {
     pub failed: usize,
     /// Every run that stopped, with its start, travel and seed.
     pub failures: Vec<Failure>,
-    /// True final wrist − fixed point (µm), over the runs that finished.
+    /// True final wrist − the reported pose's (µm), over the runs that finished.
     pub error_um: XySummary,
-    /// True joints − fixed-point pose (half-steps).
+    /// True joints − the reported pose (half-steps).
     pub joint_error_half_steps: JointSummary,
+    /// The same draws without edge compensation, where the study compared.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncompensated: Option<Side>,
     /// Compute time, all shards together (s).
     pub wall_time_s: f64,
     pub config: RepeatabilitySpec,
@@ -87,38 +97,80 @@ pub struct RepeatabilitySummary {
     pub sensor: Option<SensorReport>,
 }
 
+/// The summaries of one way of running the draws (with or without compensation).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Side {
+    pub succeeded: usize,
+    pub failed: usize,
+    /// True final wrist − the reported pose's (µm).
+    pub error_um: XySummary,
+    /// True joints − the reported pose (half-steps).
+    pub joint_error_half_steps: JointSummary,
+}
+
+impl Side {
+    /// The summaries over `results`, in order.
+    pub fn of<'a>(results: impl Iterator<Item = &'a super::RunResult>) -> Self {
+        let results: Vec<&super::RunResult> = results.collect();
+        let errors: Vec<[f64; 2]> = results.iter().filter_map(|r| r.error_um()).collect();
+        let joints: Vec<[i64; 3]> = results
+            .iter()
+            .filter_map(|r| r.joint_error_half_steps())
+            .collect();
+        let col = |k: usize| errors.iter().map(|e| e[k]).collect::<Vec<f64>>();
+        let joint = |k: usize| Summary::of(&joints.iter().map(|j| j[k] as f64).collect::<Vec<_>>());
+        Self {
+            succeeded: errors.len(),
+            failed: results.len() - errors.len(),
+            error_um: XySummary {
+                x: Summary::of(&col(0)),
+                y: Summary::of(&col(1)),
+            },
+            joint_error_half_steps: JointSummary {
+                waist: joint(0),
+                shoulder: joint(1),
+                elbow: joint(2),
+            },
+        }
+    }
+
+    /// Its lines of a summary's text.
+    fn text(&self) -> String {
+        let mut text = super::stats::stats_line("x (radial)", self.error_um.x.as_ref(), "µm");
+        text.push_str(&super::stats::stats_line(
+            "y (height)",
+            self.error_um.y.as_ref(),
+            "µm",
+        ));
+        text.push_str("true joints − reported pose:\n");
+        let j = &self.joint_error_half_steps;
+        for (k, v) in [
+            ("waist", &j.waist),
+            ("shoulder", &j.shoulder),
+            ("elbow", &j.elbow),
+        ] {
+            text.push_str(&super::stats::stats_line(k, v.as_ref(), "half-steps"));
+        }
+        text
+    }
+}
+
 /// Summarizes a repeatability study's runs (whole or merged).
 pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
     let StudySpec::Repeatability(spec) = &runs.spec else {
         return Err(runs.not_a("repeatability"));
     };
-    let ok: Vec<&RunRow> = runs
-        .rows
-        .iter()
-        .filter(|r| r.error_um().is_some())
-        .collect();
-    let col =
-        |f: &dyn Fn(&RunRow) -> Option<f64>| ok.iter().filter_map(|r| f(r)).collect::<Vec<f64>>();
-    let joint = |k: usize| {
-        Summary::of(&col(&|r| match r.result {
-            super::RunResult::Ok {
-                joint_error_half_steps,
-                ..
-            } => Some(joint_error_half_steps[k] as f64),
-            super::RunResult::Failed { .. } => None,
-        }))
-    };
+    let side = Side::of(runs.rows.iter().map(|r| &r.result));
+    let compared = runs.rows.iter().all(|r| r.uncompensated.is_some()) && !runs.rows.is_empty();
     Ok(RepeatabilitySummary {
         runs: runs.rows.len(),
-        succeeded: ok.len(),
-        failed: runs.rows.len() - ok.len(),
+        succeeded: side.succeeded,
+        failed: side.failed,
         failures: runs.rows.iter().filter_map(Failure::of).collect(),
-        error_um: runs.error_summary(),
-        joint_error_half_steps: JointSummary {
-            waist: joint(0),
-            shoulder: joint(1),
-            elbow: joint(2),
-        },
+        error_um: side.error_um,
+        joint_error_half_steps: side.joint_error_half_steps,
+        uncompensated: compared
+            .then(|| Side::of(runs.rows.iter().filter_map(|r| r.uncompensated.as_ref()))),
         wall_time_s: runs.wall_time_s,
         config: spec.clone(),
         sensor: runs.sensor.clone(),
@@ -131,29 +183,25 @@ impl std::fmt::Display for RepeatabilitySummary {
         let text = {
             let c = &s.config.sim;
             let mut text = format!(
-        "study repeatability: {} runs ({} failed) of `init --rig sim`, {} sensor, backlash {} half-steps, missed steps p = {}, starts within ±{}° of ({}°, {}°, {}°), travel ±{}°, seed {}; {:.1} s\n\nfinal wrist − fixed point:\n",
+        "study repeatability: {} runs ({} failed) of `init --rig sim`, {} sensor, backlash {} half-steps, missed steps p = {}, starts within ±{}° of ({}°, {}°, {}°), travel ±{}°, seed {}; {:.1} s\n\nfinal wrist − reported pose, compensation {}:\n",
         s.runs, s.failed, c.sensor.name(), c.backlash_half_steps, c.missed_step_probability,
         c.spread_deg, c.start_deg[0], c.start_deg[1], c.start_deg[2], c.travel_deg, c.seed,
-        s.wall_time_s
+        s.wall_time_s, c.physical.compensation.name()
     );
-            text.push_str(&super::stats::stats_line(
-                "x (radial)",
-                s.error_um.x.as_ref(),
-                "µm",
-            ));
-            text.push_str(&super::stats::stats_line(
-                "y (height)",
-                s.error_um.y.as_ref(),
-                "µm",
-            ));
-            text.push_str("true joints − fixed-point pose:\n");
-            let j = &s.joint_error_half_steps;
-            for (k, v) in [
-                ("waist", &j.waist),
-                ("shoulder", &j.shoulder),
-                ("elbow", &j.elbow),
-            ] {
-                text.push_str(&super::stats::stats_line(k, v.as_ref(), "half-steps"));
+            let side = Side {
+                succeeded: s.succeeded,
+                failed: s.failed,
+                error_um: s.error_um,
+                joint_error_half_steps: s.joint_error_half_steps,
+            };
+            text.push_str(&side.text());
+            if let Some(u) = &s.uncompensated {
+                text.push_str(&format!(
+                    "\nthe same draws without compensation (the report's ideal sensor assumed; {} failed):\n",
+                    u.failed
+                ));
+                text.push_str(&u.text());
+                text.push('\n');
             }
             for f in s.failures.iter().take(5) {
                 text.push_str(&format!("failed: {f}\n"));
@@ -185,7 +233,7 @@ pub fn histograms(runs: &StudyRuns) -> Vec<Histogram> {
     .filter_map(|(k, (id, axis, label))| {
         Histogram::of(
             id,
-            format!("Final wrist error {axis} (true − fixed point), {n} runs"),
+            format!("Final wrist error {axis} (true − reported), {n} runs"),
             label,
             &col(k),
             20,

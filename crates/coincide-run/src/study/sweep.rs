@@ -169,9 +169,16 @@ impl SweepSpec {
             let v = self.values[vi as usize];
             let first = g == indices.start;
             let built = self.point(v).and_then(|p| {
-                Runner::new(&self.sim, p.settings, &p.physical, verbose && first, notes)
-                    .map(|runner| (runner, p.start))
-                    .map_err(|e| format!("{} = {v}: {e}", self.param.label()))
+                Runner::new(
+                    &self.sim,
+                    p.settings,
+                    &p.physical,
+                    true,
+                    verbose && first,
+                    notes,
+                )
+                .map(|runner| (runner, p.start))
+                .map_err(|e| format!("{} = {v}: {e}", self.param.label()))
             });
             let done = rows.len() as u64;
             let mut part = match built {
@@ -192,6 +199,7 @@ impl SweepSpec {
                             draw: draw(i % per, self.sim.start()),
                             value: None,
                             lowest_face_mm: None,
+                            uncompensated: None,
                             result: RunResult::failed(&why),
                         }
                     })
@@ -241,6 +249,9 @@ pub struct SweepPoint {
     pub failed: usize,
     pub failures: Vec<Failure>,
     pub error_um: super::repeatability::XySummary,
+    /// The same draws without edge compensation, where the sweep compared.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncompensated: Option<super::repeatability::Side>,
     /// The ideal model's error at this value (the analytic rig), where it finishes.
     pub model_error_um: Option<ModelError>,
 }
@@ -287,6 +298,12 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
                     x: Summary::of(&ex),
                     y: Summary::of(&ey),
                 },
+                uncompensated: (!rows.is_empty() && rows.iter().all(|r| r.uncompensated.is_some()))
+                    .then(|| {
+                        super::repeatability::Side::of(
+                            rows.iter().filter_map(|r| r.uncompensated.as_ref()),
+                        )
+                    }),
                 model_error_um: spec
                     .point(*v)
                     .ok()
@@ -307,11 +324,16 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
 impl std::fmt::Display for SweepSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let s = self;
+        let compared = s.points.iter().any(|p| p.uncompensated.is_some());
         let text = {
             let c = &s.config;
             let mut text = format!(
-        "study sweep of {}: {} runs a value ({} sensor, backlash {}), beside the ideal model (analytic rig)\n\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
-        s.param, c.runs_per_value, c.sim.sensor.name(), c.sim.backlash_half_steps, "value", "runs", "failed", "x error (µm) mean ± sd", "y error (µm) mean ± sd", "model x (µm)", "model y (µm)"
+        "study sweep of {}: {} runs a value ({} sensor, backlash {}, compensation {}), beside the ideal model (analytic rig){}\n\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{}\n",
+        s.param, c.runs_per_value, c.sim.sensor.name(), c.sim.backlash_half_steps,
+        c.sim.physical.compensation.name(),
+        if compared { " and the same draws without compensation" } else { "" },
+        "value", "runs", "failed", "x error (µm) mean ± sd", "y error (µm) mean ± sd", "model x (µm)", "model y (µm)",
+        if compared { format!("  {:>22}  {:>22}", "x without (µm)", "y without (µm)") } else { String::new() }
     );
             for p in &s.points {
                 let ms = |v: &Option<Summary>| {
@@ -324,8 +346,11 @@ impl std::fmt::Display for SweepSummary {
                         .as_ref()
                         .map_or("—".into(), |m| format!("{:+.4}", f(m)))
                 };
+                let without = p.uncompensated.as_ref().map_or(String::new(), |u| {
+                    format!("  {:>22}  {:>22}", ms(&u.error_um.x), ms(&u.error_um.y))
+                });
                 text.push_str(&format!(
-                    "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}\n",
+                    "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{without}\n",
                     p.value,
                     p.runs,
                     p.failed,
@@ -349,6 +374,7 @@ impl SweepSummary {
     pub fn figures(&self) -> Vec<Figure> {
         let s = self;
         let sensor = s.config.sim.sensor.name();
+        let compared = s.points.iter().any(|p| p.uncompensated.is_some());
         let figure = |id, axis: usize| {
             let pick = |v: &Option<Summary>| v.map(|v| v.mean);
             let name = ["x", "y"][axis];
@@ -357,24 +383,44 @@ impl SweepSummary {
                 title: format!("Final wrist error {name} vs {}", s.param),
                 x_label: s.param,
                 y_label: "wrist error (µm)",
-                series: vec![
-                    Series {
-                        name: format!("simulated ({sensor} sensor, half-steps), mean"),
+                series: [
+                    Some(Series {
+                        name: format!(
+                            "simulated ({sensor} sensor, half-steps, compensation {}), mean",
+                            s.config.sim.physical.compensation.name()
+                        ),
                         points: s
                             .points
                             .iter()
                             .map(|p| (p.value, pick([&p.error_um.x, &p.error_um.y][axis])))
                             .collect(),
-                    },
-                    Series {
+                    }),
+                    compared.then(|| Series {
+                        name: "the same draws without compensation, mean".into(),
+                        points: s
+                            .points
+                            .iter()
+                            .map(|p| {
+                                let u = p.uncompensated.as_ref();
+                                (
+                                    p.value,
+                                    u.and_then(|u| pick([&u.error_um.x, &u.error_um.y][axis])),
+                                )
+                            })
+                            .collect(),
+                    }),
+                    Some(Series {
                         name: "ideal model (analytic rig)".into(),
                         points: s
                             .points
                             .iter()
                             .map(|p| (p.value, p.model_error_um.map(|m| [m.x, m.y][axis])))
                             .collect(),
-                    },
-                ],
+                    }),
+                ]
+                .into_iter()
+                .flatten()
+                .collect(),
                 reference_lines: vec![],
                 caption: String::new(),
             }

@@ -96,10 +96,14 @@ pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
                         hit - 4
                     ))
                 }
-                // An index the collection does not hold, with a plausible length: a
-                // damaged reference (other bytes that happen to hold the address are
-                // left alone).
-                None if u64::from(length) <= *size && length > 0 => {
+                // An index the collection does not hold, with the length of one of its
+                // objects: a genuine reference whose index was damaged. Other bytes that
+                // happen to hold the address (a dimension, a key, table data) are left
+                // alone: their neighbours are not an object's length.
+                None if length > 0
+                    && u64::from(length) <= *size
+                    && objects.values().any(|&o| o == u64::from(length)) =>
+                {
                     return Err(format!(
                         "a variable-length text at byte {} names global heap object {index}, which its collection does not hold",
                         hit - 4

@@ -44,6 +44,12 @@ fn against_faulty_emulator(
         args.extend(["--sensor-port", p.as_str()]);
     }
     args.extend(extra);
+    // The driver models the robot's sensor as the configured physical one; these
+    // emulators mostly have the ideal sensor, which it cannot know: no compensation,
+    // unless a test asks for it.
+    if !extra.contains(&"--compensation") {
+        args.extend(["--compensation", "none"]);
+    }
     let (code, out, err) = coincide(&args);
     stop.store(true, Ordering::SeqCst);
     let report = server.join().unwrap();
@@ -78,7 +84,15 @@ fn a_live_initialization_on_the_emulator_ends_where_the_simulated_rig_ends() {
     assert_eq!(code, 0, "{err}");
     let live = json(&out);
     let sim = coincide_json(&[
-        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--compensation",
+        "none",
+        "--format",
+        "json",
     ]);
     assert_eq!(live["registers"], sim["registers"]);
     assert_eq!(live["fixed_point"], sim["fixed_point"]);
@@ -102,7 +116,13 @@ fn a_live_initialization_on_the_emulator_ends_where_the_simulated_rig_ends() {
 #[test]
 fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
     // The board's protocol: the same run, the trigger read from the board.
-    let (code, out, err, _) = against_emulator(ideal_rig(), true, &["--format", "json"]);
+    // The emulator's sensor is the ideal one, which the driver cannot know: no
+    // compensation on either side.
+    let (code, out, err, _) = against_emulator(
+        ideal_rig(),
+        true,
+        &["--format", "json", "--compensation", "none"],
+    );
     assert_eq!(code, 0, "{err}");
     let j = json(&out);
     assert!(j["sensor"]["readout"]
@@ -110,7 +130,15 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
         .unwrap()
         .starts_with("sensor board on"));
     let sim = coincide_json(&[
-        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+        "init",
+        "--rig",
+        "sim",
+        "--sensor",
+        "ideal",
+        "--compensation",
+        "none",
+        "--format",
+        "json",
     ]);
     assert_eq!(j["registers"], sim["registers"]);
 
@@ -136,13 +164,30 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
     let engine = dir.join("engine.toml");
     std::fs::write(&engine, format!("sensing_floor_mm = {floor}\n")).unwrap();
     let cli = coincide_cli_physical_rig();
+    // The driver's edge model is computed for the configured sensor on the same
+    // backend as the simulation's: the same compensation, the same run.
     let (code, out, err, _) = against_emulator(
         cli,
         true,
-        &["--engine", engine.to_str().unwrap(), "--format", "json"],
+        &[
+            "--engine",
+            engine.to_str().unwrap(),
+            "--backend",
+            "gpu",
+            "--compensation",
+            "model",
+            // Told the start, as the simulation is: the line-A offset is applied at
+            // the estimate's radius and face height, which an uncertain start moves.
+            "--start",
+            "waist=-8",
+            "--format",
+            "json",
+        ],
     );
     assert_eq!(code, 0, "{err}");
     let live = json(&out);
+    assert_eq!(live["engine"]["edge_model"], sim["engine"]["edge_model"]);
+    assert_eq!(live["engine"]["edge_model"]["source"], "model");
     assert_eq!(live["registers"], sim["registers"]);
     assert_eq!(live["fixed_point"], sim["fixed_point"]);
 }

@@ -80,7 +80,16 @@ fn a_physical_initialization_is_repeatable_bit_for_bit_and_reports_its_costs() {
     if gpu_renderer("physical initialization").is_none() {
         return;
     }
-    let extra = ["--seed", "7", "--backlash", "2", "--missed-steps", "0.002"];
+    let extra = [
+        "--seed",
+        "7",
+        "--backlash",
+        "2",
+        "--missed-steps",
+        "0.002",
+        "--compensation",
+        "none",
+    ];
     let mut a = sim_json(&extra);
     let mut b = sim_json(&extra);
     for k in [
@@ -110,6 +119,18 @@ fn a_physical_initialization_is_repeatable_bit_for_bit_and_reports_its_costs() {
         .collect();
     let last = ys[ys.len() - 1];
     assert!((ys[ys.len() - 2] - last).abs() < 0.6, "{ys:?}");
+    // With the edge model (the default) the same run ends where the engine says, to a
+    // fraction of the offset: the mean over runs is the repeatability study's.
+    let mut compensated = extra.to_vec();
+    compensated.truncate(extra.len() - 2);
+    let m = sim_json(&compensated);
+    let xm = m["error_um"]["x"].as_f64().unwrap();
+    let ym = m["error_um"]["y"].as_f64().unwrap();
+    assert!(
+        xm.abs() < 250.0 && ym.abs() < 120.0,
+        "compensated: {xm}, {ym} µm"
+    );
+    assert_eq!(m["engine"]["edge_model"]["source"], "model");
     // Another seed misses other steps: the registers end elsewhere.
     let c = sim_json(&["--seed", "8", "--backlash", "2", "--missed-steps", "0.02"]);
     let d = sim_json(&["--seed", "9", "--backlash", "2", "--missed-steps", "0.02"]);

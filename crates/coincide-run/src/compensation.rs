@@ -7,8 +7,11 @@
 //! straight down over paper beyond line B; line A crossed by the waist toward the body
 //! at the face heights around the trigger height; line B crossed by the elbow inward
 //! along its arc, the upper arm at the angle that puts the crossing at each face height.
-//! Each switch point is bracketed in four rounds of 16 poses (one batch a round): to
-//! 0.12 µm of an 8 mm span, without noise (the mean sensor).
+//! Each switch point is bracketed in three rounds of 16 poses (one batch a round): to
+//! 2 µm of an 8 mm span, without noise (the mean sensor). The table holds the offsets
+//! every 0.125 mm of face height; the engine interpolates linearly between them. Line
+//! B's crossings are aimed (twice) so that the switch itself is at the table's height:
+//! the elbow's arc climbs or drops across the footprint's offset.
 //!
 //! The offsets are the sensor's switch points relative to the *printed* lines, so they
 //! are properties of the sensor and the print alone, not of where the target lies.
@@ -55,12 +58,12 @@ impl Compensation {
 /// (mm): step 2 ends up to a couple of millimetres lower, the waist search at it.
 const HEIGHTS_BELOW_MM: f64 = 2.0;
 const HEIGHTS_ABOVE_MM: f64 = 1.0;
-const HEIGHT_STEP_MM: f64 = 0.25;
+const HEIGHT_STEP_MM: f64 = 0.125;
 /// How far before and after a line each crossing is searched (mm).
 const SPAN_MM: f64 = 4.0;
 /// Poses a round of the bracketing, and rounds.
 const BRACKET_POSES: usize = 16;
-const BRACKET_ROUNDS: usize = 4;
+const BRACKET_ROUNDS: usize = 3;
 /// W's distance outside line B where step 1 is measured (mm): past the footprint, where
 /// step 1 fires (a back rotation B_r = 5° puts W about 15 mm out).
 const STEP1_OUTSIDE_MM: f64 = 12.0;
@@ -147,35 +150,40 @@ pub fn model_edge_model(
     }
 
     // Line B: the elbow inward along its arc, the shoulder where the crossing of line
-    // B is at each face height.
-    let mut line_b = Vec::with_capacity(heights.len());
+    // B is at each face height, aimed so that the switch is at that height.
+    let mut line_b_mm = Vec::with_capacity(heights.len());
     for face in &heights {
-        let Some((a, b)) = crossing_pose(s, k, face + arm.l3_mm) else {
-            line_b.push(None);
-            continue;
-        };
-        // The elbow's angle per mm of W's radial motion at the crossing.
-        let per_mm = 1.0 / (arm.l2_mm * b.sin().abs().max(0.05));
-        let pose = |s: f64| {
-            let j = Joints::new(waist, a, b + s * per_mm);
-            FacePose {
-                world_mm: arm.sensor_world(&j),
-                azimuth_rad: waist,
+        let mut aim = *face;
+        let mut found = None;
+        for _ in 0..3 {
+            let Some((a, b)) = crossing_pose(s, k, aim + arm.l3_mm) else {
+                found = None;
+                break;
+            };
+            // The elbow's angle per mm of W's radial motion at the crossing.
+            let per_mm = 1.0 / (arm.l2_mm * b.sin().abs().max(0.05));
+            let pose = |s: f64| {
+                let j = Joints::new(waist, a, b + s * per_mm);
+                FacePose {
+                    world_mm: arm.sensor_world(&j),
+                    azimuth_rad: waist,
+                }
+            };
+            found = switch_point(sensor, true, &pose, SPAN_MM, -SPAN_MM)?.map(|s| {
+                let w = arm.wrist(&Joints::new(waist, a, b + s * per_mm));
+                (w.height_mm - arm.l3_mm, w.radial_mm - k)
+            });
+            match found {
+                Some((at, _)) if (at - face).abs() > 1e-4 => aim += face - at,
+                _ => break,
             }
-        };
-        let found = switch_point(sensor, true, &pose, SPAN_MM, -SPAN_MM)?.map(|s| {
-            let j = Joints::new(waist, a, b + s * per_mm);
-            let w = arm.wrist(&j);
-            (w.height_mm - arm.l3_mm, w.radial_mm - k)
-        });
-        line_b.push(found);
+        }
+        line_b_mm.push(
+            found
+                .filter(|(at, _)| (at - face).abs() < 0.01)
+                .map(|(_, o)| o),
+        );
     }
-    // Line B's offsets at the table's heights: from the crossings' own face heights.
-    let measured: Vec<(f64, f64)> = line_b.iter().flatten().copied().collect();
-    let line_b_mm: Vec<Option<f64>> = heights
-        .iter()
-        .map(|f| interpolate_points(&measured, *f))
-        .collect();
 
     let (face_heights_mm, line_a_mm, line_b_mm) = fill(&heights, &line_a_mm, &line_b_mm)
         .ok_or_else(|| {
@@ -192,8 +200,8 @@ pub fn model_edge_model(
         face_heights_mm,
         line_a_mm,
         line_b_mm,
-        seek_step_half_steps: 1.0,
-        takeup_deg: TAKEUP_DEG,
+        seek_step_half_steps: 0.0,
+        takeup_deg: 0.0,
     })
 }
 
@@ -224,17 +232,6 @@ fn crossing_pose(s: &Settings, k_mm: f64, d_mm: f64) -> Option<(f64, f64)> {
     }
     let a = 0.5 * (lo + hi);
     Some((a, g.step2(a).ok()?))
-}
-
-/// The value at `x` by linear interpolation through `points` (sorted here by x);
-/// `None` outside them or with fewer than two.
-fn interpolate_points(points: &[(f64, f64)], x: f64) -> Option<f64> {
-    let mut p = points.to_vec();
-    p.sort_by(|a, b| a.0.total_cmp(&b.0));
-    p.windows(2).find_map(|w| {
-        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-        (x0 <= x && x <= x1 && x1 > x0).then(|| y0 + (x - x0) / (x1 - x0) * (y1 - y0))
-    })
 }
 
 /// The table with every gap filled from the nearest height that has both offsets;
@@ -270,24 +267,34 @@ fn fill(
 }
 
 /// Sets the engine's edge model in `s` as `compensation` says: computed for the
-/// physical `sensor` over its artwork printed from `printed` (zero for the ideal
-/// sensor, `None`), zero, or the settings' own.
+/// physical `sensor` over its artwork printed from `printed` (zero offsets for the
+/// ideal sensor, `None`), for a rig whose seeks stop every `seek_step_half_steps`
+/// (0: continuously, the analytic rig, which has no play either); zero; or the
+/// settings' own.
 pub fn apply(
     compensation: Compensation,
     sensor: Option<&mut PhysicalSensor>,
     s: &mut Settings,
     printed: &TargetDescriptor,
+    seek_step_half_steps: f64,
 ) -> Result<(), Error> {
     match compensation {
         Compensation::None => s.engine.edge_model = EdgeModel::none(),
         Compensation::Model => {
-            s.engine.edge_model = match sensor {
+            let mut model = match sensor {
                 Some(sensor) => model_edge_model(sensor, s, printed)?,
                 None => EdgeModel {
-                    source: "model (the ideal sensor: zero)".into(),
+                    source: "model (the ideal sensor)".into(),
                     ..EdgeModel::none()
                 },
-            }
+            };
+            model.seek_step_half_steps = seek_step_half_steps;
+            model.takeup_deg = if seek_step_half_steps > 0.0 {
+                TAKEUP_DEG
+            } else {
+                0.0
+            };
+            s.engine.edge_model = model;
         }
         Compensation::Given => {}
     }

@@ -137,9 +137,12 @@ pub fn build_rig(
     check(spec)?;
     let (rig, sensor, settings): (Box<dyn Rig>, SensorReport, Settings) = match spec.rig {
         RigKind::Analytic => {
-            let s = spec.settings.clone();
+            let mut s = spec.settings.clone();
+            let target = rig_target(spec)?;
+            // Continuous seeks, no play, the ideal sensor: the model is all zero.
+            crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
-            let rig = AnalyticRig::new(s.arm.clone(), rig_target(spec)?, ideal, spec.true_start());
+            let rig = AnalyticRig::new(s.arm.clone(), target, ideal, spec.true_start());
             (Box::new(rig), SensorReport::ideal(&s), s)
         }
         RigKind::Sim => {
@@ -151,7 +154,31 @@ pub fn build_rig(
                 .live
                 .as_ref()
                 .ok_or_else(|| Error::Conflict("--rig live needs --port PATH".into()))?;
-            let s = spec.settings.clone();
+            let mut s = spec.settings.clone();
+            if spec.compensation == crate::Compensation::Model {
+                // The robot's sensor is modelled by the configured one (the reference
+                // sensor unless --sensor-file), over the nominal target's artwork.
+                let target = s.target.clone();
+                let mut model =
+                    physical_sensor(&spec.physical(), &s, &target, options.verbose, notes)?;
+                let step = f64::from(live.config.seek_step_half_steps);
+                crate::compensation::apply(
+                    spec.compensation,
+                    Some(&mut model.sensor),
+                    &mut s,
+                    &target,
+                    step,
+                )?;
+                let _ = writeln!(
+                    notes,
+                    "--compensation model: the edge model of the configured sensor over the nominal target (trigger height {:+.3} mm over its paper, line B {:+.3} mm at the trigger height); --compensation none turns it off",
+                    s.engine.edge_model.trigger_height_offset_mm,
+                    s.engine.edge_model.line_b_at(s.engine.trigger_height_mm)
+                );
+            } else {
+                let target = s.target.clone();
+                crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
+            }
             let stop = options.stop.clone().unwrap_or_default();
             let (rig, report) = live_rig(live, &s, spec.start(), stop)?;
             (Box::new(rig), report, s)
@@ -414,7 +441,7 @@ pub fn stepped_rig(
     Ok(match spec.sensor {
         SensorKind::Ideal => {
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
-            crate::compensation::apply(spec.compensation, None, &mut s, &target)?;
+            crate::compensation::apply(spec.compensation, None, &mut s, &target, 1.0)?;
             let report = SensorReport::ideal(&s);
             let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
             (rig, report, s)
@@ -428,6 +455,7 @@ pub fn stepped_rig(
                 Some(&mut built.sensor),
                 &mut s,
                 &target,
+                1.0,
             )?;
             built.sensor.set_dead(spec.dead_sensor);
             let rig =

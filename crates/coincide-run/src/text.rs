@@ -70,9 +70,31 @@ impl std::fmt::Display for RunText<'_> {
         )?;
         writeln!(
         out,
-        "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B at K / cos δ = {:.4} mm; the estimate the engine reports)",
+        "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B where the sensor releases: {:.4} mm along the arm's plane; the pose the engine reports)",
         r.fixed_point.wrist_mm.x, r.fixed_point.wrist_mm.y, r.line_b_radial_mm
     )?;
+        let m = &r.engine.edge_model;
+        if m.is_zero() {
+            writeln!(
+                out,
+                "compensation none: the engine assumes the report's ideal sensor (--compensation model to correct for a real one)"
+            )?;
+        } else {
+            let h = r.engine.trigger_height_mm;
+            writeln!(
+                out,
+                "compensation {}: fires {:+.3} mm from h over this paper; at h releases {:.3} mm before line A and {:.3} mm before line B{}",
+                m.source,
+                m.trigger_height_offset_mm,
+                m.line_a_at(h),
+                m.line_b_at(h),
+                if m.seek_step_half_steps > 0.0 {
+                    "; each seek's switch half a step back, the play taken up"
+                } else {
+                    ""
+                }
+            )?;
+        }
         match r.error_um {
         Some(e) => writeln!(
             out,

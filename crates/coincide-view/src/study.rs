@@ -142,6 +142,13 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
         if let Some(a) = &p.artwork {
             o.push(format!("--artwork {}", a.png.display()));
         }
+        match p.compensation {
+            coincide_run::Compensation::Model => {}
+            coincide_run::Compensation::None => o.push("--compensation none".into()),
+            coincide_run::Compensation::Given => notes.push(
+                "the study's calibration file (--compensation FILE) is not repeated: add it".into(),
+            ),
+        }
         if p.sensor_config.is_some() || p.inks.is_some() {
             notes.push("the study's sensor settings or inks file (--sensor-file, --inks) are not repeated: add them".into());
         }
@@ -177,6 +184,8 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
     rest.start_uncertainty_deg = d.start_uncertainty_deg;
     rest.start_region = d.start_region;
     rest.sensing_floor_mm = d.sensing_floor_mm;
+    // The edge model follows from --compensation (above).
+    rest.edge_model = d.edge_model.clone();
     let defaults = Settings::default();
     if rest != d || sim.settings.arm != defaults.arm || sim.settings.target != defaults.target {
         notes.push("the study ran with arm, target or engine settings files: add the same --arm, --target and --engine FILE".into());

@@ -266,7 +266,13 @@ impl Runner {
         let (sensor, report): (Box<dyn PathSensor>, SensorReport) = match sim.sensor {
             crate::SensorKind::Ideal => {
                 let printed = settings.target.clone();
-                crate::compensation::apply(physical.compensation, None, &mut settings, &printed)?;
+                crate::compensation::apply(
+                    physical.compensation,
+                    None,
+                    &mut settings,
+                    &printed,
+                    1.0,
+                )?;
                 (
                     Box::new(IdealPathSensor::new(
                         IdealSensor::new(settings.engine.trigger_height_mm),
@@ -290,6 +296,7 @@ impl Runner {
                     Some(&mut b.sensor),
                     &mut settings,
                     &printed,
+                    1.0,
                 )?;
                 (
                     Box::new(b.sensor),

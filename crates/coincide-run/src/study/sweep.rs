@@ -224,7 +224,12 @@ fn model_error_um(p: &Point) -> Option<[f64; 2]> {
         IdealSensor::new(s.engine.trigger_height_mm),
         p.start,
     );
-    let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), p.start).ok()?;
+    // The report's model: its ideal sensor needs no compensation.
+    let engine_config = coincide_engine::EngineConfig {
+        edge_model: coincide_engine::EdgeModel::none(),
+        ..s.engine.clone()
+    };
+    let mut engine = Engine::new(s.arm.clone(), &s.target, engine_config, p.start).ok()?;
     let o = run_engine(&mut engine, &mut rig, |_| {}).ok()?;
     let w = s.arm.wrist(&rig.truth_pose());
     Some([

@@ -18,7 +18,10 @@ impl std::fmt::Display for RunText<'_> {
         let s = &spec.settings;
         let h = r.engine.trigger_height_mm;
         let d = s.arm.l3_mm + h;
-        let fixed = Geometry::new(&s.arm, r.line_b_radial_mm, d)
+        // The model's fixed point where this sensor fires and releases (the edge
+        // model's offsets; the report's where there are none).
+        let fires = d + r.engine.edge_model.trigger_height_offset_mm;
+        let fixed = Geometry::new(&s.arm, r.line_b_radial_mm, fires)
             .fixed_point(r.engine.back_rotation_elbow_deg.to_radians());
         let sensor_text = match &r.sensor {
         SensorReport::Physical(p) => format!(

@@ -340,3 +340,32 @@ impl CalibrationFile {
         toml::to_string_pretty(self).map_err(|e| Error::Conflict(format!("calibration file: {e}")))
     }
 }
+
+/// [`apply`] for a physical sensor built from `physical` (`sensor`, the run's own): on
+/// the reference backend the model is measured on a `cpu` copy of the same sensor
+/// (switch points within 0.01 mm of the reference's, tested; milliseconds instead of
+/// the minutes the reference would take for the model's few thousand poses).
+pub fn apply_physical(
+    compensation: Compensation,
+    physical: &crate::PhysicalSpec,
+    sensor: &mut PhysicalSensor,
+    s: &mut Settings,
+    printed: &TargetDescriptor,
+    seek_step_half_steps: f64,
+) -> Result<(), Error> {
+    if compensation == Compensation::Model && physical.backend == crate::Backend::Reference {
+        let fast = crate::PhysicalSpec {
+            backend: crate::Backend::Cpu,
+            ..physical.clone()
+        };
+        let mut copy = crate::physical_sensor(&fast, s, printed, false, &mut std::io::sink())?;
+        return apply(
+            compensation,
+            Some(&mut copy.sensor),
+            s,
+            printed,
+            seek_step_half_steps,
+        );
+    }
+    apply(compensation, Some(sensor), s, printed, seek_step_half_steps)
+}

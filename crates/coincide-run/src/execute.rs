@@ -159,8 +159,13 @@ pub fn build_rig(
                 // The robot's sensor is modelled by the configured one (the reference
                 // sensor unless --sensor-file), over the nominal target's artwork.
                 let target = s.target.clone();
-                let mut model =
-                    physical_sensor(&spec.physical(), &s, &target, options.verbose, notes)?;
+                // On the cpu backend where the reference is asked for: the same
+                // switch points, in milliseconds (`apply_physical`).
+                let mut physical = spec.physical();
+                if physical.backend == crate::Backend::Reference {
+                    physical.backend = crate::Backend::Cpu;
+                }
+                let mut model = physical_sensor(&physical, &s, &target, options.verbose, notes)?;
                 let step = f64::from(live.config.seek_step_half_steps);
                 crate::compensation::apply(
                     spec.compensation,
@@ -450,9 +455,10 @@ pub fn stepped_rig(
             let mut built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
             s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(built.sensing_floor_mm);
             // The model is of the sensor as configured, before any fault.
-            crate::compensation::apply(
+            crate::compensation::apply_physical(
                 spec.compensation,
-                Some(&mut built.sensor),
+                &spec.physical(),
+                &mut built.sensor,
                 &mut s,
                 &target,
                 1.0,

@@ -291,9 +291,10 @@ impl Runner {
                     s.engine.edge_model = coincide_engine::EdgeModel::none();
                     plain = Some(s);
                 }
-                crate::compensation::apply(
+                crate::compensation::apply_physical(
                     physical.compensation,
-                    Some(&mut b.sensor),
+                    physical,
+                    &mut b.sensor,
                     &mut settings,
                     &printed,
                     1.0,

@@ -72,5 +72,32 @@ fn sim(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, sim);
+/// `--compensation model`: the edge model of the physical sensor on the cpu backend
+/// (step 1, then lines A and B at 25 face heights each, bracketed in rounds of 16 poses),
+/// the tables warm, as a study's second value or a run after the first finds them.
+fn edge_model(c: &mut Criterion) {
+    let mut g = c.benchmark_group("sim/edge_model");
+    g.sample_size(10);
+    let target = TargetDescriptor::teachmover_t();
+    let inks = Inks::default();
+    let get = |n: &str| inks.get(n).unwrap_or_else(|e| panic!("{e}"));
+    let raster = render(&target, 300.0).unwrap_or_else(|e| panic!("{e}"));
+    let art = Arc::new(
+        ArtworkSurface::new(raster, get("carbon-black"), get("paper"), get("paper"))
+            .unwrap_or_else(|e| panic!("{e}")),
+    );
+    let sensor = Sensor::new(SensorConfig::default()).unwrap_or_else(|e| panic!("{e}"));
+    let mut phys = PhysicalSensor::new(sensor, FluxBackend::Cpu(Default::default()), art, 0.0)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let settings = coincide_run::Settings::default();
+    g.bench_function("model, cpu", |b| {
+        b.iter(|| {
+            coincide_run::compensation::model_edge_model(&mut phys, &settings, &target)
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, sim, edge_model);
 criterion_main!(benches);

@@ -184,3 +184,55 @@ fn compensation_none_model_and_a_file_are_what_the_engine_runs_with() {
         "{err}"
     );
 }
+
+/// A study's uncompensated column is the study run with `--compensation none`, draw for
+/// draw (same seeds, same noise and missed steps), and its compensated column is better.
+#[test]
+fn a_studys_side_by_side_runs_are_the_studies_run_each_way() {
+    use coincide_run::study::repeatability::{self, RepeatabilitySpec};
+    use coincide_run::study::{Shard, SimStudy, StudySpec};
+    let study = |compensation| {
+        let spec = RunSpec {
+            backend: Backend::Cpu,
+            compensation,
+            ..RunSpec::default()
+        };
+        StudySpec::Repeatability(RepeatabilitySpec {
+            sim: SimStudy {
+                physical: spec.physical(),
+                sensor: spec.sensor,
+                start_deg: spec.start_deg,
+                spread_deg: 2.0,
+                travel_deg: 3.0,
+                backlash_half_steps: 2,
+                missed_step_probability: 0.002,
+                seed: 21,
+                settings: spec.settings,
+            },
+            runs: 12,
+        })
+        .run(Shard::ALL, false, &mut std::io::sink(), &mut |_, _| {})
+        .unwrap()
+    };
+    let both = study(coincide_run::Compensation::Model);
+    let none = study(coincide_run::Compensation::None);
+    assert_eq!(both.rows.len(), 12);
+    for (b, n) in both.rows.iter().zip(&none.rows) {
+        assert_eq!(b.uncompensated.as_ref(), Some(&n.result), "run {}", b.index);
+        assert!(n.uncompensated.is_none());
+    }
+    let s = repeatability::summarize(&both).unwrap();
+    let (with, without) = (
+        s.error_um.x.unwrap(),
+        s.uncompensated.unwrap().error_um.x.unwrap(),
+    );
+    assert!(
+        with.mean.abs() < 100.0 && without.mean > 1000.0,
+        "{with:?} {without:?}"
+    );
+    let text = s.to_string();
+    assert!(
+        text.contains("compensation model") && text.contains("without compensation"),
+        "{text}"
+    );
+}

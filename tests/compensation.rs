@@ -159,12 +159,11 @@ fn compensation_none_model_and_a_file_are_what_the_engine_runs_with() {
     // The model written to a file and read back is the same model, the same run.
     let dir = scratch_dir("compensation-file");
     let file = dir.join("edge.toml");
-    let calibration = coincide_run::compensation::CalibrationFile {
+    let written = coincide_run::compensation::EdgeModelFile {
         comment: "the model, written out".into(),
         edge_model: serde_json::from_value(model["engine"]["edge_model"].clone()).unwrap(),
-        fit: None,
     };
-    std::fs::write(&file, calibration.to_toml().unwrap()).unwrap();
+    std::fs::write(&file, written.to_toml().unwrap()).unwrap();
     let given = run(file.to_str().unwrap());
     assert_eq!(given["engine"]["edge_model"], model["engine"]["edge_model"]);
     assert_eq!(given["registers"], model["registers"]);
@@ -180,7 +179,7 @@ fn compensation_none_model_and_a_file_are_what_the_engine_runs_with() {
     ]);
     assert_eq!(code, 2, "{err}");
     assert!(
-        err.contains("edge.toml") && err.contains("calibration"),
+        err.contains("edge.toml") && err.contains("edge_model"),
         "{err}"
     );
 }

@@ -280,7 +280,9 @@ pub struct SimArgs {
     /// line B), applied by the engine at each fix and in the final pose. `model`: computed
     /// from the sensor model for this sensor, artwork and paper (milliseconds on the cpu
     /// backend); `none`: the ideal sensor assumed (the uncompensated procedure); or a
-    /// calibration FILE written by `coincide calibrate`.
+    /// FILE (TOML) with an `[edge_model]` table, the fields of `engine.edge_model` in
+    /// `init --format json`. With a compensation other than `none`, `study
+    /// repeatability` and `study sweep` also run every draw without it and show both.
     #[arg(long, value_name = "model|none|FILE", default_value = "model")]
     pub compensation: String,
     #[command(flatten)]
@@ -327,8 +329,8 @@ impl SimArgs {
     }
 }
 
-/// `--compensation model|none|FILE`: a calibration file's edge model goes into the
-/// engine's settings as given.
+/// `--compensation model|none|FILE`: a file's edge model goes into the engine's
+/// settings as given.
 pub fn parse_compensation(
     text: &str,
     settings: &mut coincide_run::Settings,
@@ -338,7 +340,7 @@ pub fn parse_compensation(
         "model" => Compensation::Model,
         "none" => Compensation::None,
         path => {
-            let file = coincide_run::compensation::CalibrationFile::read(Path::new(path))?;
+            let file = coincide_run::compensation::EdgeModelFile::read(Path::new(path))?;
             settings.engine.edge_model = file.edge_model;
             settings.validate_engine()?;
             Compensation::Given

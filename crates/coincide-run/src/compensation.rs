@@ -34,7 +34,7 @@ pub enum Compensation {
     Model,
     /// None: the engine assumes the report's ideal sensor.
     None,
-    /// The settings' `engine.edge_model` as given (a calibration file).
+    /// The settings' `engine.edge_model` as given (`--compensation FILE`).
     Given,
 }
 
@@ -301,34 +301,32 @@ pub fn apply(
     s.validate_engine()
 }
 
-/// A calibration file (`coincide calibrate` writes it; `--compensation FILE` reads it):
-/// the edge model, and how it was measured.
+/// An edge-model file (`--compensation FILE` reads it): a comment and the edge model
+/// (the fields of `engine.edge_model` in `init --format json`), computed or measured
+/// elsewhere.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct CalibrationFile {
+pub struct EdgeModelFile {
     /// What wrote it, and when (text, for people).
     #[serde(default)]
     pub comment: String,
     pub edge_model: EdgeModel,
-    /// The fit's report, where a calibration made it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fit: Option<crate::calibrate::FitReport>,
 }
 
-impl CalibrationFile {
+impl EdgeModelFile {
     /// Reads and checks `path` (TOML); the error names the file and what is wrong.
     pub fn read(path: &std::path::Path) -> Result<Self, Error> {
         let bad =
             |why: String| Error::Conflict(format!("--compensation {}: {why}", path.display()));
         let meta = std::fs::metadata(path)
-            .map_err(|e| bad(format!("cannot read it: {e}; give model, none or a calibration file written by `coincide calibrate`")))?;
+            .map_err(|e| bad(format!("cannot read it: {e}; give model, none or a TOML file with an [edge_model] table (the fields of engine.edge_model in `init --format json`)")))?;
         if !meta.is_file() || meta.len() > 1 << 20 {
             return Err(bad("not a regular file of at most 1 MiB".into()));
         }
         let text =
             std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
-        let file: CalibrationFile =
-            toml::from_str(&text).map_err(|e| bad(format!("not a calibration file: {e}")))?;
+        let file: EdgeModelFile =
+            toml::from_str(&text).map_err(|e| bad(format!("not an edge-model file (a TOML [edge_model] table, the fields of engine.edge_model in `init --format json`): {e}")))?;
         file.edge_model
             .validate(file.edge_model.waist_offset_deg.unwrap_or(5.0))
             .map_err(|e| bad(e.to_string()))?;
@@ -337,7 +335,7 @@ impl CalibrationFile {
 
     /// The file's text (TOML).
     pub fn to_toml(&self) -> Result<String, Error> {
-        toml::to_string_pretty(self).map_err(|e| Error::Conflict(format!("calibration file: {e}")))
+        toml::to_string_pretty(self).map_err(|e| Error::Conflict(format!("edge-model file: {e}")))
     }
 }
 

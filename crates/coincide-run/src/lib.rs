@@ -15,7 +15,6 @@
 //!   run that failed.
 #![warn(unreachable_pub)]
 
-pub mod calibrate;
 pub mod compensation;
 mod error;
 mod execute;

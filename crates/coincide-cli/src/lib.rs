@@ -281,8 +281,9 @@ pub struct SimArgs {
     /// from the sensor model for this sensor, artwork and paper (milliseconds on the cpu
     /// backend); `none`: the ideal sensor assumed (the uncompensated procedure); or a
     /// FILE (TOML) with an `[edge_model]` table, the fields of `engine.edge_model` in
-    /// `init --format json`. With a compensation other than `none`, `study
-    /// repeatability` and `study sweep` also run every draw without it and show both.
+    /// `init --format json`. With the physical sensor and a compensation other than
+    /// `none`, `study repeatability` and `study sweep` also run every draw without it and
+    /// show both.
     #[arg(long, value_name = "model|none|FILE", default_value = "model")]
     pub compensation: String,
     #[command(flatten)]
@@ -337,11 +338,18 @@ pub fn parse_compensation(
 ) -> Result<coincide_run::Compensation, Error> {
     use coincide_run::Compensation;
     Ok(match text.trim() {
+        // An edge model given in --engine FILE is the user's: it stands.
+        "model" if settings.engine.edge_model != coincide_engine::EdgeModel::none() => {
+            Compensation::Given
+        }
         "model" => Compensation::Model,
         "none" => Compensation::None,
         path => {
             let file = coincide_run::compensation::EdgeModelFile::read(Path::new(path))?;
-            settings.engine.edge_model = file.edge_model;
+            settings.engine.edge_model = coincide_engine::EdgeModel {
+                source: format!("file {path}"),
+                ..file.edge_model
+            };
             settings.validate_engine()?;
             Compensation::Given
         }

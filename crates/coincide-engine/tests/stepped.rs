@@ -381,3 +381,52 @@ fn taking_up_the_play_and_half_a_step_leave_no_backlash_in_the_reported_pose() {
         assert!(e.abs() <= 1.0, "{compensated:?}");
     }
 }
+
+/// Over starts whose seeks stop at different points of their last half-step, the
+/// compensating engine's reported pose is within half a step of the truth on average:
+/// it takes each switch half a step back along its seek (a sign slip would put it a
+/// whole step off).
+#[test]
+fn the_half_step_correction_centres_the_reported_pose_on_the_truth() {
+    let arm = ArmConfig::teachmover();
+    let target = TargetDescriptor::teachmover_t();
+    let config = EngineConfig {
+        edge_model: coincide_engine::EdgeModel {
+            seek_step_half_steps: 1.0,
+            takeup_deg: 1.0,
+            ..coincide_engine::EdgeModel::none()
+        },
+        ..EngineConfig::default()
+    };
+    let mut sum = [0.0; 3];
+    let mut n = 0.0;
+    for k in 0..12 {
+        let start = Joints::from_deg(
+            -8.0 + 0.13 * f64::from(k),
+            37.0 + 0.17 * f64::from(k),
+            276.0 + 0.29 * f64::from(k),
+        );
+        let mut rig = SteppedRig::new(
+            arm.clone(),
+            target.clone(),
+            IdealSensor::new(8.0),
+            Actuators::default(),
+            start,
+        );
+        let mut engine = Engine::new(arm.clone(), &target, config.clone(), start).unwrap();
+        let out = run(&mut engine, &mut rig, |_| {}).unwrap();
+        let truth = rig.truth_pose();
+        for (i, j) in [Joint::Waist, Joint::Shoulder, Joint::Elbow]
+            .iter()
+            .enumerate()
+        {
+            sum[i] += ((truth.get(*j) - out.pose.get(*j)) * arm.half_steps_per_rad.get(*j)).abs();
+        }
+        n += 1.0;
+    }
+    let mean = sum.map(|s| s / n);
+    eprintln!("mean |true − reported| (half-steps): {mean:?}");
+    for (i, m) in mean.iter().enumerate() {
+        assert!(*m < 0.45, "joint {i}: mean |error| {m} half-steps");
+    }
+}

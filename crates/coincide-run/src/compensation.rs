@@ -39,10 +39,10 @@ pub enum Compensation {
 }
 
 impl Compensation {
-    /// The compensation of a description written before there was one: the settings'
-    /// edge model, which was absent (all zero).
+    /// The compensation of a description written before there was one: none (the
+    /// report's procedure, as it ran then).
     pub fn absent() -> Self {
-        Compensation::Given
+        Compensation::None
     }
 
     pub fn name(self) -> &'static str {
@@ -205,8 +205,8 @@ pub fn model_edge_model(
     })
 }
 
-/// The waist's take-up after line A (deg): more than any play a cable drive has (the
-/// TeachMover's: a few half-steps of 0.05°).
+/// The take-up after line A (the waist) and after each back rotation (the elbow), deg:
+/// more than any play a cable drive has (the TeachMover's: a few half-steps of 0.05°).
 const TAKEUP_DEG: f64 = 1.0;
 
 /// The shoulder and elbow angles (rad) that put W at radial `k_mm` and height `d_mm`,
@@ -296,7 +296,17 @@ pub fn apply(
             };
             s.engine.edge_model = model;
         }
-        Compensation::Given => {}
+        Compensation::Given => {
+            // The file's offsets are the sensor's; how the seeks stop and whether there
+            // is play to take up are this rig's, whatever rig the file came from.
+            let m = &mut s.engine.edge_model;
+            m.seek_step_half_steps = seek_step_half_steps;
+            m.takeup_deg = if seek_step_half_steps > 0.0 {
+                TAKEUP_DEG
+            } else {
+                0.0
+            };
+        }
     }
     s.validate_engine()
 }
@@ -339,10 +349,13 @@ impl EdgeModelFile {
     }
 }
 
-/// [`apply`] for a physical sensor built from `physical` (`sensor`, the run's own): on
-/// the reference backend the model is measured on a `cpu` copy of the same sensor
-/// (switch points within 0.01 mm of the reference's, tested; milliseconds instead of
-/// the minutes the reference would take for the model's few thousand poses).
+/// [`apply`] for a physical sensor built from `physical` over the print of `printed`
+/// (`sensor`, the run's own). The model is of the nominal target (`s.target`): where
+/// the rig's print is another (a simulated misplacement, which only the simulation
+/// knows), it is measured on a copy of the sensor over the nominal print; on the
+/// reference backend, on a `cpu` copy (switch points within 0.01 mm of the reference's,
+/// tested; milliseconds instead of the minutes the reference would take for the
+/// model's few thousand poses).
 pub fn apply_physical(
     compensation: Compensation,
     physical: &crate::PhysicalSpec,
@@ -351,17 +364,24 @@ pub fn apply_physical(
     printed: &TargetDescriptor,
     seek_step_half_steps: f64,
 ) -> Result<(), Error> {
-    if compensation == Compensation::Model && physical.backend == crate::Backend::Reference {
-        let fast = crate::PhysicalSpec {
-            backend: crate::Backend::Cpu,
+    let nominal = s.target.clone();
+    let reference = physical.backend == crate::Backend::Reference;
+    if compensation == Compensation::Model && (reference || *printed != nominal) {
+        let copy_spec = crate::PhysicalSpec {
+            backend: if reference {
+                crate::Backend::Cpu
+            } else {
+                physical.backend
+            },
             ..physical.clone()
         };
-        let mut copy = crate::physical_sensor(&fast, s, printed, false, &mut std::io::sink())?;
+        let mut copy =
+            crate::physical_sensor(&copy_spec, s, &nominal, false, &mut std::io::sink())?;
         return apply(
             compensation,
             Some(&mut copy.sensor),
             s,
-            printed,
+            &nominal,
             seek_step_half_steps,
         );
     }

@@ -71,10 +71,17 @@ impl std::fmt::Display for RunText<'_> {
             "wrist W      X = {:.4} mm   Y = {:.4} mm",
             r.wrist_mm.x, r.wrist_mm.y
         )?;
+        let from_fixes = r.engine.edge_model.seek_step_half_steps > 0.0;
         writeln!(
         out,
-        "fixed point  X = {:.4} mm   Y = {:.4} mm   (line B where the sensor releases: {:.4} mm along the arm's plane; the pose the engine reports)",
-        r.fixed_point.wrist_mm.x, r.fixed_point.wrist_mm.y, r.line_b_radial_mm
+        "{}  X = {:.4} mm   Y = {:.4} mm   (line B where the sensor releases: {:.4} mm along the arm's plane; {})",
+        if from_fixes { "reported W " } else { "fixed point" },
+        r.fixed_point.wrist_mm.x, r.fixed_point.wrist_mm.y, r.line_b_radial_mm,
+        if from_fixes {
+            "the engine's estimate from its fixes, the model's fixed point to within the cycles' convergence"
+        } else {
+            "the model's fixed point, the pose the engine reports"
+        }
     )?;
         let m = &r.engine.edge_model;
         if m.is_zero() {
@@ -101,7 +108,7 @@ impl std::fmt::Display for RunText<'_> {
         match r.error_um {
         Some(e) => writeln!(
             out,
-            "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − fixed point, after {} cycles)",
+            "residual     x = {:+.4} µm   y = {:+.4} µm   (true wrist − reported, after {} cycles)",
             e.x, e.y, r.cycles
         )?,
         None => writeln!(

@@ -62,7 +62,7 @@ impl Engine {
                 });
             }
         }
-        let h = self.config.trigger_height_mm;
+        let h = self.fires_at_mm();
         if self.last()?.fired
             && self.box_lowest_face_mm(pose, Joint::Waist, 0.0) > h + self.config.trigger_margin_mm
         {
@@ -158,7 +158,7 @@ impl Engine {
         let pose = self.pose()?;
         let (b0, b1) = self.swept(&pose, Joint::Elbow, Joint::Elbow, 0.0);
         let highest_sin_b = -lowest_sin(b0 + std::f64::consts::PI, b1 + std::f64::consts::PI);
-        let h = self.config.trigger_height_mm - self.config.trigger_margin_mm;
+        let h = self.fires_at_mm() - self.config.trigger_margin_mm;
         let c =
             (h + self.arm.l3_mm - self.arm.h_mm - self.arm.l2_mm * highest_sin_b) / self.arm.l1_mm;
         let (lo, hi) = (

@@ -198,6 +198,20 @@ impl EngineConfig {
         ];
         self.start_region.validate()?;
         self.edge_model.validate(self.waist_offset_deg)?;
+        // Where the sensor fires must leave the procedure room: above the clearance and
+        // the sensing floor, no higher than a start may be.
+        let fires = self.trigger_height_mm + self.edge_model.trigger_height_offset_mm;
+        let low = self.min_clearance_mm.max(self.sensing_floor_mm);
+        if !(fires > low && fires <= self.max_start_height_mm) {
+            return Err(ConfigError::out_of_range(
+                "engine.edge_model.trigger_height_offset_mm",
+                self.edge_model.trigger_height_offset_mm,
+                format!(
+                    "the sensor would fire at {fires} mm (engine.trigger_height_mm + this): it must fire above {low} mm (the clearance or the sensing floor) and at most {} mm (engine.max_start_height_mm)",
+                    self.max_start_height_mm
+                ),
+            ));
+        }
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
                 let why = if name == "engine.min_clearance_mm" {

@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EdgeModel {
-    /// Where the model came from (`none`, `model`, `calibration FILE`): for reports.
+    /// Where the model came from (`none`, `model`, `file PATH`): for reports.
     pub source: String,
     /// The waist offset δ (deg) the line-B offsets were measured with (the baseline's
     /// azimuth to line B depends on it); `None` for a model with no line-B offsets.
@@ -37,7 +37,8 @@ pub struct EdgeModel {
     /// between them the offsets are interpolated linearly, beyond them held.
     pub face_heights_mm: Vec<f64>,
     /// Line A, found by the waist turning toward the body until the sensor releases:
-    /// W's distance from line A (mm, perpendicular, on the free side) at the release.
+    /// W's distance short of line A (mm of arc at W's radius, on the free side) at the
+    /// release.
     pub line_a_mm: Vec<f64>,
     /// Line B, found by the elbow turning inward until the sensor releases: W's radial
     /// distance outside line B (mm, along the arm's plane) at the release.
@@ -167,13 +168,16 @@ impl EdgeModel {
                 ));
             }
         }
-        if let Some(d) = self.waist_offset_deg {
-            if self.line_b_mm.iter().any(|x| *x != 0.0) && (d - waist_offset_deg).abs() > 1e-6 {
+        if self.line_b_mm.iter().any(|x| *x != 0.0) {
+            // Line B's offsets hold for one angle of the baseline to the line: δ's.
+            let d = self.waist_offset_deg.unwrap_or(f64::NAN);
+            if !(d.is_finite() && (d - waist_offset_deg).abs() <= 1e-6) {
                 return Err(ConfigError::out_of_range(
                     "engine.edge_model.waist_offset_deg",
                     d,
                     format!(
-                        "the line-B offsets were measured with the waist offset δ = {d}°, but the engine uses δ = {waist_offset_deg}° (engine.waist_offset_deg): the baseline meets line B at another angle; compute or calibrate the model again for δ = {waist_offset_deg}°"
+                        "the line-B offsets hold for the waist offset δ they were measured with ({}), but the engine uses δ = {waist_offset_deg}° (engine.waist_offset_deg): the baseline meets line B at another angle; give the δ of the measurement, or compute the model again for δ = {waist_offset_deg}°",
+                        if d.is_finite() { format!("{d}°") } else { "not given".into() }
                     ),
                 ));
             }
@@ -250,5 +254,14 @@ mod tests {
         let mut m = table();
         m.line_a_mm[1] = f64::NAN;
         assert!(m.validate(5.0).is_err());
+        // Line-B offsets without the δ they hold for, or with a δ that is not a number.
+        for d in [None, Some(f64::NAN)] {
+            let m = EdgeModel {
+                waist_offset_deg: d,
+                ..table()
+            };
+            let e = m.validate(5.0).unwrap_err().to_string();
+            assert!(e.contains("waist_offset_deg"), "{e}");
+        }
     }
 }

@@ -108,7 +108,7 @@ impl Engine {
         config.validate()?;
         // D and K must be within the arm's reach, or no step 1 / step 2 can end.
         let reach = arm.l1_mm + arm.l2_mm;
-        let d = arm.l3_mm + config.trigger_height_mm;
+        let d = arm.l3_mm + config.trigger_height_mm + config.edge_model.trigger_height_offset_mm;
         if (d - arm.h_mm).abs() >= reach {
             return Err(ConfigError::out_of_range(
                 "engine.trigger_height_mm",
@@ -173,17 +173,18 @@ impl Engine {
     /// The wrist height at which the sensor fires, D = L3 + h, with the edge model's
     /// trigger-height offset (zero for the ideal sensor).
     pub fn d_mm(&self) -> f64 {
-        self.arm.l3_mm
-            + self.config.trigger_height_mm
-            + self.config.edge_model.trigger_height_offset_mm
+        self.arm.l3_mm + self.fires_at_mm()
+    }
+
+    /// The face height at which the sensor fires over the work surface: the trigger
+    /// height h, with the edge model's offset.
+    pub fn fires_at_mm(&self) -> f64 {
+        self.config.trigger_height_mm + self.config.edge_model.trigger_height_offset_mm
     }
 
     /// The tolerance B_o on the forearm's angle from vertical (rad), with the clearance.
     pub fn tolerance_rad(&self) -> f64 {
-        Geometry::elbow_tolerance_rad(
-            self.arm.l2_mm,
-            self.config.trigger_height_mm - self.step2_floor_mm(),
-        )
+        Geometry::elbow_tolerance_rad(self.arm.l2_mm, self.fires_at_mm() - self.step2_floor_mm())
     }
 
     /// The lowest face height step 2 may reach: the clearance, or the sensing floor
@@ -350,8 +351,12 @@ impl Engine {
                 self.motion(Phase::PreciseShoulderBack, Joint::Shoulder, self.a_r())
             }
             Phase::PreciseShoulderBack => {
-                self.motion(Phase::PreciseElbowBack, Joint::Elbow, self.b_r())
+                let takeup = self.config.edge_model.takeup_deg.to_radians();
+                self.takeup_pending = takeup > 0.0;
+                self.takeup_joint = Joint::Elbow;
+                self.motion(Phase::PreciseElbowBack, Joint::Elbow, self.b_r() + takeup)
             }
+            Phase::PreciseElbowBack if self.takeup_pending => self.takeup_forward(phase),
             Phase::PreciseElbowBack => self.lift_then(Phase::PreciseLift, Phase::WaistShoulderDown),
             Phase::PreciseLift => self.step1(Phase::WaistShoulderDown),
             Phase::WaistShoulderDown => {
@@ -384,14 +389,7 @@ impl Engine {
                 self.motion(Phase::WaistOffset, Joint::Waist, delta)
             }
             Phase::WaistOffset | Phase::BackElbow(_) if self.takeup_pending => {
-                // Forward again over the take-up, the way the joint was fixed.
-                self.takeup_pending = false;
-                let takeup = self.config.edge_model.takeup_deg.to_radians();
-                let forward = match self.takeup_joint {
-                    Joint::Waist => self.side.sign() * takeup,
-                    _ => -takeup,
-                };
-                self.motion(phase, self.takeup_joint, forward)
+                self.takeup_forward(phase)
             }
             Phase::WaistOffset => self.lift_then(Phase::Lift(0), Phase::Step1(0)),
             Phase::Lift(c) => self.step1(Phase::Step1(c)),
@@ -416,6 +414,17 @@ impl Engine {
             Phase::Retreat(n) => self.reread(n),
             Phase::Reread(_) => Err(EngineError::Protocol("a reread outside an edge reading")),
         }
+    }
+
+    /// Forward again over the take-up, the way the joint was fixed.
+    fn takeup_forward(&mut self, phase: Phase) -> Result<Action, EngineError> {
+        self.takeup_pending = false;
+        let takeup = self.config.edge_model.takeup_deg.to_radians();
+        let forward = match self.takeup_joint {
+            Joint::Waist => self.side.sign() * takeup,
+            _ => -takeup,
+        };
+        self.motion(phase, self.takeup_joint, forward)
     }
 
     /// The seeks that find an edge the procedure fixes a joint on.
@@ -564,7 +573,7 @@ impl Engine {
         self.arm
             .check_limits(&pose)
             .map_err(EngineError::StartOutsideLimits)?;
-        let h = self.config.trigger_height_mm;
+        let h = self.fires_at_mm();
         let face = self.arm.sensor_face(&pose).height_mm;
         let in_range = (h..=self.config.max_start_height_mm).contains(&face);
         if in_range && self.last()?.fired && self.uncertain() {
@@ -700,7 +709,7 @@ impl Engine {
     /// then the step-1 seek `step1`; `lift` names the lift if one is needed.
     fn lift_then(&mut self, lift: Phase, step1: Phase) -> Result<Action, EngineError> {
         let pose = self.pose()?;
-        let clear_face = self.config.trigger_height_mm + self.config.lift_clearance_mm;
+        let clear_face = self.fires_at_mm() + self.config.lift_clearance_mm;
         let face = self.arm.sensor_face(&pose).height_mm;
         if !self.last()?.fired && face >= clear_face {
             return self.step1(step1);
@@ -772,7 +781,7 @@ impl Engine {
             }
             self.spread.shoulder_rad = spread;
             // The face fired within the margin of the trigger height, whatever the elbow.
-            self.fired_face_mm = Some(self.config.trigger_height_mm - m);
+            self.fired_face_mm = Some(self.fires_at_mm() - m);
         }
         self.fix(Joint::Shoulder, a)
     }
@@ -869,23 +878,26 @@ impl Engine {
             phase: Phase::Step2(self.config.cycles),
             source,
         };
-        let mut g = self.geometry_at(&pose_now);
-        let mut fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
-        if !self.config.edge_model.line_b_mm.is_empty() {
-            // Line B where the sensor releases at the fixed point's own face height.
-            for _ in 0..3 {
-                let face = fixed.y_g_mm - self.arm.l3_mm;
-                g = self.geometry_with_face(&pose_now, face);
-                fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
-            }
-        }
-        // The model's fixed point, which the cycles converge to; a compensating engine
-        // reports its fixes instead, which are the fixed point to within the cycles'
-        // convergence and include what the last seeks overshot their switch points.
-        let pose = if self.config.edge_model.seek_step_half_steps > 0.0 {
-            pose_now
+        // A compensating engine on a stepped rig reports its fixes, which are the
+        // model's fixed point to within the cycles' convergence and include what the
+        // last seeks overshot their switch points; otherwise the report's fixed point.
+        let (pose, g) = if self.config.edge_model.seek_step_half_steps > 0.0 {
+            (pose_now, self.geometry_at(&pose_now))
         } else {
-            Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad)
+            let mut g = self.geometry_at(&pose_now);
+            let mut fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
+            if !self.config.edge_model.line_b_mm.is_empty() {
+                // Line B where the sensor releases at the fixed point's own face height.
+                for _ in 0..3 {
+                    let face = fixed.y_g_mm - self.arm.l3_mm;
+                    g = self.geometry_with_face(&pose_now, face);
+                    fixed = g.fixed_point(self.b_r()).map_err(model_error)?;
+                }
+            }
+            (
+                Joints::new(pose_now.waist_rad, fixed.a_m_rad, fixed.b_g_rad),
+                g,
+            )
         };
         self.finished = true;
         self.awaiting = None;

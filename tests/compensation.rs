@@ -165,7 +165,10 @@ fn compensation_none_model_and_a_file_are_what_the_engine_runs_with() {
     };
     std::fs::write(&file, written.to_toml().unwrap()).unwrap();
     let given = run(file.to_str().unwrap());
-    assert_eq!(given["engine"]["edge_model"], model["engine"]["edge_model"]);
+    let mut from_file = given["engine"]["edge_model"].clone();
+    assert!(from_file["source"].as_str().unwrap().starts_with("file "));
+    from_file["source"] = "model".into();
+    assert_eq!(from_file, model["engine"]["edge_model"]);
     assert_eq!(given["registers"], model["registers"]);
     assert_eq!(given["fixed_point"], model["fixed_point"]);
     // A file that is not one is refused, naming it.

@@ -198,6 +198,19 @@ impl EngineConfig {
         ];
         self.start_region.validate()?;
         self.edge_model.validate(self.waist_offset_deg)?;
+        for (name, value, lo, hi) in ranges {
+            if !(value.is_finite() && (lo..=hi).contains(&value)) {
+                let why = if name == "engine.min_clearance_mm" {
+                    format!(
+                        "must lie in [{lo}, {hi}] mm: below the trigger height \
+                         (engine.trigger_height_mm = {hi} mm)"
+                    )
+                } else {
+                    format!("must lie in [{lo}, {hi}]")
+                };
+                return Err(ConfigError::out_of_range(name, value, why));
+            }
+        }
         // Where the sensor fires must leave the procedure room: above the clearance and
         // the sensing floor, no higher than a start may be.
         let fires = self.trigger_height_mm + self.edge_model.trigger_height_offset_mm;
@@ -211,19 +224,6 @@ impl EngineConfig {
                     self.max_start_height_mm
                 ),
             ));
-        }
-        for (name, value, lo, hi) in ranges {
-            if !(value.is_finite() && (lo..=hi).contains(&value)) {
-                let why = if name == "engine.min_clearance_mm" {
-                    format!(
-                        "must lie in [{lo}, {hi}] mm: below the trigger height \
-                         (engine.trigger_height_mm = {hi} mm)"
-                    )
-                } else {
-                    format!("must lie in [{lo}, {hi}]")
-                };
-                return Err(ConfigError::out_of_range(name, value, why));
-            }
         }
         Ok(())
     }

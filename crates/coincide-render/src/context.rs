@@ -148,6 +148,48 @@ impl GpuContext {
     }
 
     /// Fails if the device is lost or has reported an error.
+    /// Compiles a compute pipeline from `wgsl` (entry point `entry`) with one bind group
+    /// of `bindings`; a shader or validation error is returned, not panicked, naming
+    /// `name` (`flux`, `edge flux`).
+    pub fn compute_pipeline(
+        &self,
+        name: &str,
+        wgsl: &str,
+        entry: &str,
+        bindings: &[wgpu::BindGroupLayoutEntry],
+    ) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout), RenderError> {
+        let device = &self.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(name),
+            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
+        });
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some(name),
+            entries: bindings,
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(name),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(name),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(RenderError::Shader {
+                message: e.to_string(),
+            });
+        }
+        self.check(&format!("compiling the {name} shader"))?;
+        Ok((pipeline, layout))
+    }
+
     pub fn check(&self, during: &str) -> Result<(), RenderError> {
         if let Some(why) = self.lost() {
             return Err(RenderError::DeviceLost {

@@ -144,12 +144,6 @@ impl EdgeFlux {
 
     /// [`EdgeFlux::new`] from another WGSL source (a compile failure is an error).
     pub fn with_source(ctx: &GpuContext, wgsl: &str) -> Result<Self, RenderError> {
-        let device = &ctx.device;
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("edge_flux.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
-        });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -161,9 +155,11 @@ impl EdgeFlux {
             count: None,
         };
         let read = wgpu::BufferBindingType::Storage { read_only: true };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("edge flux bindings"),
-            entries: &[
+        let (pipeline, layout) = ctx.compute_pipeline(
+            "edge-integral",
+            wgsl,
+            "edge_flux_main",
+            &[
                 entry(0, wgpu::BufferBindingType::Uniform),
                 entry(1, read),
                 entry(2, read),
@@ -172,26 +168,7 @@ impl EdgeFlux {
                 entry(5, read),
                 entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("edge flux"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("edge flux"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("edge_flux_main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Shader {
-                message: e.to_string(),
-            });
-        }
-        ctx.check("compiling the edge-integral shader")?;
+        )?;
         Ok(Self {
             pipeline,
             layout,

@@ -111,12 +111,6 @@ impl FluxRenderer {
     /// [`FluxRenderer::new`] from another WGSL source (tests use it to see a compile
     /// failure reported, not panicked).
     pub fn with_source(ctx: GpuContext, wgsl: &str) -> Result<Self, RenderError> {
-        let device = &ctx.device;
-        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some("flux.wgsl"),
-            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
-        });
         let entry = |binding, ty| wgpu::BindGroupLayoutEntry {
             binding,
             visibility: wgpu::ShaderStages::COMPUTE,
@@ -128,9 +122,11 @@ impl FluxRenderer {
             has_dynamic_offset: false,
             min_binding_size: None,
         };
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("flux bindings"),
-            entries: &[
+        let (pipeline, layout) = ctx.compute_pipeline(
+            "flux",
+            wgsl,
+            "flux_main",
+            &[
                 entry(0, buffer(wgpu::BufferBindingType::Uniform)),
                 entry(
                     1,
@@ -149,26 +145,7 @@ impl FluxRenderer {
                     },
                 ),
             ],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: Some("flux"),
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some("flux"),
-            layout: Some(&pipeline_layout),
-            module: &module,
-            entry_point: Some("flux_main"),
-            compilation_options: Default::default(),
-            cache: None,
-        });
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(RenderError::Shader {
-                message: e.to_string(),
-            });
-        }
-        ctx.check("compiling the flux shader")?;
+        )?;
         Ok(Self {
             ctx,
             pipeline,

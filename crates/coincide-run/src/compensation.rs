@@ -288,25 +288,12 @@ pub fn apply(
                     ..EdgeModel::none()
                 },
             };
-            model.seek_step_half_steps = seek_step_half_steps;
-            model.takeup_deg = if seek_step_half_steps > 0.0 {
-                TAKEUP_DEG
-            } else {
-                0.0
-            };
+            for_rig(&mut model, seek_step_half_steps);
             s.engine.edge_model = model;
         }
-        Compensation::Given => {
-            // The file's offsets are the sensor's; how the seeks stop and whether there
-            // is play to take up are this rig's, whatever rig the file came from.
-            let m = &mut s.engine.edge_model;
-            m.seek_step_half_steps = seek_step_half_steps;
-            m.takeup_deg = if seek_step_half_steps > 0.0 {
-                TAKEUP_DEG
-            } else {
-                0.0
-            };
-        }
+        // The file's offsets are the sensor's; how the seeks stop and whether there is
+        // play to take up are this rig's, whatever rig the file came from.
+        Compensation::Given => for_rig(&mut s.engine.edge_model, seek_step_half_steps),
     }
     s.validate_engine()
 }
@@ -349,6 +336,27 @@ impl EdgeModelFile {
     }
 }
 
+/// The sensor the model is measured on: `physical`, on the `cpu` backend where the
+/// reference is asked for (the same switch points within 0.01 mm, in milliseconds).
+pub fn model_spec(physical: &crate::PhysicalSpec) -> crate::PhysicalSpec {
+    let mut spec = physical.clone();
+    if spec.backend == crate::Backend::Reference {
+        spec.backend = crate::Backend::Cpu;
+    }
+    spec
+}
+
+/// Sets what of `model` belongs to the rig: its seeks' step (0: continuous) and, on a
+/// stepped rig, the take-up of its play.
+fn for_rig(model: &mut EdgeModel, seek_step_half_steps: f64) {
+    model.seek_step_half_steps = seek_step_half_steps;
+    model.takeup_deg = if seek_step_half_steps > 0.0 {
+        TAKEUP_DEG
+    } else {
+        0.0
+    };
+}
+
 /// [`apply`] for a physical sensor built from `physical` over the print of `printed`
 /// (`sensor`, the run's own). The model is of the nominal target (`s.target`): where
 /// the rig's print is another (a simulated misplacement, which only the simulation
@@ -367,16 +375,13 @@ pub fn apply_physical(
     let nominal = s.target.clone();
     let reference = physical.backend == crate::Backend::Reference;
     if compensation == Compensation::Model && (reference || *printed != nominal) {
-        let copy_spec = crate::PhysicalSpec {
-            backend: if reference {
-                crate::Backend::Cpu
-            } else {
-                physical.backend
-            },
-            ..physical.clone()
-        };
-        let mut copy =
-            crate::physical_sensor(&copy_spec, s, &nominal, false, &mut std::io::sink())?;
+        let mut copy = crate::physical_sensor(
+            &model_spec(physical),
+            s,
+            &nominal,
+            false,
+            &mut std::io::sink(),
+        )?;
         return apply(
             compensation,
             Some(&mut copy.sensor),

@@ -159,12 +159,7 @@ pub fn build_rig(
                 // The robot's sensor is modelled by the configured one (the reference
                 // sensor unless --sensor-file), over the nominal target's artwork.
                 let target = s.target.clone();
-                // On the cpu backend where the reference is asked for: the same
-                // switch points, in milliseconds (`apply_physical`).
-                let mut physical = spec.physical();
-                if physical.backend == crate::Backend::Reference {
-                    physical.backend = crate::Backend::Cpu;
-                }
+                let physical = crate::compensation::model_spec(&spec.physical());
                 let mut model = physical_sensor(&physical, &s, &target, options.verbose, notes)?;
                 let step = f64::from(live.config.seek_step_half_steps);
                 crate::compensation::apply(

@@ -69,9 +69,9 @@ pub struct Engine {
     /// At the start of an uncertain descent: the signal (V) and the estimate's face
     /// height (mm), to tell a silent sensor from a high start.
     descent_start: Option<(f64, f64)>,
-    /// The waist's take-up move after line A is still to come (the edge model's).
-    takeup_pending: bool,
-    takeup_joint: Joint,
+    /// The forward half of a take-up still to come (the edge model's): the joint and
+    /// its motion (rad).
+    takeup: Option<(Joint, f64)>,
 }
 
 /// What an answer to an edge seek leads to.
@@ -161,8 +161,7 @@ impl Engine {
             descents: 0,
             fired_face_mm: None,
             descent_start: None,
-            takeup_pending: false,
-            takeup_joint: Joint::Waist,
+            takeup: None,
         })
     }
 
@@ -351,12 +350,9 @@ impl Engine {
                 self.motion(Phase::PreciseShoulderBack, Joint::Shoulder, self.a_r())
             }
             Phase::PreciseShoulderBack => {
-                let takeup = self.config.edge_model.takeup_deg.to_radians();
-                self.takeup_pending = takeup > 0.0;
-                self.takeup_joint = Joint::Elbow;
-                self.motion(Phase::PreciseElbowBack, Joint::Elbow, self.b_r() + takeup)
+                self.back_with_takeup(Phase::PreciseElbowBack, Joint::Elbow, self.b_r())
             }
-            Phase::PreciseElbowBack if self.takeup_pending => self.takeup_forward(phase),
+            Phase::PreciseElbowBack if self.takeup.is_some() => self.takeup_forward(phase),
             Phase::PreciseElbowBack => self.lift_then(Phase::PreciseLift, Phase::WaistShoulderDown),
             Phase::PreciseLift => self.step1(Phase::WaistShoulderDown),
             Phase::WaistShoulderDown => {
@@ -380,15 +376,10 @@ impl Engine {
                 let short = self.config.edge_model.line_a_at(face) / radius;
                 self.fix(Joint::Waist, azimuth - self.side.sign() * short)?;
                 self.spread.waist_rad = 0.0;
-                // Back δ, and the take-up beyond it, to come forward again over it.
-                let takeup = self.config.edge_model.takeup_deg.to_radians();
-                self.takeup_pending = takeup > 0.0;
-                self.takeup_joint = Joint::Waist;
-                let delta =
-                    -self.side.sign() * (self.config.waist_offset_deg.to_radians() + takeup);
-                self.motion(Phase::WaistOffset, Joint::Waist, delta)
+                let delta = -self.side.sign() * self.config.waist_offset_deg.to_radians();
+                self.back_with_takeup(Phase::WaistOffset, Joint::Waist, delta)
             }
-            Phase::WaistOffset | Phase::BackElbow(_) if self.takeup_pending => {
+            Phase::WaistOffset | Phase::BackElbow(_) if self.takeup.is_some() => {
                 self.takeup_forward(phase)
             }
             Phase::WaistOffset => self.lift_then(Phase::Lift(0), Phase::Step1(0)),
@@ -405,10 +396,7 @@ impl Engine {
                 self.motion(Phase::BackShoulder(c + 1), Joint::Shoulder, self.a_r())
             }
             Phase::BackShoulder(c) => {
-                let takeup = self.config.edge_model.takeup_deg.to_radians();
-                self.takeup_pending = takeup > 0.0;
-                self.takeup_joint = Joint::Elbow;
-                self.motion(Phase::BackElbow(c), Joint::Elbow, self.b_r() + takeup)
+                self.back_with_takeup(Phase::BackElbow(c), Joint::Elbow, self.b_r())
             }
             Phase::BackElbow(c) => self.lift_then(Phase::Lift(c), Phase::Step1(c)),
             Phase::Retreat(n) => self.reread(n),
@@ -416,15 +404,25 @@ impl Engine {
         }
     }
 
+    /// A motion back (against the way `joint` was fixed) by `back_rad`, and the
+    /// edge model's take-up beyond it, to come forward again over the take-up next.
+    fn back_with_takeup(
+        &mut self,
+        phase: Phase,
+        joint: Joint,
+        back_rad: f64,
+    ) -> Result<Action, EngineError> {
+        let takeup = back_rad.signum() * self.config.edge_model.takeup_deg.to_radians();
+        self.takeup = (takeup != 0.0).then_some((joint, -takeup));
+        self.motion(phase, joint, back_rad + takeup)
+    }
+
     /// Forward again over the take-up, the way the joint was fixed.
     fn takeup_forward(&mut self, phase: Phase) -> Result<Action, EngineError> {
-        self.takeup_pending = false;
-        let takeup = self.config.edge_model.takeup_deg.to_radians();
-        let forward = match self.takeup_joint {
-            Joint::Waist => self.side.sign() * takeup,
-            _ => -takeup,
-        };
-        self.motion(phase, self.takeup_joint, forward)
+        match self.takeup.take() {
+            Some((joint, forward)) => self.motion(phase, joint, forward),
+            None => Err(EngineError::Protocol("a take-up with none pending")),
+        }
     }
 
     /// The seeks that find an edge the procedure fixes a joint on.

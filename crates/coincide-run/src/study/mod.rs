@@ -89,12 +89,7 @@ impl StudyRuns {
     /// The final wrist error's summaries (x, y) over the runs that finished, in index
     /// order.
     pub fn error_summary(&self) -> repeatability::XySummary {
-        let e: Vec<[f64; 2]> = self.rows.iter().filter_map(RunRow::error_um).collect();
-        let col = |k: usize| e.iter().map(|x| x[k]).collect::<Vec<f64>>();
-        repeatability::XySummary {
-            x: Summary::of(&col(0)),
-            y: Summary::of(&col(1)),
-        }
+        repeatability::Side::of(self.rows.iter().map(|r| &r.result)).error_um
     }
 
     /// The error for runs of another study than `wanted`.
@@ -226,14 +221,7 @@ impl RunResult {
 impl RunRow {
     /// The wrist error (µm), for a run that finished.
     pub fn error_um(&self) -> Option<[f64; 2]> {
-        match self.result {
-            RunResult::Ok {
-                error_x_um,
-                error_y_um,
-                ..
-            } => Some([error_x_um, error_y_um]),
-            RunResult::Failed { .. } => None,
-        }
+        self.result.error_um()
     }
 }
 

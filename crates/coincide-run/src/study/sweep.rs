@@ -284,25 +284,13 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
         .enumerate()
         .map(|(vi, v)| {
             let rows = runs.rows.get(vi * per..(vi + 1) * per).unwrap_or_default();
-            let ex: Vec<f64> = rows
-                .iter()
-                .filter_map(|r| r.error_um())
-                .map(|e| e[0])
-                .collect();
-            let ey: Vec<f64> = rows
-                .iter()
-                .filter_map(|r| r.error_um())
-                .map(|e| e[1])
-                .collect();
+            let side = super::repeatability::Side::of(rows.iter().map(|r| &r.result));
             SweepPoint {
                 value: *v,
-                runs: ex.len(),
-                failed: rows.len() - ex.len(),
+                runs: side.succeeded,
+                failed: side.failed,
                 failures: rows.iter().filter_map(Failure::of).collect(),
-                error_um: super::repeatability::XySummary {
-                    x: Summary::of(&ex),
-                    y: Summary::of(&ey),
-                },
+                error_um: side.error_um,
                 uncompensated: (!rows.is_empty() && rows.iter().all(|r| r.uncompensated.is_some()))
                     .then(|| {
                         super::repeatability::Side::of(

@@ -48,7 +48,9 @@ test-slurm: setup
 # The pages of `coincide view` in a real browser: Debian's chromium, headless, driven by
 # playwright-core (tests/browser; no browser download). Every fixture, a diverged replay
 # and three small studies: rendered without console errors, the path, the arm and the
-# series drawn, the slider moving the arm; screenshots in target/browser-test/screenshots.
+# series drawn, the slider moving the arm; a 100,000-row recording's page within 10 MB and
+# drawn within 5 s; pages and SVGs of injected names running none of their script;
+# screenshots in target/browser-test/screenshots.
 # Installs chromium and playwright-core first (scripts/setup-browser.sh).
 .PHONY: test-browser screenshots
 test-browser: setup

@@ -17,7 +17,7 @@ export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-/tmp}"
 
 mode="${1:-smoke}"
 shift || true
-all=(settings artwork serial_lines recording)
+all=(settings artwork serial_lines sensor_board_lines recording shard_merge)
 targets=("$@")
 [ ${#targets[@]} -gt 0 ] || targets=("${all[@]}")
 
@@ -40,6 +40,7 @@ max_len() {
     case "$1" in
         artwork) echo 65536 ;;
         recording) echo 65536 ;;
+        shard_merge) echo 65536 ;;
         *) echo 8192 ;;
     esac
 }

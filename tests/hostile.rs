@@ -10,7 +10,7 @@ use coincide_tests::{coincide, scratch_dir};
 
 /// Runs `coincide args...` on a thread and waits at most `limit` for it: a command
 /// that blocks fails the test instead of hanging it.
-fn coincide_within(limit: Duration, args: &[&str]) -> (u8, String, String) {
+pub(crate) fn coincide_within(limit: Duration, args: &[&str]) -> (u8, String, String) {
     let owned: Vec<String> = args.iter().map(|s| s.to_string()).collect();
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
@@ -21,7 +21,7 @@ fn coincide_within(limit: Duration, args: &[&str]) -> (u8, String, String) {
         .unwrap_or_else(|_| panic!("coincide {} did not end within {limit:?}", args.join(" ")))
 }
 
-fn bad_input(args: &[&str], says: &str) -> String {
+pub(crate) fn bad_input(args: &[&str], says: &str) -> String {
     let (code, out, err) = coincide_within(Duration::from_secs(20), args);
     assert_eq!(
         code,
@@ -37,7 +37,7 @@ fn bad_input(args: &[&str], says: &str) -> String {
     err
 }
 
-fn mkfifo(dir: &Path, name: &str) -> PathBuf {
+pub(crate) fn mkfifo(dir: &Path, name: &str) -> PathBuf {
     let path = dir.join(name);
     let status = std::process::Command::new("mkfifo")
         .arg(&path)
@@ -63,7 +63,7 @@ fn a_fifo_given_as_any_input_file_is_refused_without_blocking() {
         vec!["config", "--target", f],
         vec!["init", "--rig", "sim", "--sensor", "ideal", "--engine", f],
         vec!["init", "--rig", "sim", "--sensor-file", f],
-        vec!["sensor", "config", "--sensor", f],
+        vec!["sensor", "config", "--sensor-file", f],
         vec!["sensor", "scan", "--artwork", png, "--placement", placement],
         vec!["sensor", "scan", "--artwork", "t.png", "--placement", f],
         vec!["emulate", "--live-settings", f],
@@ -73,7 +73,7 @@ fn a_fifo_given_as_any_input_file_is_refused_without_blocking() {
     // A folder is no settings file either.
     bad_input(
         &["config", "--arm", dir.to_str().unwrap()],
-        "is a directory",
+        "is a folder, not a regular file",
     );
 }
 
@@ -188,7 +188,7 @@ fn an_unwritable_out_is_bad_input_before_the_work() {
     std::fs::write(&file, b"x").unwrap();
     bad_input(
         &["sensor", "curve", "--out", file.to_str().unwrap()],
-        "is not a folder",
+        "it exists and is a regular file, not a folder",
     );
 }
 

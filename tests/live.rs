@@ -696,3 +696,58 @@ fn a_port_that_is_not_a_terminal_is_bad_input() {
         assert!(err.contains("--sensor-port"), "{path}: {err}");
     }
 }
+
+#[test]
+fn a_hostile_sensor_board_stops_init_before_the_next_motion_and_its_text_is_escaped() {
+    use coincide_live::HostileBoard;
+    // The stale second line after 300 good answers; the others after 40. Through
+    // the CLI, with the thresholds `init` takes from the configured sensor.
+    for hostile in HostileBoard::ALL {
+        let after = if hostile == HostileBoard::StaleSecondLine {
+            300
+        } else {
+            40
+        };
+        let faults = Faults {
+            hostile_board: Some(hostile),
+            hostile_board_after: after,
+            ..Faults::default()
+        };
+        let (code, out, err, report) =
+            against_faulty_emulator(ideal_rig(), true, faults, &["--format", "json"]);
+        assert_eq!(code, 1, "{hostile:?}: {err}{out}");
+        assert!(report.first_board_lie_at.is_some(), "{hostile:?}: {err}");
+        let most = u64::from(hostile == HostileBoard::StuckSignal);
+        assert!(
+            report.steps_after_board_lie <= most,
+            "{hostile:?}: {} motions after the board's first lie: {err}",
+            report.steps_after_board_lie
+        );
+        let says = match hostile {
+            HostileBoard::EscapeSequences => "garbled reply",
+            _ => "the sensor board cannot be trusted",
+        };
+        assert!(err.contains(says), "{hostile:?}: {err}");
+        assert!(
+            !err.bytes().any(|b| (b < 0x20 && b != b'\n') || b == 0x7f),
+            "{hostile:?}: a control byte reaches the terminal: {err:?}"
+        );
+    }
+    // A controller's escape sequences reach the terminal escaped too.
+    let faults = Faults {
+        hostile: Some(coincide_live::Hostile::EscapeSequences),
+        hostile_after: 9,
+        ..Faults::default()
+    };
+    let (code, _, err, report) = against_faulty_emulator(ideal_rig(), false, faults, &[]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("garbled reply") && err.contains("\\x1b]0;pwned\\x07"),
+        "{err}"
+    );
+    assert!(
+        !err.bytes().any(|b| (b < 0x20 && b != b'\n') || b == 0x7f),
+        "{err:?}"
+    );
+    assert_eq!(report.steps_after_lie, 0, "{err}");
+}

@@ -5,12 +5,15 @@
 mod cli;
 mod compensation;
 mod fast;
+mod files;
 mod gpu;
 mod hostile;
 mod live;
+mod presets;
 mod record;
 mod record_robust;
 mod report;
+mod safe_output;
 mod sensor_cli;
 mod sim;
 mod study;

@@ -111,8 +111,12 @@ fn sensor_config_round_trips_and_bad_optics_are_exit_2() {
     let dir = scratch_dir("sensorcfg");
     let good = dir.join("sensor.toml");
     std::fs::write(&good, &out).unwrap();
-    let (code, again, err) =
-        coincide(&["sensor", "config", "--sensor", &good.display().to_string()]);
+    let (code, again, err) = coincide(&[
+        "sensor",
+        "config",
+        "--sensor-file",
+        &good.display().to_string(),
+    ]);
     assert_eq!((code, again.as_str()), (0, out.as_str()), "{err}");
     for (text, needle) in [
         (
@@ -138,7 +142,7 @@ fn sensor_config_round_trips_and_bad_optics_are_exit_2() {
         let (code, _, err) = coincide(&[
             "sensor",
             "curve",
-            "--sensor",
+            "--sensor-file",
             &p.display().to_string(),
             "--heights",
             "5:6:1",

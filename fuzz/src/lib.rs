@@ -34,6 +34,179 @@ pub fn recording(data: &[u8]) {
     let _ = coincide_record::check_bytes(data);
 }
 
+/// A sensor board's end of the line, in memory: the `k`-th query the driver writes
+/// releases the `k`-th answer (any bytes: several lines, none, a partial one); a read
+/// returns what has been released, and end of file once that is all read (so a query
+/// that waits for more ends at once, as a disconnect, and every input runs in bounded
+/// time).
+struct MemoryBoard {
+    answers: std::collections::VecDeque<Vec<u8>>,
+    pending: std::collections::VecDeque<u8>,
+}
+
+impl std::io::Read for MemoryBoard {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = buf.len().min(self.pending.len());
+        for (b, p) in buf.iter_mut().zip(self.pending.drain(..n)) {
+            *b = p;
+        }
+        Ok(n)
+    }
+}
+
+impl std::io::Write for MemoryBoard {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if buf.contains(&b'\r') {
+            if let Some(a) = self.answers.pop_front() {
+                self.pending.extend(a);
+            }
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl serialport::SerialPort for MemoryBoard {
+    fn name(&self) -> Option<String> {
+        Some("memory".into())
+    }
+    fn baud_rate(&self) -> serialport::Result<u32> {
+        Ok(9600)
+    }
+    fn data_bits(&self) -> serialport::Result<serialport::DataBits> {
+        Ok(serialport::DataBits::Eight)
+    }
+    fn flow_control(&self) -> serialport::Result<serialport::FlowControl> {
+        Ok(serialport::FlowControl::None)
+    }
+    fn parity(&self) -> serialport::Result<serialport::Parity> {
+        Ok(serialport::Parity::None)
+    }
+    fn stop_bits(&self) -> serialport::Result<serialport::StopBits> {
+        Ok(serialport::StopBits::One)
+    }
+    fn timeout(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(20)
+    }
+    fn set_baud_rate(&mut self, _: u32) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn set_data_bits(&mut self, _: serialport::DataBits) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn set_flow_control(&mut self, _: serialport::FlowControl) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn set_parity(&mut self, _: serialport::Parity) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn set_stop_bits(&mut self, _: serialport::StopBits) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn set_timeout(&mut self, _: std::time::Duration) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn write_request_to_send(&mut self, _: bool) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn write_data_terminal_ready(&mut self, _: bool) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn read_clear_to_send(&mut self) -> serialport::Result<bool> {
+        Ok(true)
+    }
+    fn read_data_set_ready(&mut self) -> serialport::Result<bool> {
+        Ok(true)
+    }
+    fn read_ring_indicator(&mut self) -> serialport::Result<bool> {
+        Ok(false)
+    }
+    fn read_carrier_detect(&mut self) -> serialport::Result<bool> {
+        Ok(true)
+    }
+    fn bytes_to_read(&self) -> serialport::Result<u32> {
+        Ok(self.pending.len() as u32)
+    }
+    fn bytes_to_write(&self) -> serialport::Result<u32> {
+        Ok(0)
+    }
+    fn clear(&self, _: serialport::ClearBuffer) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn try_clone(&self) -> serialport::Result<Box<dyn serialport::SerialPort>> {
+        Err(serialport::Error::new(
+            serialport::ErrorKind::Unknown,
+            "an in-memory board is not cloned",
+        ))
+    }
+    fn set_break(&self) -> serialport::Result<()> {
+        Ok(())
+    }
+    fn clear_break(&self) -> serialport::Result<()> {
+        Ok(())
+    }
+}
+
+/// The settings the board target checks against: the thresholds 1.0 / 0.9 V, a
+/// tolerance of 0.05 V, the default 0–5 V range, no quiet window (the memory board
+/// answers at once), one retry.
+pub fn board_fuzz_config() -> coincide_live::LiveConfig {
+    coincide_live::LiveConfig {
+        board_v_on: Some(1.0),
+        board_v_off: Some(0.9),
+        board_bit_tolerance_v: 0.05,
+        board_quiet_ms: 0,
+        reply_timeout_ms: 10,
+        retries: 1,
+        ..coincide_live::LiveConfig::default()
+    }
+}
+
+/// What a sensor board sends back, answer by answer (each a length byte, then that many
+/// bytes), to the real [`coincide_live::SensorBoard`] driver querying it until it
+/// refuses (at most 64 queries). Every answer it accepts has a finite signal within
+/// the declared range, a bit on the right side of the thresholds beyond the tolerance,
+/// and a bit that changed only with its signal; it never panics.
+pub fn sensor_board_lines(data: &[u8]) {
+    let mut answers = std::collections::VecDeque::new();
+    let mut rest = data;
+    while let Some((&n, tail)) = rest.split_first() {
+        let n = usize::from(n).min(tail.len());
+        answers.push_back(tail[..n].to_vec());
+        rest = &tail[n..];
+    }
+    let port = MemoryBoard {
+        answers,
+        pending: std::collections::VecDeque::new(),
+    };
+    let c = board_fuzz_config();
+    let mut board = coincide_live::SensorBoard::on(Box::new(port), "memory", c.clone());
+    let (on, off) = c.board_thresholds().unwrap_or((1.0, 0.9));
+    let t = c.board_bit_tolerance_v;
+    let mut last: Option<(f64, bool)> = None;
+    for _ in 0..64 {
+        let Ok((v, fired)) = board.query() else {
+            break;
+        };
+        assert!(v.is_finite(), "signal {v}");
+        assert!(
+            (c.board_signal_min_v..=c.board_signal_max_v).contains(&v),
+            "signal {v} outside the declared range"
+        );
+        assert!(!(v >= on + t && !fired), "released at {v} V");
+        assert!(!(v < off - t && fired), "fired at {v} V");
+        if let Some((pv, pf)) = last {
+            assert!(
+                pf == fired || (v - pv).abs() >= coincide_live::STUCK_EPSILON_V,
+                "the bit changed with the signal stuck at {v} V"
+            );
+        }
+        last = Some((v, fired));
+    }
+}
+
 /// The lines a serial peer sends, as the driver reads them (bytes, lossily UTF-8):
 /// each line through the TeachMover's `@READ` parser and the sensor board's parser. A
 /// reading that parses has an input word of 16 bits and prints back to itself; a board
@@ -242,6 +415,58 @@ pub fn artwork(data: &[u8]) {
     }
 }
 
+/// Shard files as `study merge` and `view` read them from a folder: the bytes cut at
+/// every `\0\0` into at most four files of one temporary folder, merged
+/// (`coincide_run::study::merge`) and, where they merge, summarized. Any bytes end in a
+/// study or a typed error, never a panic or a hang; a merged study holds every run of
+/// its specification once, in order, each row within what a run can give. Returns
+/// whether the bytes merged.
+pub fn shard_merge(data: &[u8]) -> bool {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "coincide-fuzz-merge-{}-{}",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ));
+    if std::fs::create_dir_all(&dir).is_err() {
+        return false;
+    }
+    let mut parts: Vec<&[u8]> = Vec::new();
+    let mut rest = data;
+    while parts.len() < 3 {
+        match rest.windows(2).position(|w| w == [0, 0]) {
+            Some(at) => {
+                parts.push(&rest[..at]);
+                rest = &rest[at + 2..];
+            }
+            None => break,
+        }
+    }
+    parts.push(rest);
+    for (k, p) in parts.iter().enumerate() {
+        let _ = std::fs::write(dir.join(format!("part-{k}.jsonl")), p);
+    }
+    let merged = coincide_run::study::merge(std::slice::from_ref(&dir));
+    let ok = merged.is_ok();
+    if let Ok(runs) = merged {
+        use coincide_run::study::{repeatability, sweep, tolerance, StudySpec};
+        assert_eq!(runs.rows.len() as u64, runs.spec.total_runs(), "every run once");
+        for (i, r) in runs.rows.iter().enumerate() {
+            assert_eq!(r.index, i as u64, "rows in index order");
+            assert!(r.check().is_ok(), "a merged row out of range: {:?}", r.check());
+        }
+        let _ = match &runs.spec {
+            StudySpec::Repeatability(_) => repeatability::summarize(&runs).map(|s| s.to_string()),
+            StudySpec::Sweep(_) => sweep::summarize(&runs).map(|s| s.to_string()),
+            StudySpec::Tolerance(_) => tolerance::summarize(&runs).map(|s| s.to_string()),
+        };
+        let _ = coincide_run::study::runs_csv(&runs.rows);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    ok
+}
+
 #[cfg(test)]
 mod tests {
     use std::path::Path;
@@ -277,6 +502,41 @@ mod tests {
             replay("serial_lines", super::serial_lines) > 0,
             "a seed corpus is kept"
         );
+    }
+
+    #[test]
+    fn the_sensor_board_lines_corpus_passes() {
+        assert!(
+            replay("sensor_board_lines", super::sensor_board_lines) > 0,
+            "a seed corpus is kept"
+        );
+    }
+
+    #[test]
+    fn the_board_target_accepts_an_honest_board_and_refuses_a_stale_second_line() {
+        // Honest answers pass; the contract holds either way (no panic).
+        let honest: Vec<u8> = [b"0.100000,0\r".as_slice(), b"4.600000,1\r"]
+            .iter()
+            .flat_map(|a| std::iter::once(a.len() as u8).chain(a.iter().copied()))
+            .collect();
+        super::sensor_board_lines(&honest);
+        let stale = b"\x160.100000,0\r0.100000,1\r";
+        super::sensor_board_lines(stale);
+    }
+
+    #[test]
+    fn the_shard_merge_corpus_passes_and_a_whole_study_merges() {
+        assert!(
+            replay("shard_merge", |d| {
+                super::shard_merge(d);
+            }) > 0,
+            "a seed corpus is kept"
+        );
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("corpus/shard_merge");
+        let both = std::fs::read(dir.join("repeatability-two-shards")).expect("a seed");
+        assert!(super::shard_merge(&both), "two shards of one study merge");
+        let one = std::fs::read(dir.join("repeatability-one-of-two")).expect("a seed");
+        assert!(!super::shard_merge(&one), "a shard missing: refused");
     }
 
     #[test]

@@ -3,6 +3,9 @@
 // and three small studies it writes the page, loads it from file://, and checks that it
 // renders without console errors or network requests, that the path, the arm and the
 // series are drawn, and that the slider moves the arm; it saves a screenshot of each.
+// A recording of the schema's most rows (100,000) must give a page of at most 10 MB
+// that draws within 5 s; pages and an SVG made from names that hold markup and script
+// must run none of it and show it as text.
 //
 //   make test-browser            (installs chromium and playwright-core first)
 //   node tests/browser/view.test.mjs
@@ -13,7 +16,7 @@
 // docs/view).
 
 import { execFileSync } from "node:child_process";
-import { mkdirSync, readdirSync, rmSync, existsSync } from "node:fs";
+import { mkdirSync, readdirSync, rmSync, existsSync, readFileSync, writeFileSync, copyFileSync, statSync } from "node:fs";
 import { join, resolve, dirname, basename, relative } from "node:path";
 import { fileURLToPath, pathToFileURL } from "node:url";
 import { chromium } from "playwright-core";
@@ -58,6 +61,30 @@ run(["view", diverged, "--replay", "--out", join(out, "pages", "replay-diverged"
 pages.push({ name: "replay-diverged", kind: "run", dir: join(out, "pages", "replay-diverged"), diverged: 5 });
 run(["view", join("fixtures", "physical-cpu.h5"), "--replay", "--out", join(out, "pages", "replay-matches")]);
 pages.push({ name: "replay-matches", kind: "run", dir: join(out, "pages", "replay-matches"), matches: true });
+// The longest recording the reader accepts: 100,000 rows (a fixture's run repeated). Its
+// page must stay within the documented cap and draw within 5 s.
+const PAGE_CAP_BYTES = 10_000_000;
+const longest = join(out, "longest.h5");
+execFileSync("/usr/bin/python3", [join(here, "make-long.py"), join(root, "fixtures/ideal-sim-backlash-rereads.h5"), longest, "100000"]);
+run(["view", longest, "--out", join(out, "pages", "longest")]);
+pages.push({ name: "longest", kind: "run", dir: join(out, "pages", "longest"), rows: 100000, maxBytes: PAGE_CAP_BYTES, maxMs: 5000 });
+
+// Names that hold markup and script: in a recording's path, a study's folder and a file
+// in it. The pages must run none of it (window.__pwned stays unset, no dialog) and show
+// the names as text.
+const INJECTED = `</script><script>window.__pwned=1</script>"><img src=x onerror="window.__pwned=2">'<svg onload=window.__pwned=3>`;
+const injectedRun = join(out, "inj", INJECTED, "run.h5");
+mkdirSync(dirname(injectedRun), { recursive: true });
+copyFileSync(join(root, "fixtures", "ideal-analytic.h5"), injectedRun);
+run(["view", injectedRun, "--out", join(out, "pages", "injected-run")]);
+pages.push({ name: "injected-run", kind: "run", dir: join(out, "pages", "injected-run"), injected: rel(injectedRun) });
+const injectedStudy = join(out, "inj-study", INJECTED);
+run(["study", "repeatability", "--sensor", "ideal", "--runs", "60", "--spread", "10", "--travel", "10", "--seed", "1", "--out", injectedStudy]);
+const injectedFile = `"><img src=x onerror=window.__pwned=4>.png`;
+writeFileSync(join(injectedStudy, injectedFile), "");
+run(["view", injectedStudy, "--out", injectedStudy]);
+pages.push({ name: "injected-study", kind: "study", dir: injectedStudy, injected: rel(injectedStudy), injectedFile });
+
 // Small studies (the ideal sensor: well under a second each), the page in their folders.
 const studies = [
   ["study-repeatability", ["study", "repeatability", "--sensor", "ideal", "--runs", "60", "--spread", "10", "--travel", "10", "--seed", "1"]],
@@ -89,19 +116,48 @@ async function open(p) {
   const context = await browser.newContext({ viewport: { width: 1360, height: 1000 }, deviceScaleFactor: 1 });
   const page = await context.newPage();
   const problems = [];
+  page.on("dialog", (d) => { problems.push(`a dialog opened: ${d.type()} ${d.message()}`); d.dismiss().catch(() => {}); });
   page.on("console", (m) => { if (m.type() === "error" || m.type() === "warning") problems.push(`console ${m.type()}: ${m.text()}`); });
   page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
   page.on("request", (r) => { if (!r.url().startsWith("file://") && !r.url().startsWith("data:")) problems.push(`network request: ${r.url()}`); });
-  const url = pathToFileURL(join(p.dir, "index.html")).href;
-  await page.goto(url, { waitUntil: "load" });
-  await page.waitForSelector("body[data-ready=true]", { timeout: 10000 }).catch(() => problems.push("the page never finished drawing"));
+  const file = join(p.dir, "index.html");
+  const bytes = statSync(file).size;
+  if (p.maxBytes && bytes > p.maxBytes) problems.push(`the page is ${bytes} bytes, more than its cap of ${p.maxBytes}`);
+  const url = pathToFileURL(file).href;
+  const started = Date.now();
+  await page.goto(url, { waitUntil: "load", timeout: 60000 });
+  await page.waitForSelector("body[data-ready=true]", { timeout: p.maxMs ? 60000 : 10000 }).catch(() => problems.push("the page never finished drawing"));
+  const ms = Date.now() - started;
+  if (p.maxMs && ms > p.maxMs) problems.push(`the page took ${ms} ms to draw, more than ${p.maxMs} ms`);
+  if (p.maxBytes) console.log(`     ${p.name}: ${bytes} bytes, drawn in ${ms} ms`);
   return { context, page, problems };
+}
+
+/** No script from the data ran, and the injected names show as text. */
+async function checkInjected(p, page) {
+  const pwned = await page.evaluate(() => window.__pwned);
+  check(p.name, pwned === undefined, `script from the data ran (window.__pwned = ${pwned})`);
+  const text = await page.evaluate(() => document.body.innerText);
+  check(p.name, text.includes(p.injected), "the injected name does not show as text");
+  check(p.name, (await page.title()).includes(p.injected), `the title is not the name as text: ${await page.title()}`);
+  check(p.name, (await page.$$eval("img, svg[onload], [onerror]", (es) => es.length)) === 0 && (await page.evaluate(() => document.scripts.length)) === 2, "markup from the data became elements");
+  if (p.injectedFile) {
+    const links = await page.$$eval("#summary a", (as) => as.map((a) => a.textContent));
+    check(p.name, links.includes(p.injectedFile), `the injected file name is not a link's text (${links})`);
+  }
 }
 
 async function checkRun(p, page) {
   const data = await page.evaluate(() => JSON.parse(document.getElementById("view-data").textContent));
   const n = data.requests.length;
   check(p.name, n >= 1, "no requests in the page's data");
+  if (p.rows) {
+    check(p.name, data.drawn.requests_total === p.rows && n < p.rows, `drawn ${n} of ${data.drawn.requests_total} requests`);
+    const note = await page.textContent("#drawn-note").catch(() => "");
+    check(p.name, note.includes(`of the recording's ${p.rows.toLocaleString("en-US")} requests`) && note.includes(data.file.path), `the page does not say what it dropped: ${note}`);
+  } else {
+    check(p.name, data.drawn.requests_total === n && (await page.$("#drawn-note")) === null, "a short recording's page drops requests");
+  }
   // The target and the path from above.
   const ink = await page.$$eval("#top-view polygon.ink", (ps) => ps.map((q) => q.getAttribute("points").trim().split(/\s+/).length));
   check(p.name, ink.length >= 2 && ink.every((k) => k >= 4), `the target's ink is not drawn (${ink})`);
@@ -130,7 +186,7 @@ async function checkRun(p, page) {
     const atStart = await arm();
     check(p.name, JSON.stringify(atStart) !== JSON.stringify(atEnd), "moving the slider to the start did not move the arm");
     const readout = await page.textContent("#readout");
-    check(p.name, readout.includes("request 0 (of 0 to") && readout.includes(data.requests[0].phase), `the readout at the start says: ${readout}`);
+    check(p.name, readout.includes(`request 0 (of 0 to ${data.drawn.requests_total - 1})`) && readout.includes(data.requests[0].phase), `the readout at the start says: ${readout}`);
     const now = await page.$eval("#top-now", (c) => [c.getAttribute("cx"), c.getAttribute("cy")]);
     const first = data.requests[0].truth || data.requests[0].estimate;
     check(p.name, Math.abs(Number(now[0]) - first.top[0]) < 1e-6, "the marker from above is not at the first pose");
@@ -221,6 +277,7 @@ for (const p of pages) {
   try {
     if (p.kind === "run") await checkRun(p, page);
     else await checkStudy(p, page);
+    if (p.injected) await checkInjected(p, page);
   } catch (e) {
     failures.push(`${p.name}: ${e.message}`);
   }
@@ -237,6 +294,46 @@ for (const p of pages) {
     }
   }
   console.log(`${problems.length === 0 && !failures.some((f) => f.startsWith(p.name + ":")) ? "ok  " : "FAIL"} ${p.name}`);
+  await context.close();
+}
+// `coincide target render` of targets whose names would end the SVG's comment and bring
+// in an XSLT stylesheet that runs script (the old SVG ran it: window.__pwned = 5), or
+// hold `--`, which no comment may: each SVG must parse, run nothing, and have the name
+// as its title. (Names within the descriptor's 256 bytes.)
+{
+  const xsl = `<script xmlns='http://www.w3.org/1999/xhtml' xmlns:x='http://www.w3.org/1999/XSL/Transform' x:version='1.0'>__pwned=5</script>`;
+  const names = [
+    `--><?xml-stylesheet type="text/xsl" href="data:text/xml;base64,${Buffer.from(xsl).toString("base64")}"?><!--`,
+    `a -- b <script>window.__pwned=6</script> & "q" 'r' ]]>`,
+  ];
+  const dir = join(out, "svg");
+  mkdirSync(dir, { recursive: true });
+  const context = await browser.newContext();
+  for (const [k, name] of names.entries()) {
+    const toml = readFileSync(join(root, "targets", "teachmover-t.toml"), "utf8").replace(/^name = .*$/m, `name = ${JSON.stringify(name)}`);
+    writeFileSync(join(dir, `injected-${k}.toml`), toml);
+    run(["target", "render", "--target", join(dir, `injected-${k}.toml`), "--dpi", "20", "--out", join(dir, `injected-${k}.png`)]);
+    const page = await context.newPage();
+    const problems = [];
+    page.on("dialog", (d) => { problems.push(`a dialog opened: ${d.message()}`); d.dismiss().catch(() => {}); });
+    page.on("pageerror", (e) => problems.push(`page error: ${e.message}`));
+    page.on("console", (m) => { if (m.type() === "error") problems.push(`console error: ${m.text()}`); });
+    await page.goto(pathToFileURL(join(dir, `injected-${k}.svg`)).href, { waitUntil: "load" });
+    await page.waitForTimeout(300);
+    const got = await page.evaluate(() => ({
+      pwned: window.__pwned,
+      root: document.documentElement.localName,
+      parseError: document.getElementsByTagName("parsererror").length,
+      title: (document.querySelector("svg > title") || {}).textContent,
+    }));
+    const what = `injected-svg-${k}`;
+    check(what, got.pwned === undefined, `script from the target's name ran (window.__pwned = ${got.pwned})`);
+    check(what, got.root === "svg" && got.parseError === 0, `the SVG is not well-formed (root ${got.root}, ${got.parseError} parser errors)`);
+    check(what, got.title === name, `the title is not the name: ${got.title}`);
+    for (const q of problems) failures.push(`${what}: ${q}`);
+    console.log(`${failures.some((f) => f.startsWith(what + ":")) ? "FAIL" : "ok  "} ${what}`);
+    await page.close();
+  }
   await context.close();
 }
 await browser.close();

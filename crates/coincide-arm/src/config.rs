@@ -2,7 +2,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::Joint;
+use crate::{read_input_file, Joint};
 
 /// A value that is out of its valid range, or a file that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -70,49 +70,6 @@ impl ConfigError {
 
 /// The largest settings file read (bytes): a TOML file of settings is a few kB.
 pub const MAX_SETTINGS_BYTES: u64 = 1 << 20;
-
-/// Reads an input file of at most `max_bytes`, refusing what is not a regular file
-/// before opening it (opening a FIFO blocks until a writer comes; a device or a
-/// directory is never settings), and a file larger than `max_bytes`.
-pub fn read_input_file(path: &Path, max_bytes: u64) -> std::io::Result<Vec<u8>> {
-    use std::io::Read;
-    check_input_file(path, max_bytes)?;
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)?
-        .take(max_bytes + 1)
-        .read_to_end(&mut bytes)?;
-    if bytes.len() as u64 > max_bytes {
-        return Err(too_large(max_bytes));
-    }
-    Ok(bytes)
-}
-
-/// Checks, without opening it, that `path` is a regular file of at most `max_bytes`.
-pub fn check_input_file(path: &Path, max_bytes: u64) -> std::io::Result<()> {
-    let meta = std::fs::metadata(path)?;
-    if !meta.is_file() {
-        let kind = if meta.is_dir() {
-            "a directory"
-        } else {
-            "not a regular file (a FIFO, socket or device)"
-        };
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            format!("it is {kind}; give the path of a file"),
-        ));
-    }
-    if meta.len() > max_bytes {
-        return Err(too_large(max_bytes));
-    }
-    Ok(())
-}
-
-fn too_large(max_bytes: u64) -> std::io::Error {
-    std::io::Error::new(
-        std::io::ErrorKind::InvalidInput,
-        format!("it is larger than {max_bytes} bytes, more than such a file holds"),
-    )
-}
 
 /// A number for a message: plain where that is short, else in scientific notation
 /// (`1e308`, not 309 digits).
@@ -182,8 +139,11 @@ impl HalfStepsPerRad {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointLimits {
+    #[serde(deserialize_with = "crate::exact::array")]
     pub waist_deg: [f64; 2],
+    #[serde(deserialize_with = "crate::exact::array")]
     pub shoulder_deg: [f64; 2],
+    #[serde(deserialize_with = "crate::exact::array")]
     pub elbow_relative_deg: [f64; 2],
 }
 

@@ -18,16 +18,23 @@
 #![warn(unreachable_pub)]
 
 mod config;
+pub mod exact;
+mod files;
 mod joints;
 mod kinematics;
+mod text;
 
 pub use config::{
-    check_input_file, check_positive, display_number, load_validated, read_input_file,
-    to_toml_string, ArmConfig, ConfigError, HalfStepsPerRad, JointLimits, HALF_STEPS_PER_RAD_RANGE,
-    MAX_LENGTH_MM, MAX_SETTINGS_BYTES,
+    check_positive, display_number, load_validated, to_toml_string, ArmConfig, ConfigError,
+    HalfStepsPerRad, JointLimits, HALF_STEPS_PER_RAD_RANGE, MAX_LENGTH_MM, MAX_SETTINGS_BYTES,
+};
+pub use files::{
+    check_input_file, file_kind, open_input_file, open_lock_file, process_ending, read_input_file,
+    remove_temp_files, TempPath,
 };
 pub use joints::{HalfSteps, Joint, Joints};
 pub use kinematics::{lowest_sin, LimitError, PlanePoint};
+pub use text::{check_text, escape_bytes, escape_controls, escape_text, is_unsafe_char};
 
 /// Wraps an angle into (-π, π].
 pub fn wrap_pi(angle_rad: f64) -> f64 {

@@ -59,6 +59,7 @@ impl Inks {
         let extra: BTreeMap<String, f64> = ConfigError::load_toml(path, "inks")?;
         let mut inks = Self::default();
         for (name, rho) in extra {
+            coincide_arm::check_text("an ink's name", &name, 256, false)?;
             check_reflectance(&format!("inks.{name}"), rho)?;
             inks.0.insert(name, rho);
         }
@@ -188,11 +189,18 @@ impl Raster {
     }
 }
 
-/// Where an artwork PNG lies on the work surface: the keys of its placement file
-/// (`coincide target render` writes `target` too; it is ignored).
+/// Where an artwork PNG lies on the work surface: the keys of its placement file. Any
+/// other key (a typo, a `rotation_deg` it cannot honour) is refused, and so is a
+/// position of other than two values.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Placement {
+    /// The target the image was rendered from (`coincide target render` writes it): a
+    /// run on another target refuses the placement.
+    #[serde(default)]
+    pub target: Option<String>,
     /// World position of the image's top-left corner (mm).
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub top_left_mm: [f64; 2],
     /// Pixels per inch.
     pub dpi: f64,
@@ -394,17 +402,40 @@ pub fn svg(t: &TargetDescriptor) -> String {
         ));
     }
     body.push('Z');
+    // The descriptor's texts are data: they go into elements' text, escaped, never into
+    // a comment (where `--` is not allowed and `-->` would end it).
     format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n\
-         <!-- {name}: print at 100 % (no scaling); the sheet is the standard background patch. \
-         Line B is the head's outer edge at K = {k} mm from the waist axis. -->\n\
          <svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.3}mm\" height=\"{h:.3}mm\" viewBox=\"0 0 {w:.3} {h:.3}\">\n\
+         <title>{name}</title>\n\
+         <desc>Print at 100 % (no scaling); the sheet is the standard background patch. \
+         Line B is the head's outer edge at K = {k} mm from the waist axis.</desc>\n\
          <rect x=\"0\" y=\"0\" width=\"{w:.3}\" height=\"{h:.3}\" fill=\"#ffffff\"/>\n\
          <path d=\"{head}\" fill=\"#000000\"/>\n\
          <path d=\"{body}\" fill=\"#000000\"/>\n\
          </svg>\n",
-        name = t.name
+        name = escape_xml(&t.name)
     )
+}
+
+/// Text for XML element content or an attribute value: `&`, `<`, `>`, `"` and `'` as
+/// entities, and the characters XML 1.0 does not allow at all (most C0 controls) as
+/// U+FFFD, so that the document stays well-formed whatever the text holds.
+pub fn escape_xml(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            '\t' | '\n' | '\r' => out.push(c),
+            c if (c as u32) < 0x20 || c == '\u{fffe}' || c == '\u{ffff}' => out.push('\u{fffd}'),
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// Artwork on the work surface as the sensor sees it: each pixel's grey level mapped

@@ -125,7 +125,12 @@ impl Raster {
                 k = n;
             }
             if l.len() >= 3 {
-                loops.push(fit_loop(&l, self.mm_per_px));
+                // A sliver the fit simplifies to two points (or fewer) encloses no area
+                // and its edges cancel: it is no loop (found by the artwork fuzz target).
+                let fitted = fit_loop(&l, self.mm_per_px);
+                if fitted.len() >= 3 {
+                    loops.push(fitted);
+                }
             }
         }
         InkOutline { loops }

@@ -98,6 +98,41 @@ fn svg_is_at_one_to_one_scale() {
     assert!(s.contains(&b), "no vertex on line B at x = {b}");
 }
 
+/// A target's name that would end an XML comment, open a stylesheet instruction or a
+/// script, or break a comment with `--`: the SVG stays well-formed, the name is its
+/// `<title>`'s text, and no comment holds it.
+#[test]
+fn svg_keeps_a_hostile_target_name_as_title_text() {
+    for name in [
+        "a -- b",
+        "--><?xml-stylesheet type=\"text/xsl\" href=\"data:,x\"?><!--",
+        "<script>window.__pwned=1</script>",
+        "x\"y'z & <b>",
+        "bell\u{7} esc\u{1b}[2J",
+    ] {
+        let mut t = TargetDescriptor::teachmover_t();
+        t.name = name.into();
+        let s = svg(&t);
+        let doc = roxmltree::Document::parse(&s).unwrap_or_else(|e| panic!("{name:?}: {e}\n{s}"));
+        let root = doc.root_element();
+        assert_eq!(root.tag_name().name(), "svg");
+        let title = root
+            .children()
+            .find(|n| n.has_tag_name("title"))
+            .expect("a <title>");
+        let want: String = name
+            .chars()
+            .map(|c| if u32::from(c) < 0x20 { '\u{fffd}' } else { c })
+            .collect();
+        assert_eq!(title.text(), Some(want.as_str()), "{s}");
+        for n in doc.descendants() {
+            assert!(!n.is_comment(), "a comment: {:?}", n.text());
+            assert!(!n.is_pi(), "a processing instruction: {:?}", n.pi());
+        }
+        assert_eq!(root.children().filter(|n| n.is_element()).count(), 5, "{s}");
+    }
+}
+
 #[test]
 fn bad_artwork_and_inks_are_named() {
     let e =

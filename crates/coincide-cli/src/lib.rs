@@ -137,7 +137,9 @@ pub struct EngineArgs {
     /// Shoulder/elbow cycles after the first step 2 [default: 3, or the engine file's].
     #[arg(long, value_name = "N")]
     pub cycles: Option<u32>,
-    /// Sensor face height at which the sensor fires, h (mm) [default: 8]; D = L3 + h.
+    /// Sensor face height at which the sensor fires, h (mm), measured from the sensor's
+    /// front face [default: 8, or with --sensor-file, where that sensor cannot fire at 8,
+    /// the nearest height it can work at]; D = L3 + h. A height the physical sensor cannot fire at is refused.
     #[arg(long, value_name = "MM", allow_negative_numbers = true)]
     pub trigger_height: Option<f64>,
     /// Step 3's shoulder back rotation A_r (deg) [default: 2].
@@ -239,8 +241,10 @@ pub struct SimArgs {
     /// a study's seed, from which every run's own is derived.
     #[arg(long, value_name = "N", default_value_t = 1)]
     pub seed: u64,
-    /// Physical sensor settings (TOML, see `coincide sensor config`); its calibration
-    /// height is set to the trigger height h.
+    /// Physical sensor settings (TOML, see `coincide sensor config`; presets in
+    /// sensors/); its calibration height is set to the trigger height h, which (without
+    /// --trigger-height) follows the sensor: 8 mm where it can fire there, else the
+    /// nearest height it can work at.
     #[arg(long, value_name = "FILE")]
     pub sensor_file: Option<PathBuf>,
     /// Resolution the built-in target artwork is rendered at for the physical sensor (dpi).
@@ -297,15 +301,29 @@ impl SimArgs {
             Some(p) => Some(coincide_sensor::SensorConfig::from_toml_file(p)?),
             None => None,
         };
-        let artwork = match &self.artwork {
-            Some(png) => Some(ArtworkFile::load(png, self.placement.as_deref())?),
-            None => None,
-        };
+        let mut settings = self.engine.settings()?;
         let inks = match &self.inks {
             Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
             None => None,
         };
-        let mut settings = self.engine.settings()?;
+        if self.sensor.unwrap_or(SensorKind::Physical) == SensorKind::Physical {
+            coincide_run::procedure::follow_the_sensor(
+                &mut settings,
+                sensor_config.as_ref(),
+                self.sensor_file.as_deref(),
+                self.engine.trigger_height,
+                inks.as_ref(),
+                &self.ink,
+            )?;
+        }
+        let artwork = match &self.artwork {
+            Some(png) => Some(ArtworkFile::load(
+                png,
+                self.placement.as_deref(),
+                Some(&settings.target.name),
+            )?),
+            None => None,
+        };
         let compensation = parse_compensation(&self.compensation, &mut settings)?;
         Ok(RunSpec {
             compensation,
@@ -419,6 +437,15 @@ pub fn parse_start_over(option: &str, base: [f64; 3], text: &str) -> Result<[f64
 pub struct ConfigArgs {
     #[command(flatten)]
     pub files: ConfigFiles,
+    /// Physical sensor settings (TOML, e.g. sensors/cny70.toml): the engine's trigger
+    /// height and clearances then follow the sensor, and a trigger height it cannot fire
+    /// at is refused (exit 2), naming the heights where it can.
+    #[arg(long, value_name = "FILE")]
+    pub sensor_file: Option<PathBuf>,
+    /// Sensor face height at which the sensor fires, h (mm) [default: 8, or with
+    /// --sensor-file, where that sensor cannot fire at 8, the nearest it can work at].
+    #[arg(long, value_name = "MM", allow_negative_numbers = true)]
+    pub trigger_height: Option<f64>,
 }
 
 /// Output format.
@@ -429,20 +456,47 @@ pub enum Format {
     Json,
 }
 
-/// Set by Ctrl-C during a live run or an emulator: no further motion is sent.
+/// Set by Ctrl-C (or SIGTERM) during a live run or an emulator: no further motion is
+/// sent, and the command ends by its own path.
 static STOP: std::sync::OnceLock<std::sync::Arc<std::sync::atomic::AtomicBool>> =
     std::sync::OnceLock::new();
+/// Whether a signal is the command's to handle ([`stop_flag`] was asked for: a live run
+/// or an emulator halts the arm first); otherwise the process exits at once.
+static GRACEFUL: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// The exit status after SIGINT, SIGTERM or SIGHUP ends a command (128 + SIGINT).
+pub const EXIT_INTERRUPTED: i32 = 130;
 
-/// The flag Ctrl-C sets (the handler is installed once per process).
+fn stop() -> &'static std::sync::Arc<std::sync::atomic::AtomicBool> {
+    STOP.get_or_init(|| std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)))
+}
+
+/// The binary's signal handler (SIGINT, SIGTERM, SIGHUP), installed once at start: in a
+/// live run or an emulator it sets the stop flag; in every other command it removes the
+/// temporary files still alive (`.partial`, `.tmp`, a recording's lock) and exits with
+/// [`EXIT_INTERRUPTED`], so an interrupted command leaves only the files it finished.
+pub fn install_signal_handler() {
+    let flag = stop().clone();
+    let _ = ctrlc::set_handler(move || {
+        if GRACEFUL.load(std::sync::atomic::Ordering::SeqCst) {
+            flag.store(true, std::sync::atomic::Ordering::SeqCst);
+        } else {
+            coincide_arm::remove_temp_files();
+            std::process::exit(EXIT_INTERRUPTED);
+        }
+    });
+}
+
+/// The flag Ctrl-C sets, for a command that halts by its own path (a live run, an
+/// emulator). In-process (tests), where the binary's handler is not installed, a
+/// handler that only sets the flag is (where the harness has none of its own).
 pub fn stop_flag() -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    STOP.get_or_init(|| {
-        let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let f = flag.clone();
-        // Where a handler exists already (a test harness), Ctrl-C keeps its own meaning.
-        let _ = ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::SeqCst));
-        flag
-    })
-    .clone()
+    GRACEFUL.store(true, std::sync::atomic::Ordering::SeqCst);
+    let flag = stop().clone();
+    let f = flag.clone();
+    // Fails where a handler exists already (the binary's, or a test harness's): that
+    // one keeps its meaning.
+    let _ = ctrlc::set_handler(move || f.store(true, std::sync::atomic::Ordering::SeqCst));
+    flag
 }
 
 /// Runs the command line; returns the exit status.
@@ -467,10 +521,26 @@ where
     match run(&cli, out, err) {
         Ok(()) => 0,
         Err(e) => {
-            let _ = writeln!(err, "error: {e}");
+            // An error quotes what it refuses (a file's text, a device's reply): shown with
+            // its control characters escaped, so that none reaches the terminal.
+            // Not when a signal is ending the process: the failure is its doing.
+            if !coincide_arm::process_ending() {
+                let _ = writeln!(err, "error: {}", escape_lines(&e.to_string()));
+            }
             e.exit_code()
         }
     }
+}
+
+/// Text for the terminal, line by line through [`coincide_arm::escape_controls`]: the
+/// line breaks stay, every other control character (ESC, BEL, CR, an OSC's parts, C1
+/// codes, direction overrides) is shown as an escape; device text the message already
+/// quotes escaped is not escaped twice.
+pub(crate) fn escape_lines(text: &str) -> String {
+    text.split('\n')
+        .map(coincide_arm::escape_controls)
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 /// Runs a parsed command line.
@@ -489,8 +559,43 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
         Command::Target(cmd) => target::run(cmd, out, err),
         Command::View(args) => view::run(args, out, err),
         Command::Config(args) => {
-            let s = args.files.load()?;
-            write!(out, "{}", s.to_toml()).map_err(CliError::io("standard output"))
+            let mut s = args.files.load()?;
+            if let Some(h) = args.trigger_height {
+                s.engine.trigger_height_mm = h;
+                s.validate_engine()?;
+            }
+            let head = match &args.sensor_file {
+                Some(f) => {
+                    let c = coincide_sensor::SensorConfig::from_toml_file(f)?;
+                    let p = coincide_run::procedure::follow_the_sensor(
+                        &mut s,
+                        Some(&c),
+                        Some(f),
+                        args.trigger_height,
+                        None,
+                        "carbon-black",
+                    )?;
+                    format!(
+                        "# The sensor of {}: its signal over paper peaks at {:.2} mm; it can fire \
+                         between {:.2} and {:.2} mm over paper {}-{} without risking the ink; \
+                         trigger height {} mm, motions no lower than {} mm, start with the \
+                         face {}-{:.1} mm up and the forearm within {:.2} deg of vertical.\n",
+                        f.display(),
+                        p.peak_mm,
+                        p.fires_mm[0],
+                        p.fires_mm[1],
+                        coincide_run::procedure::PAPER_RANGE[0],
+                        coincide_run::procedure::PAPER_RANGE[1],
+                        s.engine.trigger_height_mm,
+                        s.engine.min_clearance_mm,
+                        s.engine.start_region.face_height_mm[0],
+                        s.engine.start_region.face_height_mm[1],
+                        s.engine.start_region.forearm_from_vertical_deg
+                    )
+                }
+                None => String::new(),
+            };
+            write!(out, "{head}{}", s.to_toml()).map_err(CliError::io("standard output"))
         }
     }
 }

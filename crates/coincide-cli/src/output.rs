@@ -7,40 +7,46 @@ use coincide_plot::{Figure, Histogram};
 
 use crate::CliError;
 
-/// Creates an output folder (and its parents).
-pub fn create_dir(dir: &Path) -> Result<(), CliError> {
-    std::fs::create_dir_all(dir).map_err(|e| {
-        CliError::failed(format!(
-            "cannot create the output folder {}: {e}",
-            dir.display()
-        ))
-    })
-}
-
-/// Checks an output folder before any work: it is a folder or can be made one, and a
-/// file can be written in it. Bad input (exit 2) otherwise, so that a long study does
-/// not run only to find it cannot keep its results.
+/// Checks an output folder before any work: it is a folder or can be made one (it and
+/// its parents are created), and a file can be written in it. Bad input (exit 2)
+/// otherwise, so that a long study does not run only to find it cannot keep its
+/// results. The one check every command's `--out` goes through, so the message is the
+/// same everywhere.
 pub fn check_output_dir(dir: &Path) -> Result<(), CliError> {
-    if dir.exists() && !dir.is_dir() {
-        return Err(CliError::bad_input(format!(
-            "--out {}: it exists and is not a folder",
+    let refuse = |why: String| {
+        CliError::bad_input(format!(
+            "--out {}: {why}; give a folder that can be created and written",
             dir.display()
-        )));
+        ))
+    };
+    // The nearest part of the path that exists must be a folder: a file (or a FIFO,
+    // a device) there is named, not reported as the system's "File exists".
+    let mut existing = Some(dir);
+    while let Some(p) = existing.filter(|p| !p.as_os_str().is_empty()) {
+        if let Ok(meta) = std::fs::metadata(p) {
+            if !meta.is_dir() {
+                return Err(refuse(if p == dir {
+                    format!(
+                        "it exists and is {}, not a folder",
+                        coincide_arm::file_kind(&meta)
+                    )
+                } else {
+                    format!(
+                        "{} exists and is {}, not a folder",
+                        p.display(),
+                        coincide_arm::file_kind(&meta)
+                    )
+                }));
+            }
+            break;
+        }
+        existing = p.parent();
     }
-    std::fs::create_dir_all(dir).map_err(|e| {
-        CliError::bad_input(format!(
-            "--out {}: cannot create the output folder: {e}",
-            dir.display()
-        ))
-    })?;
-    let probe = temporary_name(&dir.join(".coincide-write-check"));
-    std::fs::write(&probe, b"").map_err(|e| {
-        CliError::bad_input(format!(
-            "--out {}: cannot write in this folder: {e}",
-            dir.display()
-        ))
-    })?;
-    let _ = std::fs::remove_file(&probe);
+    std::fs::create_dir_all(dir)
+        .map_err(|e| refuse(format!("cannot create the output folder: {e}")))?;
+    let probe = coincide_arm::TempPath::new(temporary_name(&dir.join(".coincide-write-check")));
+    std::fs::write(probe.path(), b"")
+        .map_err(|e| refuse(format!("cannot write in this folder: {e}")))?;
     Ok(())
 }
 
@@ -84,53 +90,41 @@ pub fn temporary_name(path: &Path) -> PathBuf {
 }
 
 /// Writes `bytes` to `path` through a temporary file and a rename, so that no
-/// half-written file is left under the final name; refuses a `path` that is not a
-/// regular file.
+/// half-written file is left under the final name (nor the temporary one, on an error
+/// or a signal); refuses a `path` that is not a regular file.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<PathBuf, CliError> {
     refuse_non_regular(path)?;
-    let tmp = temporary_name(path);
-    if let Err(e) = std::fs::write(&tmp, bytes) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(CliError::io(tmp.display())(e));
-    }
-    rename(&tmp, path)?;
+    let tmp = coincide_arm::TempPath::new(temporary_name(path));
+    std::fs::write(tmp.path(), bytes).map_err(CliError::io(tmp.path().display()))?;
+    tmp.persist(path).map_err(CliError::io(path.display()))?;
     Ok(path.to_path_buf())
-}
-
-/// Renames a finished temporary file over `path` (removing it on failure).
-pub fn rename(tmp: &Path, path: &Path) -> Result<(), CliError> {
-    std::fs::rename(tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(tmp);
-        CliError::io(path.display())(e)
-    })
 }
 
 /// Draws `figure` as `dir/<id>.png`, through a temporary name.
 pub fn write_png(figure: &Figure, dir: &Path) -> Result<PathBuf, CliError> {
     let png = dir.join(format!("{}.png", figure.id));
-    refuse_non_regular(&png)?;
-    // The PNG encoder picks the format by the extension.
-    let tmp = temporary_name(&png).with_extension("png");
-    if let Err(e) = coincide_plot::write_png(figure, &tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(CliError::failed(e));
-    }
-    rename(&tmp, &png)?;
-    Ok(png)
+    write_png_with(&png, |tmp| coincide_plot::write_png(figure, tmp))
 }
 
 /// Draws `histogram` as `dir/<id>.png` (bars, whole counts, zero and mean ± σ marked),
 /// through a temporary name.
 pub fn write_histogram(histogram: &Histogram, dir: &Path) -> Result<PathBuf, CliError> {
     let png = dir.join(format!("{}.png", histogram.id));
-    refuse_non_regular(&png)?;
-    let tmp = temporary_name(&png).with_extension("png");
-    if let Err(e) = coincide_plot::write_histogram_png(histogram, &tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(CliError::failed(e));
-    }
-    rename(&tmp, &png)?;
-    Ok(png)
+    write_png_with(&png, |tmp| {
+        coincide_plot::write_histogram_png(histogram, tmp)
+    })
+}
+
+pub(crate) fn write_png_with<E: std::fmt::Display>(
+    png: &Path,
+    draw: impl FnOnce(&Path) -> Result<(), E>,
+) -> Result<PathBuf, CliError> {
+    refuse_non_regular(png)?;
+    // The PNG encoder picks the format by the extension.
+    let tmp = coincide_arm::TempPath::new(temporary_name(png).with_extension("png"));
+    draw(tmp.path()).map_err(CliError::failed)?;
+    tmp.persist(png).map_err(CliError::io(png.display()))?;
+    Ok(png.to_path_buf())
 }
 
 /// Writes `figure` as `dir/<id>.csv` and `dir/<id>.png`.
@@ -235,7 +229,7 @@ pub fn write_outputs(
     csv: &str,
     json: &impl serde::Serialize,
 ) -> Result<Vec<PathBuf>, CliError> {
-    create_dir(dir)?;
+    check_output_dir(dir)?;
     let text = serde_json::to_string_pretty(json)
         .map_err(|e| CliError::failed(format!("cannot render {stem}.json: {e}")))?;
     let mut written = vec![

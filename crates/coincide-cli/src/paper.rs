@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 use coincide_arm::ArmConfig;
 use coincide_paper::{figures, report_markdown, table, Table, TableParams};
 
-use crate::output::{create_dir, write_atomically, write_figure, write_json};
+use crate::output::{check_output_dir, write_atomically, write_figure, write_json};
 use crate::{CliError, Format};
 
 #[derive(Debug, Subcommand)]
@@ -139,7 +139,7 @@ fn write_table(
 }
 
 fn write_figures(p: &TableParams, dir: &Path) -> Result<Vec<PathBuf>, CliError> {
-    create_dir(dir)?;
+    check_output_dir(dir)?;
     let mut written = Vec::new();
     for f in figures(p) {
         written.extend(write_figure(&f, dir)?);

@@ -171,7 +171,8 @@ pub fn run(
         }
     };
     if args.format == Format::Text {
-        writeln!(out, "{text}").map_err(CliError::io("standard output"))?;
+        // The report quotes the recording (its error, its requests, its path): escaped.
+        writeln!(out, "{}", crate::escape_lines(&text)).map_err(CliError::io("standard output"))?;
     }
     match (ok, args.rig) {
         (true, _) => Ok(()),

@@ -27,6 +27,57 @@ pub enum SensorCommand {
     /// Flux and trigger state along a straight path over printed artwork (a PNG from
     /// `coincide target render`, or the built-in target rendered at 300 dpi).
     Scan(ScanArgs),
+    /// Fit the optical model to a measured distance curve (a datasheet's collector
+    /// current against the distance from the front face to a white card) and write the
+    /// fitted sensor as settings (TOML): prints the residual at each point, every
+    /// parameter with its standard error, the correlations, and the parameters the
+    /// curve cannot determine (held at their given values).
+    Fit(FitArgs),
+}
+
+/// `coincide sensor fit`.
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// The measured curve (CSV): a header with a distance column d_mm (mm from the
+    /// package's front face to the card) and a current column, rel_ic (relative) or
+    /// ic_mA (milliamperes); other columns are ignored, lines starting with # are
+    /// comments. Distances must increase; currents must be finite and ≥ 0.
+    #[arg(long, value_name = "FILE.csv")]
+    pub curve: PathBuf,
+    /// Diffuse reflectance of the card the curve was measured over (a Kodak white test
+    /// card: 0.9).
+    #[arg(long, value_name = "R", default_value_t = 0.9)]
+    #[arg(allow_negative_numbers = true)]
+    pub card: f64,
+    /// The parameters to fit, comma-separated, from: emitter-exponent, emitter-cutoff,
+    /// receiver-exponent, receiver-acceptance, separation, crossing, recess, gain (the
+    /// gain, the scale from flux to the curve's unit, is always fitted). The others are
+    /// held at the starting sensor's values.
+    #[arg(
+        long,
+        value_name = "NAMES",
+        default_value = "emitter-exponent,receiver-exponent,separation,crossing,recess,gain"
+    )]
+    pub free: String,
+    /// For a relative curve: the collector current (mA) at the curve's peak, which sets
+    /// the responsivity (a relative curve has no absolute level) [default: the starting
+    /// sensor's responsivity is kept].
+    #[arg(long, value_name = "MA", allow_negative_numbers = true)]
+    pub peak_current: Option<f64>,
+    /// Jacobian evaluations at most before the fit is refused as not converging.
+    #[arg(long, value_name = "N", default_value_t = 200)]
+    pub max_iterations: usize,
+    /// The starting sensor (TOML; the reference sensor by default): free parameters
+    /// start from its values, held and undetermined ones keep them; its leading comment
+    /// lines (what was assumed) are copied into the output's header.
+    #[command(flatten)]
+    pub file: SensorFile,
+    /// Output format of the report on standard output (csv: the points).
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
+    /// Where to write the fitted sensor settings (TOML, for --sensor-file).
+    #[arg(long, value_name = "FILE.toml")]
+    pub out: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -92,9 +143,10 @@ fn parse_xy(option: &str, text: &str) -> Result<[f64; 2], CliError> {
 
 #[derive(Debug, Clone, Args)]
 pub struct SensorFile {
-    /// Sensor settings (TOML); keys left out keep the reference sensor's values.
+    /// Sensor settings (TOML, e.g. a preset in sensors/); keys left out keep the
+    /// reference sensor's values.
     #[arg(long, value_name = "FILE")]
-    pub sensor: Option<PathBuf>,
+    pub sensor_file: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Args)]
@@ -121,7 +173,7 @@ impl SensorFile {
     /// The settings the file holds (`None`: the reference sensor).
     fn config(&self) -> Result<Option<SensorConfig>, CliError> {
         Ok(self
-            .sensor
+            .sensor_file
             .as_deref()
             .map(SensorConfig::from_toml_file)
             .transpose()?)
@@ -208,11 +260,17 @@ pub fn parse_range(option: &str, text: &str) -> Result<Vec<f64>, CliError> {
     if step <= 0.0 || to < from {
         return Err(bad("STEP must be > 0 and TO ≥ FROM"));
     }
-    let n = ((to - from) / step + 1e-9).floor() as usize + 1;
-    if n > 100_000 {
-        return Err(bad(&format!("{n} values is more than 100,000")));
+    // Counted in f64 first: a cast of 2e299 to an integer saturates (and + 1 wraps).
+    let count = ((to - from) / step + 1e-9).floor() + 1.0;
+    if !(count.is_finite() && count <= 100_000.0) {
+        return Err(bad(&format!(
+            "{} values is more than 100,000",
+            coincide_arm::display_number(count)
+        )));
     }
-    Ok((0..n).map(|i| from + step * i as f64).collect())
+    Ok((0..count as usize)
+        .map(|i| from + step * i as f64)
+        .collect())
 }
 
 /// Runs a study with a progress bar for `what`.
@@ -258,6 +316,12 @@ pub fn run(
     // The output folder is checked before the work, not after it.
     let study = match cmd {
         SensorCommand::Config(_) => None,
+        SensorCommand::Fit(a) => {
+            if let Some(p) = &a.out {
+                crate::output::check_output_file(p)?;
+            }
+            None
+        }
         SensorCommand::Curve(a) => Some(&a.study),
         SensorCommand::Edge(a) => Some(&a.study),
         SensorCommand::TriggerHeight(a) => Some(a),
@@ -267,6 +331,7 @@ pub fn run(
         crate::output::check_output_dir(dir)?;
     }
     match cmd {
+        SensorCommand::Fit(a) => fit(a, out, err),
         SensorCommand::Config(f) => {
             let s = sensor_study::sensor(f.config()?.as_ref())?;
             let c = s.config();
@@ -274,7 +339,7 @@ pub fn run(
                 out,
                 "# coincide: the active sensor configuration. Lengths mm, angles deg, W, V, A, ohm.\n\
                  # Emitter half-intensity angle: {:.2} deg. Calibrated thresholds: V_on = {:.6} V, V_off = {:.6} V.\n\
-                 # Save this to a file, edit any value, and pass it back with --sensor FILE.\n\n{}",
+                 # Save this to a file, edit any value, and pass it back with --sensor-file FILE.\n\n{}",
                 c.emitter_half_angle_deg(),
                 s.v_on(),
                 s.v_off(),
@@ -338,7 +403,7 @@ pub fn run(
                     .artwork
                     .as_deref()
                     .map(|png| {
-                        ArtworkFile::load(png, a.placement.as_deref()).map_err(|e| {
+                        ArtworkFile::load(png, a.placement.as_deref(), None).map_err(|e| {
                             CliError::bad_input(format!("{e} (write one with `coincide target render`, or name it with --placement)"))
                         })
                     })
@@ -375,4 +440,106 @@ pub fn run(
             )
         }
     }
+}
+
+/// Curve files larger than this are refused (a datasheet curve is a few hundred bytes).
+const MAX_CURVE_BYTES: u64 = 4 << 20;
+
+fn fit(a: &FitArgs, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), CliError> {
+    use coincide_sensor::{fit_curve, CurveFitSpec, DistanceCurve, FitOptions, ModelParameter};
+    let name = a.curve.display().to_string();
+    let bytes = coincide_arm::read_input_file(&a.curve, MAX_CURVE_BYTES)
+        .map_err(|e| CliError::bad_input(format!("--curve {name}: {e}")))?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| CliError::bad_input(format!("--curve {name}: not UTF-8 text")))?;
+    let curve = DistanceCurve::parse(&text)
+        .map_err(|e| CliError::bad_input(format!("--curve {name}: {e}")))?;
+    if !(a.card.is_finite() && a.card > 0.0 && a.card <= 1.0) {
+        return Err(CliError::bad_input(format!(
+            "--card {}: the card's reflectance must lie in (0, 1]",
+            a.card
+        )));
+    }
+    let mut free = Vec::new();
+    for n in a.free.split(',').map(str::trim).filter(|n| !n.is_empty()) {
+        let p = ModelParameter::parse(n).ok_or_else(|| {
+            let all: Vec<&str> = ModelParameter::ALL.iter().map(|p| p.name()).collect();
+            CliError::bad_input(format!(
+                "--free {n}: not a parameter; choose from {}",
+                all.join(", ")
+            ))
+        })?;
+        free.push(p);
+    }
+    if !free.contains(&ModelParameter::Gain) {
+        free.push(ModelParameter::Gain);
+    }
+    if a.max_iterations == 0 {
+        return Err(CliError::bad_input(
+            "--max-iterations 0: must be at least 1",
+        ));
+    }
+    let start = a.file.config()?.unwrap_or_default();
+    let assumed = match &a.file.sensor_file {
+        Some(p) => {
+            let t = coincide_arm::read_input_file(p, MAX_CURVE_BYTES)
+                .map(|b| String::from_utf8_lossy(&b).into_owned())
+                .unwrap_or_default();
+            leading_comments(&t)
+        }
+        None => String::new(),
+    };
+    if let Some(ma) = a.peak_current {
+        if !(ma.is_finite() && ma > 0.0 && ma <= 1000.0) {
+            return Err(CliError::bad_input(format!(
+                "--peak-current {ma}: must be a current in (0, 1000] mA"
+            )));
+        }
+    }
+    let spec = CurveFitSpec {
+        relative_peak_current_a: a.peak_current.map(|ma| ma * 1e-3),
+        start,
+        card: a.card,
+        free: free.clone(),
+        quadrature: Default::default(),
+        options: FitOptions {
+            max_iterations: a.max_iterations,
+            ..FitOptions::default()
+        },
+    };
+    let f = fit_curve(&curve, &spec)
+        .map_err(|e| CliError::bad_input(format!("--curve {name}: {e}")))?;
+    let stdout = CliError::io("standard output");
+    match a.format {
+        Format::Text => write!(out, "{f}").map_err(stdout)?,
+        Format::Json => write_json(out, &f)?,
+        Format::Csv => {
+            let mut csv = String::from("line,d_mm,measured,model,relative_error\n");
+            for p in &f.points {
+                csv += &format!(
+                    "{},{},{},{},{}\n",
+                    p.line, p.distance_mm, p.measured, p.model, p.relative_error
+                );
+            }
+            out.write_all(csv.as_bytes()).map_err(stdout)?;
+        }
+    }
+    if let Some(path) = &a.out {
+        let body = format!(
+            "{assumed}{}\n{}",
+            f.header(&name, &free),
+            f.config.to_toml()
+        );
+        crate::output::write_atomically(path, body.as_bytes())?;
+        writeln!(err, "wrote {}", path.display()).map_err(CliError::io("standard error"))?;
+    }
+    Ok(())
+}
+
+/// The comment lines a settings file starts with (what its author assumed).
+fn leading_comments(text: &str) -> String {
+    text.lines()
+        .take_while(|l| l.starts_with('#'))
+        .map(|l| format!("{l}\n"))
+        .collect()
 }

@@ -30,10 +30,141 @@ pub enum StudyCommand {
     /// true start, contacts with the surface, the lowest face height, and (--grid) a map
     /// of success over two of the region's dimensions.
     Tolerance(ToleranceArgs),
+    /// Sensors side by side (e.g. --sensors sensors/*.toml): for each, its datasheet
+    /// fit, the trigger heights it can fire at, the trigger height used and where it
+    /// fires over paper 0.75 to 0.95, its detection window, the line A and line B switch
+    /// offsets, the start region it allows, and a tolerance study over that region
+    /// (success, contacts, the lowest face, the final wrist error with compensation:
+    /// mean and σ). With --out: the table as CSV and JSON, a figure of the curves over
+    /// their datasheet points and one of the accuracy.
+    Sensors(SensorsArgs),
     /// Merge the shard files of one study (from `--shard`) into the summary, CSV, JSON
     /// and plots the unsharded study gives; refuses shards of different studies, and
     /// missing or repeated shards (exit 2).
     Merge(MergeArgs),
+}
+
+/// `coincide study sensors`.
+#[derive(Debug, Args)]
+pub struct SensorsArgs {
+    /// Sensor settings files (TOML; presets in sensors/). A file fitted by `sensor fit`
+    /// names its curve in its header; that curve is drawn under the model's.
+    #[arg(long, value_name = "FILE", num_args = 1.., required = true)]
+    pub sensors: Vec<PathBuf>,
+    /// Tolerance-study runs per sensor, drawn over its own start region.
+    #[arg(long, value_name = "N", default_value_t = 1000)]
+    pub runs: u32,
+    /// Seed of the tolerance studies.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub seed: u64,
+    /// Output format on standard output (text: a Markdown table).
+    #[arg(long, value_enum, default_value = "text")]
+    pub format: Format,
+    /// Folder for the figures (PNG), the table (CSV, JSON); created if missing.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// The tolerance options alone, to read a sensor's study from the same flags (and
+/// defaults) as `study tolerance`.
+#[derive(Debug, clap::Parser)]
+struct ToleranceOnly {
+    #[command(flatten)]
+    t: ToleranceArgs,
+}
+
+/// The curve a fitted sensor file names in its header (`sensor fit` writes it): the
+/// path as written, else from the file's folder or the folder above it (a preset in
+/// sensors/ names sensors/curves/NAME.csv from the project's root).
+fn fitted_curve(file: &Path, text: &str) -> Option<coincide_sensor::DistanceCurve> {
+    let line = text
+        .lines()
+        .take_while(|l| l.starts_with('#'))
+        .find_map(|l| l.strip_prefix("# Fitted by `coincide sensor fit` to "))?;
+    let path = Path::new(line.split(" (card").next()?);
+    let dir = file.parent().unwrap_or(Path::new("."));
+    let up = dir.parent().unwrap_or(Path::new("."));
+    [path.to_path_buf(), dir.join(path), up.join(path)]
+        .iter()
+        .find_map(|p| coincide_arm::read_input_file(p, 4 << 20).ok())
+        .and_then(|b| coincide_sensor::DistanceCurve::parse(&String::from_utf8_lossy(&b)).ok())
+}
+
+fn sensors(
+    a: &SensorsArgs,
+    ui: Ui,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<(), CliError> {
+    use clap::Parser;
+    use coincide_run::study::sensors::{SensorRow, SensorsStudy};
+    if let Some(dir) = &a.out {
+        crate::output::check_output_dir(dir)?;
+    }
+    if a.runs == 0 {
+        return Err(CliError::bad_input(
+            "--runs 0: a study needs at least one run",
+        ));
+    }
+    let t0 = std::time::Instant::now();
+    let mut rows = Vec::new();
+    for file in &a.sensors {
+        let f = file.display().to_string();
+        let (runs, seed) = (a.runs.to_string(), a.seed.to_string());
+        let parsed = ToleranceOnly::try_parse_from([
+            "tolerance",
+            "--runs",
+            &runs,
+            "--seed",
+            &seed,
+            "--sensor-file",
+            &f,
+        ])
+        .map_err(|e| CliError::bad_input(format!("--sensors {f}: {e}")))?;
+        let t = &parsed.t;
+        let sim = sim_study(&t.study, 0.0)?;
+        let spec = StudySpec::Tolerance(ToleranceSpec {
+            region: sim.settings.engine.start_region,
+            sim: sim.clone(),
+            true_region: None,
+            spread: Spread::Uniform { runs: t.runs },
+        });
+        spec.validate()?;
+        let progress = ui.progress(&format!("study sensors: {f}"));
+        let done = spec.run(Shard::ALL, ui.verbose, err, &mut |d, n| progress.set(d, n))?;
+        drop(progress);
+        let summary = coincide_run::study::tolerance::summarize(&done)?;
+        let text = coincide_arm::read_input_file(file, 4 << 20)
+            .map(|b| String::from_utf8_lossy(&b).into_owned())
+            .unwrap_or_default();
+        let name = file
+            .file_stem()
+            .map_or(f.clone(), |s| s.to_string_lossy().into_owned());
+        rows.push(SensorRow::new(
+            name,
+            &sim,
+            &summary,
+            fitted_curve(file, &text),
+            err,
+        )?);
+    }
+    let study = SensorsStudy {
+        rows,
+        wall_time_s: t0.elapsed().as_secs_f64(),
+    };
+    let stdout = CliError::io("standard output");
+    let csv = study.to_csv();
+    match a.format {
+        Format::Text => write!(out, "{study}").map_err(stdout)?,
+        Format::Csv => out.write_all(csv.as_bytes()).map_err(stdout)?,
+        Format::Json => write_json(out, &study)?,
+    }
+    if let Some(dir) = &a.out {
+        for p in write_outputs(dir, "sensors", &study.figures(), &csv, &study)? {
+            writeln!(err, "wrote {}", p.display()).map_err(CliError::io("standard error"))?;
+        }
+    }
+    Ok(())
 }
 
 /// What every study takes besides its own parameters.
@@ -141,6 +272,7 @@ pub fn run(
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
     let (spec, a) = match cmd {
+        StudyCommand::Sensors(a) => return sensors(a, ui, out, err),
         StudyCommand::Merge(m) => {
             if let Some(dir) = &m.out {
                 crate::output::check_output_dir(dir)?;

@@ -40,18 +40,15 @@ pub fn run(cmd: &TargetCommand, out: &mut dyn Write, _err: &mut dyn Write) -> Re
         crate::output::check_output_file(path)?;
     }
     let raster = coincide_artwork::render(&t, a.dpi).map_err(CliError::bad_input)?;
-    let tmp = crate::output::temporary_name(&a.out).with_extension("png");
-    if let Err(e) = raster.write_png(&tmp) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(CliError::failed(e));
-    }
-    crate::output::rename(&tmp, &a.out)?;
+    crate::output::write_png_with(&a.out, |tmp| raster.write_png(tmp))?;
     crate::output::write_atomically(&svg, coincide_artwork::svg(&t).as_bytes())?;
     let text = format!(
         "# Where {png} lies on the work surface (world mm: waist axis at the origin, +y up in the image).\n\
-         target = \"{name}\"\ntop_left_mm = [{x}, {y}]\ndpi = {dpi}\nwidth_px = {w}\nheight_px = {h}\n",
-        png = a.out.display(),
-        name = t.name,
+         target = {name}\ntop_left_mm = [{x}, {y}]\ndpi = {dpi}\nwidth_px = {w}\nheight_px = {h}\n",
+        // Data in a TOML file: the path in a comment with its line breaks escaped, the name
+        // as a TOML string.
+        png = coincide_arm::escape_text(&a.out.display().to_string()),
+        name = toml_string(&t.name),
         x = raster.top_left_mm[0],
         y = raster.top_left_mm[1],
         dpi = a.dpi,
@@ -72,4 +69,21 @@ pub fn run(cmd: &TargetCommand, out: &mut dyn Write, _err: &mut dyn Write) -> Re
         placement.display()
     )
     .map_err(CliError::io("standard output"))
+}
+
+/// `s` as a TOML basic string: quoted, `"` and `\` escaped, control characters as
+/// `\uXXXX`.
+fn toml_string(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if c.is_control() => out.push_str(&format!("\\u{:04X}", u32::from(c))),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
 }

@@ -1,5 +1,7 @@
 //! The real `coincide` binary as a process: exit statuses and streams.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers fail loudly by design
+
 use std::process::Command;
 
 fn coincide(args: &[&str]) -> std::process::Output {
@@ -140,5 +142,266 @@ fn a_recording_that_crashes_libhdf5_is_refused_with_exit_2() {
         crashed > 0,
         "none of the known offsets crashes libhdf5 any more"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs the binary under a 200 MB address-space limit (so nothing it does can hold more
+/// resident), killed after 20 s if it has not ended; returns its exit code, its
+/// standard error and how long it ran.
+fn bounded(args: &[&str]) -> (Option<i32>, String, std::time::Duration) {
+    let started = std::time::Instant::now();
+    let mut child = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 204800; exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_coincide"))
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap_or_else(|e| panic!("cannot run coincide: {e}"));
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            use std::io::Read;
+            child
+                .stderr
+                .take()
+                .unwrap()
+                .read_to_string(&mut err)
+                .unwrap();
+            return (status.code(), err, started.elapsed());
+        }
+        if started.elapsed() > std::time::Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("coincide {} did not end within 20 s", args.join(" "));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+fn mkfifo(path: &std::path::Path) {
+    let ok = Command::new("mkfifo").arg(path).status().unwrap().success();
+    assert!(ok, "mkfifo {}", path.display());
+}
+
+/// Issue 26: merge, view, replay and record refuse FIFOs, devices and links to them
+/// with exit 2 within 1 s, with at most 200 MB of address space (so of resident memory).
+#[test]
+fn fifos_devices_and_links_to_them_are_refused_within_a_second_in_bounded_memory() {
+    let dir = std::env::temp_dir().join(format!("coincide-bin-fifo-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let shards = dir.join("study");
+    let o = coincide(&[
+        "study",
+        "repeatability",
+        "--sensor",
+        "ideal",
+        "--runs",
+        "3",
+        "--shard",
+        "0/1",
+        "--quiet",
+        "--out",
+        shards.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let with_fifo = dir.join("with-fifo");
+    std::fs::create_dir_all(&with_fifo).unwrap();
+    std::fs::copy(
+        shards.join("repeatability-shard-0-of-1.jsonl"),
+        with_fifo.join("repeatability-shard-0-of-1.jsonl"),
+    )
+    .unwrap();
+    mkfifo(&with_fifo.join("stray.jsonl"));
+    let with_zero = dir.join("with-zero");
+    std::fs::create_dir_all(&with_zero).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", with_zero.join("zero.jsonl")).unwrap();
+    let fifo_h5 = dir.join("pipe.h5");
+    mkfifo(&fifo_h5);
+    let zero_h5 = dir.join("zero.h5");
+    std::os::unix::fs::symlink("/dev/zero", &zero_h5).unwrap();
+    let rec = dir.join("rec.h5");
+    mkfifo(&dir.join("rec.h5.lock"));
+    let page = dir.join("page");
+    let s = |p: &std::path::Path| p.to_str().unwrap().to_owned();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["study".into(), "merge".into(), s(&with_fifo)], "FIFO"),
+        (
+            vec!["study".into(), "merge".into(), s(&with_zero)],
+            "character device",
+        ),
+        (
+            vec!["view".into(), s(&with_fifo), "--out".into(), s(&page)],
+            "FIFO",
+        ),
+        (
+            vec!["view".into(), s(&with_zero), "--out".into(), s(&page)],
+            "character device",
+        ),
+        (vec!["replay".into(), s(&fifo_h5)], "FIFO"),
+        (vec!["replay".into(), s(&zero_h5)], "character device"),
+        (
+            vec!["view".into(), s(&fifo_h5), "--out".into(), s(&page)],
+            "FIFO",
+        ),
+        (
+            vec!["view".into(), s(&zero_h5), "--out".into(), s(&page)],
+            "character device",
+        ),
+        (vec!["init".into(), "--record".into(), s(&rec)], "FIFO"),
+    ];
+    for (args, says) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (code, err, took) = bounded(&args);
+        assert_eq!(code, Some(2), "coincide {}: {err}", args.join(" "));
+        assert!(
+            err.contains(says),
+            "coincide {}: should say {says}: {err}",
+            args.join(" ")
+        );
+        assert!(
+            took < std::time::Duration::from_secs(1),
+            "coincide {}: took {took:?}",
+            args.join(" ")
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 26: SIGTERM or SIGINT ends a command without leaving its temporary files (a
+/// recording's lock and `.tmp`, a `.partial` output) behind, with exit status 130.
+#[test]
+fn sigterm_and_sigint_leave_no_temporary_files() {
+    let dir = std::env::temp_dir().join(format!("coincide-bin-sigterm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    for (signal, name) in [("TERM", "term.h5"), ("INT", "int.h5")] {
+        let rec = dir.join(name);
+        // A simulated run on the reference backend: minutes, so the signal comes while
+        // it holds its lock (taken before the work) and has written its first flush.
+        let mut child = Command::new(env!("CARGO_BIN_EXE_coincide"))
+            .args(["init", "--rig", "sim", "--backend", "reference", "--record"])
+            .arg(&rec)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let lock = dir.join(format!("{name}.lock"));
+        let started = std::time::Instant::now();
+        while !lock.exists() {
+            assert!(started.elapsed().as_secs() < 60, "no lock file after 60 s");
+            std::thread::sleep(std::time::Duration::from_millis(10));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let ok = Command::new("kill")
+            .args([&format!("-{signal}"), &child.id().to_string()])
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+        let status = child.wait().unwrap();
+        assert_eq!(status.code(), Some(130), "SIG{signal}");
+        let left: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|n| n.starts_with(name) && n != name)
+            .collect();
+        assert!(left.is_empty(), "SIG{signal} left {left:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Issue 26: SIGTERM while `study merge --out` writes a large CSV (tens of MB) leaves no
+/// hidden `.partial` file in the folder.
+#[test]
+fn sigterm_during_merge_leaves_no_partial_file() {
+    let dir = std::env::temp_dir().join(format!("coincide-bin-merge-term-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let shards = dir.join("study");
+    let o = coincide(&[
+        "study",
+        "repeatability",
+        "--sensor",
+        "ideal",
+        "--runs",
+        "1",
+        "--shard",
+        "0/1",
+        "--quiet",
+        "--out",
+        shards.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // The one-run shard made a 300,000-run one: the header's counts raised, its row
+    // repeated under every index (each a valid row).
+    let file = shards.join("repeatability-shard-0-of-1.jsonl");
+    let text = std::fs::read_to_string(&file).unwrap();
+    let mut lines = text.lines();
+    let n = 300_000;
+    let header = lines
+        .next()
+        .unwrap()
+        .replacen("\"total_runs\":1,", &format!("\"total_runs\":{n},"), 1)
+        .replacen("\"runs\":1", &format!("\"runs\":{n}"), 1);
+    assert!(header.contains(&format!("\"total_runs\":{n}")), "{header}");
+    let row = lines.next().unwrap();
+    assert!(row.starts_with("{\"index\":0,"), "{row}");
+    let mut big = header + "\n";
+    for i in 0..n {
+        big.push_str(&row.replacen("{\"index\":0,", &format!("{{\"index\":{i},"), 1));
+        big.push('\n');
+    }
+    std::fs::write(&file, big).unwrap();
+    let out = dir.join("merged");
+    std::fs::create_dir_all(&out).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_coincide"))
+        .args(["study", "merge", "--quiet", "--format", "json", "--out"])
+        .arg(&out)
+        .arg(&shards)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let partial = || {
+        std::fs::read_dir(&out)
+            .unwrap()
+            .filter_map(|e| e.ok()?.file_name().into_string().ok())
+            .filter(|n| n.ends_with(".partial"))
+            .collect::<Vec<_>>()
+    };
+    let started = std::time::Instant::now();
+    // Wait for a temporary output to appear, then interrupt the write.
+    loop {
+        if !partial().is_empty() {
+            break;
+        }
+        if let Some(status) = child.try_wait().unwrap() {
+            panic!("merge ended ({status}) before a .partial file was seen");
+        }
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "no .partial file within 120 s"
+        );
+        std::thread::sleep(std::time::Duration::from_micros(200));
+    }
+    let ok = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let status = child.wait().unwrap();
+    assert_eq!(status.code(), Some(130), "{status}");
+    assert!(partial().is_empty(), "left {:?}", partial());
     let _ = std::fs::remove_dir_all(&dir);
 }

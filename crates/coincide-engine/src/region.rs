@@ -12,10 +12,13 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, default)]
 pub struct StartRegion {
     /// The waist's angle from line A, towards the free side (deg).
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub waist_off_line_a_deg: [f64; 2],
     /// The sensor face's height above the surface (mm).
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub face_height_mm: [f64; 2],
     /// The hand's radial distance beyond line B (mm).
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub beyond_line_b_mm: [f64; 2],
     /// The largest angle of the forearm from vertical (deg).
     pub forearm_from_vertical_deg: f64,
@@ -46,21 +49,40 @@ impl StartRegion {
         ]
     }
 
-    /// Checks that every range is finite and ordered, the angles and heights positive.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        for (name, [lo, hi]) in [
+    /// The physically meaningful bounds of each range: the waist within a quarter turn
+    /// of line A; the face above the surface (a start below it is in the paper) and
+    /// within a metre of it; the hand within a metre of line B, either side.
+    pub const BOUNDS: [(&'static str, [f64; 2], &'static str); 3] = [
+        (
             "engine.start_region.waist_off_line_a_deg",
+            [-90.0, 90.0],
+            "deg, within a quarter turn of line A",
+        ),
+        (
             "engine.start_region.face_height_mm",
+            [0.0, 1000.0],
+            "mm above the work surface (a face below it is in the paper)",
+        ),
+        (
             "engine.start_region.beyond_line_b_mm",
-        ]
-        .into_iter()
-        .zip(self.ranges())
-        {
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            [-1000.0, 1000.0],
+            "mm from line B",
+        ),
+    ];
+
+    /// Checks that every range is finite, ordered (`low ≤ high`) and within its
+    /// [`BOUNDS`](Self::BOUNDS).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for ((name, [min, max], unit), [lo, hi]) in Self::BOUNDS.into_iter().zip(self.ranges()) {
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi && lo >= min && hi <= max) {
                 return Err(ConfigError::OutOfRange {
                     parameter: name.into(),
-                    value: format!("[{lo}, {hi}]"),
-                    valid: "a range [low, high] of finite numbers".into(),
+                    value: format!(
+                        "[{}, {}]",
+                        coincide_arm::display_number(lo),
+                        coincide_arm::display_number(hi)
+                    ),
+                    valid: format!("a range [low, high] of finite numbers, low ≤ high, within [{min}, {max}] {unit}"),
                 });
             }
         }

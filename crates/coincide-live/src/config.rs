@@ -54,6 +54,37 @@ pub struct LiveConfig {
     /// also carries the elbow's counts), so a reading beyond this is an impossible answer:
     /// the run stops there, and no motion is ever sent that would take a register past it.
     pub register_limit_half_steps: u32,
+    /// The sensor board's declared signal range (V): a signal outside
+    /// [`board_signal_min_v`, `board_signal_max_v`] (or not finite) is an impossible
+    /// answer, and the run stops before the next motion. 0 to 5 V by default (the
+    /// board's converter; unconfirmed).
+    ///
+    /// [`board_signal_min_v`]: Self::board_signal_min_v
+    /// [`board_signal_max_v`]: Self::board_signal_max_v
+    pub board_signal_min_v: f64,
+    pub board_signal_max_v: f64,
+    /// The thresholds the board's bit is checked against (V): its trigger fires as the
+    /// signal rises to `board_v_on` and releases as it falls below `board_v_off`
+    /// (≤ `board_v_on`). Absent, the configured sensor's (`coincide init` fills them in
+    /// from the sensor settings' calibration, as the simulation's trigger has them); a
+    /// [`SensorBoard`](crate::SensorBoard) given none checks only the range and a stuck
+    /// signal.
+    pub board_v_on: Option<f64>,
+    pub board_v_off: Option<f64>,
+    /// How far (V) the signal may lie past a threshold with the bit still on the other
+    /// side: above `board_v_on` + this the bit must read fired, below `board_v_off` −
+    /// this released; in between either state is believed (the trigger's hysteresis, and
+    /// the path between two readings). A bit on the wrong side is a contradictory answer.
+    pub board_bit_tolerance_v: f64,
+    /// After the board's answer, how long (ms) the line must stay quiet before the answer
+    /// is believed: a further line within it (or any byte waiting before the next query
+    /// or motion) is a protocol violation. Each query costs this much more.
+    pub board_quiet_ms: u64,
+    /// A board signal that does not move (by less than 1 µV) while the sensor face comes
+    /// down this far (mm, by the rig's estimate) is a dead or stuck sensor, and the run
+    /// stops before the next motion (except at the ends of the declared range, where a
+    /// converter saturates).
+    pub board_stuck_descent_mm: f64,
 }
 
 impl Default for LiveConfig {
@@ -72,6 +103,13 @@ impl Default for LiveConfig {
             hard_floor_mm: 0.0,
             register_slack_half_steps: 0,
             register_limit_half_steps: 10_000,
+            board_signal_min_v: 0.0,
+            board_signal_max_v: 5.0,
+            board_v_on: None,
+            board_v_off: None,
+            board_bit_tolerance_v: 0.05,
+            board_quiet_ms: 2,
+            board_stuck_descent_mm: 2.0,
         }
     }
 }
@@ -84,7 +122,7 @@ impl LiveConfig {
 
     /// Checks every value, naming the one out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 9] = [
+        let ranges: [(&str, f64, f64, f64); 15] = [
             ("live.baud", f64::from(self.baud), 110.0, 115_200.0),
             (
                 "live.reply_timeout_ms",
@@ -119,6 +157,42 @@ impl LiveConfig {
                 100.0,
                 1_000_000.0,
             ),
+            (
+                "live.board_signal_min_v",
+                self.board_signal_min_v,
+                -1000.0,
+                1000.0,
+            ),
+            (
+                "live.board_signal_max_v",
+                self.board_signal_max_v,
+                self.board_signal_min_v + 1e-3,
+                1000.0,
+            ),
+            (
+                "live.board_bit_tolerance_v",
+                self.board_bit_tolerance_v,
+                0.0,
+                100.0,
+            ),
+            (
+                "live.board_quiet_ms",
+                self.board_quiet_ms as f64,
+                0.0,
+                1000.0,
+            ),
+            (
+                "live.board_stuck_descent_mm",
+                self.board_stuck_descent_mm,
+                0.1,
+                1000.0,
+            ),
+            (
+                "live.board_v_on",
+                self.board_v_on.unwrap_or(self.board_signal_min_v),
+                self.board_signal_min_v,
+                self.board_signal_max_v,
+            ),
         ];
         for (name, value, lo, hi) in ranges {
             if !(value.is_finite() && (lo..=hi).contains(&value)) {
@@ -138,6 +212,19 @@ impl LiveConfig {
                 ));
             }
         }
+        if let Some(off) = self.board_v_off {
+            let on = self.board_v_on.unwrap_or(self.board_signal_max_v);
+            if !(off.is_finite() && off >= self.board_signal_min_v && off <= on) {
+                return Err(ConfigError::out_of_range(
+                    "live.board_v_off",
+                    off,
+                    format!(
+                        "must lie in [{}, {on}] (board_signal_min_v to board_v_on)",
+                        self.board_signal_min_v
+                    ),
+                ));
+            }
+        }
         if !self.hard_floor_mm.is_finite() || self.hard_floor_mm < -50.0 {
             return Err(ConfigError::out_of_range(
                 "live.hard_floor_mm",
@@ -146,6 +233,13 @@ impl LiveConfig {
             ));
         }
         Ok(())
+    }
+
+    /// The board's thresholds (on, off), where both are known: `board_v_off` defaults
+    /// to `board_v_on`.
+    pub fn board_thresholds(&self) -> Option<(f64, f64)> {
+        self.board_v_on
+            .map(|on| (on, self.board_v_off.unwrap_or(on)))
     }
 
     /// The time a reply may take after a motion of `half_steps` (the largest count).
@@ -188,5 +282,66 @@ mod tests {
             let e = config.validate().unwrap_err().to_string();
             assert!(e.contains(name), "{e}");
         }
+    }
+
+    #[test]
+    fn the_board_range_thresholds_and_tolerance_are_validated_by_name() {
+        let d = LiveConfig::default();
+        assert_eq!((d.board_signal_min_v, d.board_signal_max_v), (0.0, 5.0));
+        for (config, name) in [
+            (
+                LiveConfig {
+                    board_signal_max_v: -1.0,
+                    ..d.clone()
+                },
+                "live.board_signal_max_v",
+            ),
+            (
+                LiveConfig {
+                    board_signal_min_v: f64::NAN,
+                    ..d.clone()
+                },
+                "live.board_signal_min_v",
+            ),
+            (
+                LiveConfig {
+                    board_bit_tolerance_v: -0.1,
+                    ..d.clone()
+                },
+                "live.board_bit_tolerance_v",
+            ),
+            (
+                LiveConfig {
+                    board_v_on: Some(6.0),
+                    ..d.clone()
+                },
+                "live.board_v_on",
+            ),
+            (
+                LiveConfig {
+                    board_v_on: Some(2.0),
+                    board_v_off: Some(2.5),
+                    ..d.clone()
+                },
+                "live.board_v_off",
+            ),
+            (
+                LiveConfig {
+                    board_quiet_ms: 5000,
+                    ..d.clone()
+                },
+                "live.board_quiet_ms",
+            ),
+        ] {
+            let e = config.validate().unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+        let ok = LiveConfig {
+            board_v_on: Some(2.0),
+            board_v_off: Some(1.8),
+            ..d
+        };
+        assert!(ok.validate().is_ok());
+        assert_eq!(ok.board_thresholds(), Some((2.0, 1.8)));
     }
 }

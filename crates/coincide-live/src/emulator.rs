@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serialport::SerialPort;
 
-use crate::protocol::{read_line, write_all, Line};
+use crate::protocol::{board_doubt, parse_board, read_line, write_all, Line};
 use crate::LiveConfig;
 
 /// A controller that lies, from a command on (the hostile peers of issue 16): what the
@@ -27,7 +27,48 @@ pub enum Hostile {
     DoubledRegisters,
     /// Instead of replies, a stream of line ends that never stops.
     NewlineFlood,
+    /// Every reply wrapped in escape sequences (ESC `]0;…` BEL, colour codes): garbled
+    /// lines that must reach the user's terminal escaped.
+    EscapeSequences,
 }
+
+/// A sensor board that lies, from its answer `hostile_board_after + 1` on (the hostile
+/// boards of issue 26): what the driver must catch before its next motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HostileBoard {
+    /// Each `S` answered with two lines: the genuine one, then the same signal with the
+    /// bit flipped (a stale second line that would pass for the next answer).
+    StaleSecondLine,
+    /// A signal below any board's range: `-5`.
+    NegativeVoltage,
+    /// A signal no converter reads: `1e308`.
+    HugeVoltage,
+    /// 2,000 unsolicited lines, sent after the genuine answer.
+    Flood,
+    /// The genuine signal with the bit inverted.
+    ContradictingBit,
+    /// The signal stuck at its value when the lie starts, while the bit follows the
+    /// trigger (it toggles).
+    StuckSignal,
+    /// Replies wrapped in escape sequences (ESC `]0;…` BEL, colour codes).
+    EscapeSequences,
+}
+
+impl HostileBoard {
+    /// Every mode, for the soak's draws.
+    pub const ALL: [HostileBoard; 7] = [
+        HostileBoard::StaleSecondLine,
+        HostileBoard::NegativeVoltage,
+        HostileBoard::HugeVoltage,
+        HostileBoard::Flood,
+        HostileBoard::ContradictingBit,
+        HostileBoard::StuckSignal,
+        HostileBoard::EscapeSequences,
+    ];
+}
+
+/// How many unsolicited lines [`HostileBoard::Flood`] sends.
+pub const BOARD_FLOOD_LINES: u32 = 2000;
 
 /// Faults the emulator injects (all off by default). Every random draw comes from
 /// `seed`, so a run is reproducible.
@@ -56,6 +97,10 @@ pub struct Faults {
     pub hostile: Option<Hostile>,
     /// The commands answered honestly before `hostile` starts.
     pub hostile_after: u64,
+    /// A lie the sensor board starts telling at its answer `hostile_board_after + 1`.
+    pub hostile_board: Option<HostileBoard>,
+    /// The board's answers given honestly before `hostile_board` starts.
+    pub hostile_board_after: u64,
 }
 
 impl Faults {
@@ -102,6 +147,8 @@ impl Faults {
             seed,
             hostile: None,
             hostile_after: 0,
+            hostile_board: None,
+            hostile_board_after: 0,
         }
     }
 
@@ -118,6 +165,7 @@ impl Faults {
             (self.silent_after.is_some(), "silence"),
             (self.disconnect_after.is_some(), "disconnect"),
             (self.hostile.is_some(), "hostile"),
+            (self.hostile_board.is_some(), "hostile-board"),
         ] {
             if on {
                 k.push(name);
@@ -145,6 +193,8 @@ impl Default for Faults {
             missed_step_probability: 0.0,
             hostile: None,
             hostile_after: 0,
+            hostile_board: None,
+            hostile_board_after: 0,
         }
     }
 }
@@ -161,6 +211,13 @@ pub struct EmulatorReport {
     pub steps_after_lie: u64,
     /// Half-steps the motors missed (`missed_step_probability`).
     pub missed_half_steps: u64,
+    /// The sensor board's answers sent.
+    pub board_answers: u64,
+    /// The controller commands received by the board's first impossible or contradictory
+    /// answer (or first unsolicited line).
+    pub first_board_lie_at: Option<u64>,
+    /// `@STEP` lines received after that.
+    pub steps_after_board_lie: u64,
     /// The arm's true pose at the end (work-space angles).
     pub truth: Joints,
     /// The motor registers at the end.
@@ -185,6 +242,16 @@ pub struct Emulator {
     first_lie_at: Option<u64>,
     steps_after_lie: u64,
     missed_half_steps: u64,
+    board_answers: u64,
+    /// The board's last answer as sent (parsed back), for the stuck rule.
+    board_last: Option<(f64, bool)>,
+    stuck_v: Option<f64>,
+    /// The true face height at the last answer, and how far it has come down since the
+    /// stuck signal last could have been honest.
+    stuck_h: Option<(f64, f64)>,
+    flood_left: u32,
+    first_board_lie_at: Option<u64>,
+    steps_after_board_lie: u64,
 }
 
 impl Emulator {
@@ -209,6 +276,13 @@ impl Emulator {
             first_lie_at: None,
             steps_after_lie: 0,
             missed_half_steps: 0,
+            board_answers: 0,
+            board_last: None,
+            stuck_v: None,
+            stuck_h: None,
+            flood_left: 0,
+            first_board_lie_at: None,
+            steps_after_board_lie: 0,
         }
     }
 
@@ -243,6 +317,14 @@ impl Emulator {
                     i64::MIN,
                     0,
                     i64::MAX
+                ))
+            }
+            (_, Some(Hostile::EscapeSequences)) => {
+                self.lied();
+                let honest = self.honest(name, args)?;
+                Some(format!(
+                    "\x1b]0;pwned\x07\x1b[31m{}\x1b[0m\x07\r",
+                    honest.replace('\r', " ")
                 ))
             }
             ("@STEP", Some(Hostile::StuckRegisters)) => {
@@ -365,16 +447,99 @@ impl Emulator {
         out
     }
 
-    /// The sensor board's answer: the signal and the trigger state.
-    fn board_answer(&self) -> String {
-        // Behind the report's ideal sensor (no analog of its own) the board reports the
-        // light a real one would see: growing as 1/h² as the face comes down (1 V at
-        // 8 mm), so that a descent's signal rises as with the physical sensor.
+    /// What an honest board reads: the signal (within the declared range, where a
+    /// converter saturates) and the trigger state.
+    fn board_truth(&self) -> (f64, bool) {
+        // Behind the report's ideal sensor (no analog of its own) the board reports a
+        // signal that agrees with its trigger whatever thresholds between 0.5 and 4.4 V
+        // the driver checks it against: released, up to 0.4 V, fired, 4.5 to 4.95 V,
+        // each rising smoothly as the face comes down (k = 64 / (64 + h²), h in mm), so
+        // that a descent's signal moves as with the physical sensor.
         let v = self.rig.signal_v().unwrap_or_else(|| {
-            let h = self.arm.sensor_face(&self.truth()).height_mm.max(0.5);
-            (8.0 / h).powi(2).min(5.0)
+            let h = self.arm.sensor_face(&self.truth()).height_mm;
+            let k = 64.0 / (64.0 + h * h);
+            if self.fired {
+                4.5 + 0.45 * k
+            } else {
+                0.4 * k
+            }
         });
-        format!("{v:.6},{}\r", u8::from(self.fired))
+        let (lo, hi) = (
+            self.config.board_signal_min_v,
+            self.config.board_signal_max_v,
+        );
+        (v.clamp(lo, hi), self.fired)
+    }
+
+    fn board_lied(&mut self) {
+        self.first_board_lie_at.get_or_insert(self.commands);
+    }
+
+    /// The sensor board's answer to one `S`, honest or the lie in force.
+    fn board_answer(&mut self) -> String {
+        let (v, fired) = self.board_truth();
+        self.board_answers += 1;
+        let lying = self
+            .faults
+            .hostile_board
+            .filter(|_| self.board_answers > self.faults.hostile_board_after);
+        let line = |v: f64, f: bool| format!("{v:.6},{}\r", u8::from(f));
+        let reply = match lying {
+            None => line(v, fired),
+            Some(HostileBoard::StaleSecondLine) => {
+                self.board_lied();
+                line(v, fired) + &line(v, !fired)
+            }
+            Some(HostileBoard::NegativeVoltage) => line(-5.0, fired),
+            Some(HostileBoard::HugeVoltage) => format!("1e308,{}\r", u8::from(fired)),
+            Some(HostileBoard::Flood) => {
+                if self.first_board_lie_at.is_none() {
+                    self.board_lied();
+                    self.flood_left = BOARD_FLOOD_LINES;
+                }
+                line(v, fired)
+            }
+            Some(HostileBoard::ContradictingBit) => line(v, !fired),
+            Some(HostileBoard::StuckSignal) => {
+                // Contradicted by the motion once the true face has come down
+                // `board_stuck_descent_mm` with the signal held (the driver's rule, on
+                // its estimate of the height).
+                let h = self.arm.sensor_face(&self.truth()).height_mm;
+                match self.stuck_h {
+                    Some((last, down)) if h <= last => {
+                        let down = down + (last - h);
+                        self.stuck_h = Some((h, down));
+                        if down >= self.config.board_stuck_descent_mm {
+                            self.board_lied();
+                        }
+                    }
+                    _ => self.stuck_h = Some((h, 0.0)),
+                }
+                line(*self.stuck_v.get_or_insert(v), fired)
+            }
+            Some(HostileBoard::EscapeSequences) => {
+                self.board_lied();
+                format!(
+                    "\x1b]0;pwned\x07\x1b[31m{v:.6},{}\x1b[0m\x07\r",
+                    u8::from(fired)
+                )
+            }
+        };
+        // The first answer the driver's rules refuse is the first lie (an honest board
+        // can pass for a lying one until then).
+        // Without thresholds in its settings the emulator counts the first inverted bit
+        // as the lie (its ideal-sensor signal is far from any threshold in 0.5-4.4 V).
+        let sent = reply.split('\r').next().and_then(parse_board);
+        if lying == Some(HostileBoard::ContradictingBit) && self.config.board_v_on.is_none() {
+            self.board_lied();
+        }
+        if let Some(a) = sent {
+            if lying.is_some() && board_doubt(&self.config, a, self.board_last).is_some() {
+                self.board_lied();
+            }
+            self.board_last = Some(a);
+        }
+        reply
     }
 
     fn report(&self, why: impl Into<String>) -> EmulatorReport {
@@ -384,6 +549,9 @@ impl Emulator {
             first_lie_at: self.first_lie_at,
             steps_after_lie: self.steps_after_lie,
             missed_half_steps: self.missed_half_steps,
+            board_answers: self.board_answers,
+            first_board_lie_at: self.first_board_lie_at,
+            steps_after_board_lie: self.steps_after_board_lie,
             truth: self.truth(),
             counts: self.counts,
             why: why.into(),
@@ -419,6 +587,9 @@ impl Emulator {
                     self.steps += 1;
                     if self.first_lie_at.is_some_and(|at| at < self.commands) {
                         self.steps_after_lie += 1;
+                    }
+                    if self.first_board_lie_at.is_some_and(|at| at < self.commands) {
+                        self.steps_after_board_lie += 1;
                     }
                 }
                 if self
@@ -464,12 +635,23 @@ impl Emulator {
             if let Some(b) = board.as_mut() {
                 match read_line(b.as_mut(), &mut board_line, poll(), &stop, "serving") {
                     Ok(Line::Text(q)) if q == "S" => {
-                        if let Err(e) = write_all(b.as_mut(), self.board_answer().as_bytes()) {
+                        let answer = self.board_answer();
+                        if let Err(e) = write_all(b.as_mut(), answer.as_bytes()) {
                             return self.report(format!("the sensor board line failed: {e}"));
                         }
                     }
                     Ok(_) | Err(crate::LinkError::Stopped { .. }) => {}
                     Err(e) => return self.report(format!("the sensor board line failed: {e}")),
+                }
+                // The flood's unsolicited lines, as fast as the line takes them (a full
+                // line, nobody reading, is no failure of the flood).
+                while self.flood_left > 0 {
+                    let (v, fired) = self.board_truth();
+                    let l = format!("{v:.6},{}\r", u8::from(fired));
+                    match b.write(l.as_bytes()) {
+                        Ok(n) if n > 0 => self.flood_left -= 1,
+                        _ => break,
+                    }
                 }
             }
         }

@@ -17,6 +17,8 @@ mod protocol;
 mod rig;
 
 pub use config::LiveConfig;
-pub use emulator::{pty, Emulator, EmulatorReport, Faults, Hostile, Pty};
-pub use protocol::{LinkError, Reading, SensorBoard, TeachMover};
+pub use emulator::{
+    pty, Emulator, EmulatorReport, Faults, Hostile, HostileBoard, Pty, BOARD_FLOOD_LINES,
+};
+pub use protocol::{LinkError, Reading, SensorBoard, TeachMover, STUCK_EPSILON_V};
 pub use rig::{LiveRig, Readout};

@@ -10,6 +10,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use coincide_arm::escape_text;
 use serialport::{ClearBuffer, SerialPort};
 
 use crate::LiveConfig;
@@ -32,7 +33,14 @@ pub(crate) const MAX_DRAIN_BYTES: usize = 1024;
 /// ... or this long (ms) is an error, not an endless drain.
 pub(crate) const MAX_DRAIN_MS: u64 = 1000;
 
-/// What went wrong on the link. Every variant says what was sent and what came back.
+/// A signal that moved less than this (V) between two readings did not move: the board
+/// prints six decimals (1 µV), so an honest trigger that changed state shows its signal
+/// crossing a threshold by at least that.
+pub const STUCK_EPSILON_V: f64 = 1e-6;
+
+/// What went wrong on the link. Every variant says what was sent and what came back;
+/// text that came from a device is escaped ([`escape_text`]: control characters as
+/// `\x1b`), so a reply cannot drive the user's terminal.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum LinkError {
@@ -80,6 +88,20 @@ pub enum LinkError {
         during: String,
         bytes: usize,
         ms: u64,
+    },
+    #[error("impossible answer from the sensor board on {port}: '{reading}' ({why}); the board cannot be trusted: check its wiring, the baud rate and that the port is the board's")]
+    BoardImpossible {
+        port: String,
+        /// The reply line, escaped.
+        reading: String,
+        why: String,
+    },
+    #[error("protocol violation on {port}: {why} (first: '{line}'); only one answer per query is believed: check that nothing else writes to the port and that it is the sensor board's")]
+    Violation {
+        port: String,
+        why: String,
+        /// The start of the unexpected text, escaped.
+        line: String,
     },
     #[error("stopped by the operator (Ctrl-C) while {during}")]
     Stopped { during: String },
@@ -272,7 +294,7 @@ pub(crate) fn read_line(
                 .trim()
                 .to_string();
             if std::env::var_os("COINCIDE_TRACE_SERIAL").is_some() {
-                eprintln!("serial< {text}");
+                eprintln!("serial< {}", coincide_arm::escape_text(&text));
             }
             if line.len() > MAX_LINE_BYTES {
                 return Ok(Line::Overlong(line.len()));
@@ -481,7 +503,7 @@ impl TeachMover {
                 command: command.into(),
                 code,
             }))),
-            None => Err(Attempt::Garbled(line)),
+            None => Err(Attempt::Garbled(escape_text(&line))),
         }
     }
 
@@ -491,7 +513,7 @@ impl TeachMover {
         let timeout = self.config.reply_timeout(0);
         self.expect_status("@READ", timeout)?;
         let line = self.reply_line("@READ", timeout, "a status line, then nothing")?;
-        let reading = parse_counts(&line).ok_or_else(|| Attempt::Garbled(line.clone()))?;
+        let reading = parse_counts(&line).ok_or_else(|| Attempt::Garbled(escape_text(&line)))?;
         // No register can pass a motor's travel: a reading beyond is not line noise
         // (a lost byte only shortens a number) but a controller not to be trusted.
         let limit = self.config.register_limit_half_steps;
@@ -504,7 +526,7 @@ impl TeachMover {
             return Err(Attempt::Fatal(Box::new(LinkError::Impossible {
                 command: "@READ".into(),
                 after: self.after_motion(),
-                reading: line,
+                reading: escape_text(&line),
                 why: format!(
                     "motor {} reads {c} half-steps, past the ±{limit} any TeachMover motor can reach (`register_limit_half_steps`)",
                     m + 1
@@ -722,18 +744,44 @@ impl TeachMover {
 /// The external sensor board on its own serial port. Protocol (one line each way, CR or
 /// LF ended): the host sends `S`; the board answers `<signal in volts>,<0|1>` with 1 =
 /// fired, e.g. `3.912,1`.
+///
+/// The driver distrusts the board as [`TeachMover`] does the controller:
+/// - **Exactly one answer per query.** Any byte waiting before `S` is sent (or before
+///   the rig's next motion, [`check_quiet`](Self::check_quiet)), or arriving within
+///   `board_quiet_ms` after the answer, is unsolicited, extra or late:
+///   [`LinkError::Violation`], and the run stops before the next motion.
+/// - **Every field range-checked.** The signal must be finite and within the declared
+///   range (`board_signal_min_v`..`board_signal_max_v`, 0–5 V by default); the bit 0
+///   or 1.
+/// - **The bit agrees with the signal.** With thresholds (`board_v_on`, `board_v_off`)
+///   and the tolerance t (`board_bit_tolerance_v`): at or above V_on + t the bit must
+///   read fired, below V_off − t released; in between (hysteresis) either.
+/// - **A stuck signal is a dead sensor.** The bit changing while the signal moved less
+///   than [`STUCK_EPSILON_V`] since the previous answer (a trigger changes state only as
+///   its signal crosses a threshold); [`LiveRig`](crate::LiveRig) also refuses a signal
+///   that stays put over a descent (`board_stuck_descent_mm`).
+/// - **Bounded lines, waits and drains**, as on the arm's port.
+///
+/// An answer that fails a check is [`LinkError::BoardImpossible`]; a garbled or missing
+/// one is retried after a drain, as a `@READ` is.
 pub struct SensorBoard {
     port: Box<dyn SerialPort>,
     name: String,
-    config: LiveConfig,
+    /// Boxed: it is most of the board's size, and a `Readout` holds the board.
+    config: Box<LiveConfig>,
     buffer: Vec<u8>,
     stop: Arc<AtomicBool>,
+    /// The last answer believed.
+    last: Option<(f64, bool)>,
+    /// Queries sent so far (`S` lines, repeats included).
+    pub queries: u64,
 }
 
 impl std::fmt::Debug for SensorBoard {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("SensorBoard")
             .field("port", &self.name)
+            .field("last", &self.last)
             .finish()
     }
 }
@@ -750,6 +798,46 @@ pub(crate) fn parse_board(line: &str) -> Option<(f64, bool)> {
     v.is_finite().then_some((v, fired))
 }
 
+/// Why an answer `(signal, fired)` cannot be believed after `last` (the previous one
+/// believed), under `config`'s range, thresholds and tolerance; `None` if it can.
+pub(crate) fn board_doubt(
+    config: &LiveConfig,
+    (v, fired): (f64, bool),
+    last: Option<(f64, bool)>,
+) -> Option<String> {
+    let (lo, hi) = (config.board_signal_min_v, config.board_signal_max_v);
+    if !v.is_finite() || v < lo || v > hi {
+        return Some(format!(
+            "the signal {v} V lies outside the board's declared range [{lo}, {hi}] V (`board_signal_min_v`, `board_signal_max_v`)"
+        ));
+    }
+    let t = config.board_bit_tolerance_v;
+    if let Some((on, off)) = config.board_thresholds() {
+        if !fired && v >= on + t {
+            return Some(format!(
+                "the bit reads released with the signal at {v} V, at or above V_on {on} V + the tolerance {t} V (`board_v_on`, `board_bit_tolerance_v`): the bit contradicts its signal"
+            ));
+        }
+        if fired && v < off - t {
+            return Some(format!(
+                "the bit reads fired with the signal at {v} V, below V_off {off} V − the tolerance {t} V (`board_v_off`, `board_bit_tolerance_v`): the bit contradicts its signal"
+            ));
+        }
+    }
+    if let Some((pv, pf)) = last {
+        if pf != fired && (v - pv).abs() < STUCK_EPSILON_V {
+            return Some(format!(
+                "the bit changed to {} while the signal stayed at {v} V (it moved less than {STUCK_EPSILON_V} V since the previous answer, {pv} V): a trigger changes state only as its signal crosses a threshold, so the sensor is dead or stuck",
+                if fired { "fired" } else { "released" }
+            ));
+        }
+    }
+    None
+}
+
+/// At most this many characters of unexpected text go into a message.
+const SHOWN_CHARS: usize = 80;
+
 impl SensorBoard {
     /// Parses one of the board's reply lines, `<volts>,<0|1>`: the signal (finite) and
     /// whether it fired; `None` for anything else (public for the fuzz target).
@@ -757,15 +845,29 @@ impl SensorBoard {
         parse_board(line)
     }
 
+    /// Whether `config` believes the answer `(signal, fired)` after `last` (the
+    /// previous answer believed): the range, the bit against the thresholds and the
+    /// stuck-signal rule of [`SensorBoard`] (public for the fuzz target).
+    pub fn believes(config: &LiveConfig, answer: (f64, bool), last: Option<(f64, bool)>) -> bool {
+        board_doubt(config, answer, last).is_none()
+    }
+
     pub fn open(path: &str, config: LiveConfig) -> Result<Self, LinkError> {
         let port = open_port(path, config.baud)?;
-        Ok(Self {
+        Ok(Self::on(port, path, config))
+    }
+
+    /// The board on an open port (a pseudo-terminal, or an in-memory port in a test).
+    pub fn on(port: Box<dyn SerialPort>, name: &str, config: LiveConfig) -> Self {
+        Self {
             port,
-            name: path.into(),
-            config,
+            name: name.into(),
+            config: Box::new(config),
             buffer: Vec::new(),
             stop: Arc::new(AtomicBool::new(false)),
-        })
+            last: None,
+            queries: 0,
+        }
     }
 
     /// The flag that stops every wait (Ctrl-C), as [`TeachMover::set_stop`].
@@ -773,15 +875,68 @@ impl SensorBoard {
         self.stop = stop;
     }
 
-    /// The signal (V) and the trigger state, retried like a `@READ`.
+    /// The port's name, for messages.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The settings it checks against.
+    pub fn config(&self) -> &LiveConfig {
+        &self.config
+    }
+
+    /// Refuses any byte waiting on the line (`when`: "before the next motion", ...):
+    /// the board speaks only to answer a query, so whatever is there is unsolicited,
+    /// an extra line or a late one ([`LinkError::Violation`]). Does not wait.
+    pub fn check_quiet(&mut self, when: &str) -> Result<(), LinkError> {
+        let waiting = self.port.bytes_to_read().unwrap_or(0) as usize;
+        if self.buffer.is_empty() && waiting == 0 {
+            return Ok(());
+        }
+        // What it said, for the message: what is buffered and a bounded read of the
+        // rest (it is there, so the read does not wait).
+        let mut chunk = [0u8; MAX_LINE_BYTES];
+        if waiting > 0 && self.buffer.len() < MAX_LINE_BYTES {
+            let n = waiting.min(MAX_LINE_BYTES - self.buffer.len());
+            if let Ok(got) = self.port.read(&mut chunk[..n]) {
+                self.buffer.extend_from_slice(&chunk[..got]);
+            }
+        }
+        let text = String::from_utf8_lossy(&self.buffer);
+        let first: String = text
+            .trim_start_matches(['\r', '\n'])
+            .split(['\r', '\n'])
+            .next()
+            .unwrap_or("")
+            .chars()
+            .take(SHOWN_CHARS)
+            .collect();
+        let bytes = self.buffer.len() + waiting.saturating_sub(chunk.len().min(waiting));
+        self.buffer.clear();
+        Err(LinkError::Violation {
+            port: self.name.clone(),
+            why: format!("{} bytes the board sent unasked, {when}", bytes.max(1)),
+            line: escape_text(&first),
+        })
+    }
+
+    /// The signal (V) and the trigger state: one `S`, one answer, checked (see
+    /// [`SensorBoard`]); a late or garbled answer is retried after a drain.
     pub fn query(&mut self) -> Result<(f64, bool), LinkError> {
         let mut last = String::new();
         let during = format!("waiting for the sensor board on {}", self.name);
+        self.check_quiet("before the query")?;
         for attempt in 0..=self.config.retries {
             if attempt > 0 {
                 let before = format!("a repeated query of the sensor board on {}", self.name);
                 drain(self.port.as_mut(), &mut self.buffer, &self.stop, &before)?;
             }
+            if self.stop.load(Ordering::SeqCst) {
+                return Err(LinkError::Stopped {
+                    during: during.clone(),
+                });
+            }
+            self.queries += 1;
             write_all(self.port.as_mut(), b"S\r")?;
             let deadline = Instant::now() + self.config.reply_timeout(0);
             match read_line(
@@ -792,8 +947,23 @@ impl SensorBoard {
                 &during,
             )? {
                 Line::Text(line) => match parse_board(&line) {
-                    Some(r) => return Ok(r),
-                    None => last = format!("garbled reply '{line}'"),
+                    Some(r) => {
+                        // Nothing may follow the answer.
+                        if self.config.board_quiet_ms > 0 {
+                            std::thread::sleep(Duration::from_millis(self.config.board_quiet_ms));
+                        }
+                        self.check_quiet(&format!("after its answer '{}'", escape_text(&line)))?;
+                        if let Some(why) = board_doubt(&self.config, r, self.last) {
+                            return Err(LinkError::BoardImpossible {
+                                port: self.name.clone(),
+                                reading: escape_text(&line),
+                                why,
+                            });
+                        }
+                        self.last = Some(r);
+                        return Ok(r);
+                    }
+                    None => last = format!("garbled reply '{}'", escape_text(&line)),
                 },
                 Line::Timeout => last = "timed out".into(),
                 Line::Overlong(n) => last = format!("{n} bytes without a well-formed line"),
@@ -828,5 +998,32 @@ mod tests {
         assert_eq!(parse_board("3.5,1"), Some((3.5, true)));
         assert_eq!(parse_board("0.25, 0"), Some((0.25, false)));
         assert!(parse_board("3.5,2").is_none() && parse_board("NaN,1").is_none());
+    }
+
+    #[test]
+    fn the_bit_must_agree_with_its_signal_within_the_tolerance_band() {
+        let c = LiveConfig {
+            board_v_on: Some(2.0),
+            board_v_off: Some(1.8),
+            board_bit_tolerance_v: 0.05,
+            ..LiveConfig::default()
+        };
+        let ok = |a, last| board_doubt(&c, a, last).is_none();
+        // Clear of the band: the bit must match.
+        assert!(ok((2.06, true), None) && !ok((2.06, false), None));
+        assert!(ok((1.74, false), None) && !ok((1.74, true), None));
+        // Within [V_off − t, V_on + t]: either state (hysteresis).
+        for v in [1.76, 1.9, 2.04] {
+            assert!(ok((v, true), None) && ok((v, false), None), "{v}");
+        }
+        // The range, and a bit that changes while the signal does not.
+        assert!(!ok((-5.0, false), None) && !ok((1e308, true), None));
+        assert!(!ok((5.000_001, true), None) && ok((5.0, true), None));
+        assert!(!ok((1.9, true), Some((1.9, false))));
+        assert!(ok((1.9, true), Some((1.899, false))));
+        // Without thresholds only the range and the stuck rule hold.
+        let bare = LiveConfig::default();
+        assert!(board_doubt(&bare, (4.0, false), None).is_none());
+        assert!(board_doubt(&bare, (4.0, false), Some((4.0, true))).is_some());
     }
 }

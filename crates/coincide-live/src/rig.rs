@@ -6,7 +6,7 @@ use std::sync::Arc;
 use coincide_arm::{ArmConfig, Joint, Joints};
 use coincide_engine::{Observation, Request, Rig, RigError, RigStats, SeekOutcome, Until};
 
-use crate::protocol::{LinkError, Reading, SensorBoard, TeachMover};
+use crate::protocol::{LinkError, Reading, SensorBoard, TeachMover, STUCK_EPSILON_V};
 use crate::LiveConfig;
 
 /// Where the trigger state comes from.
@@ -38,6 +38,9 @@ pub struct LiveRig {
     signal_v: Option<f64>,
     halted: Option<String>,
     stop: Arc<AtomicBool>,
+    /// Over a descent: the board's signal when it last moved, and how far (mm) the
+    /// motions since have lowered the sensor face.
+    still_since: Option<(f64, f64)>,
     stats: RigStats,
     /// Half-widths of the box of poses the engine still holds possible (rad): the start
     /// region before the first fix, then the engine's own (`believe`).
@@ -80,6 +83,7 @@ impl LiveRig {
             signal_v: None,
             halted: None,
             stop,
+            still_since: None,
             stats: RigStats::default(),
             spread: Joints::default(),
         };
@@ -127,6 +131,55 @@ impl LiveRig {
         }
     }
 
+    /// The sensor face's height (mm) by the start estimate and the registers.
+    fn face_mm(&self) -> f64 {
+        self.arm
+            .sensor_face(&(self.start + self.registers()))
+            .height_mm
+    }
+
+    /// The dead-sensor rule over a descent: a board signal that stays within
+    /// [`STUCK_EPSILON_V`] while the sensor face comes down `board_stuck_descent_mm` in
+    /// all (the sum of what each motion lowered it, by the estimate at that motion) is a
+    /// stuck or dead sensor, except at the ends of the declared range, where an honest
+    /// converter saturates. A motion that raises the face, or a signal that moves,
+    /// starts the count again. `lowered_mm`: what the last motion lowered the face.
+    fn check_descent(&mut self, lowered_mm: f64) -> Result<(), LinkError> {
+        let (Readout::Board(board), Some(v)) = (&self.readout, self.signal_v) else {
+            return Ok(());
+        };
+        let c = board.config();
+        let saturated = v <= c.board_signal_min_v || v >= c.board_signal_max_v;
+        match self.still_since {
+            Some((v0, down))
+                if !saturated && (v - v0).abs() < STUCK_EPSILON_V && lowered_mm >= 0.0 =>
+            {
+                let down = down + lowered_mm;
+                self.still_since = Some((v0, down));
+                if down >= c.board_stuck_descent_mm {
+                    return Err(LinkError::BoardImpossible {
+                        port: board.name().to_string(),
+                        reading: format!("{v}"),
+                        why: format!(
+                            "the signal stayed at {v} V (within {STUCK_EPSILON_V} V) while the sensor face came down {down:.2} mm, at least `board_stuck_descent_mm` ({} mm): the sensor is dead or stuck",
+                            c.board_stuck_descent_mm
+                        ),
+                    });
+                }
+            }
+            _ => self.still_since = Some((v, 0.0)),
+        }
+        Ok(())
+    }
+
+    /// Refuses a motion while the board has said something unasked.
+    fn check_board_quiet(&mut self) -> Result<(), LinkError> {
+        match &mut self.readout {
+            Readout::InputBit => Ok(()),
+            Readout::Board(board) => board.check_quiet("before the next motion"),
+        }
+    }
+
     /// Stops the rig for good, with `why` and where the arm is.
     fn halt(&mut self, why: String) -> RigError {
         let e = RigError::Robot {
@@ -143,6 +196,9 @@ impl LiveRig {
             LinkError::Stopped { .. } => self.halt(e.to_string()),
             LinkError::Impossible { .. } | LinkError::Disagree { .. } => {
                 self.halt(format!("the TeachMover cannot be trusted: {e}"))
+            }
+            LinkError::BoardImpossible { .. } | LinkError::Violation { .. } => {
+                self.halt(format!("the sensor board cannot be trusted: {e}"))
             }
             _ => self.halt(format!("the TeachMover link failed: {e}")),
         }
@@ -205,11 +261,20 @@ impl LiveRig {
         if joint == Joint::Elbow && self.config.gripper_follows_elbow {
             counts[5] = counts[2];
         }
+        if let Err(e) = self.check_board_quiet() {
+            return Err(self.link(e));
+        }
+        let before_mm = self.face_mm();
         if let Err(e) = self.robot.step(counts) {
             return Err(self.link(e));
         }
         self.stats.half_steps_moved += half_steps.unsigned_abs();
-        self.read()
+        self.read()?;
+        let lowered_mm = before_mm - self.face_mm();
+        if let Err(e) = self.check_descent(lowered_mm) {
+            return Err(self.link(e));
+        }
+        Ok(())
     }
 
     /// `@READ`, then the sensor: the registers and the trigger state now.

@@ -1,10 +1,15 @@
 //! The soak of the live mode (issue 16, item 5): whole initializations through the
 //! emulator on real pseudo-terminals, each with a random mix of faults (delays, jitter,
 //! lost and garbled bytes, withheld replies, silence, a disconnect, missed steps, and
-//! one run in ten a hostile controller). Every run must end in success or a clear error
-//! within [`RUN_BOUND`]; none may lose or double a step (the emulator's registers, the
-//! motors' true positions in commanded half-steps, against what the driver believes),
-//! and none may send a motion after its error or after a hostile answer.
+//! one run in ten a hostile controller, and one in ten a hostile sensor board: a stale
+//! second line, impossible voltages, a flood, a contradicting bit, a stuck signal,
+//! escape sequences). Every run must end in success or a clear error within
+//! [`RUN_BOUND`]; none may lose or double a step (the emulator's registers, the motors'
+//! true positions in commanded half-steps, against what the driver believes), none may
+//! send a motion after its error or after a hostile controller's answer, none more than
+//! one after a hostile board's first impossible or contradictory answer, and a run that
+//! succeeds must end at the pose it reports (the emulated arm's wrist within 0.5 mm of
+//! the engine's fixed point) unless the motors missed steps.
 //!
 //! `cargo test -p coincide-live --test soak` runs the smoke soak (20 runs).
 //! The full soak: `COINCIDE_SOAK_RUNS=1000 cargo test --release -p coincide-live --test
@@ -23,7 +28,8 @@ use coincide_engine::{
     run, Actuators, Engine, EngineConfig, IdealSensor, Request, Rig, SteppedRig,
 };
 use coincide_live::{
-    pty, Emulator, EmulatorReport, Faults, Hostile, LiveConfig, LiveRig, Readout, TeachMover,
+    pty, Emulator, EmulatorReport, Faults, Hostile, HostileBoard, LiveConfig, LiveRig, Readout,
+    SensorBoard, TeachMover,
 };
 use coincide_target::TargetDescriptor;
 use rand::{Rng, SeedableRng};
@@ -44,12 +50,15 @@ fn config() -> LiveConfig {
     LiveConfig {
         reply_timeout_ms: 50,
         retries: 4,
+        // The emulator's ideal-sensor board reads at most 0.4 V released, 4.5 V fired.
+        board_v_on: Some(1.0),
+        board_v_off: Some(0.9),
         ..LiveConfig::default()
     }
 }
 
-/// One run's faults and actuators, drawn from `seed`.
-fn draw(seed: u64) -> (Faults, Actuators) {
+/// One run's faults, actuators and whether it reads the sensor board, drawn from `seed`.
+fn draw(seed: u64) -> (Faults, Actuators, bool) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut faults = Faults::mixed(seed);
     // Delays slow the soak more than they test it: at most a few ms a reply.
@@ -66,13 +75,24 @@ fn draw(seed: u64) -> (Faults, Actuators) {
         );
         faults.hostile_after = rng.random_range(0..300);
     }
+    // One run in ten a hostile sensor board (and an honest controller that makes every
+    // step, so that a success's pose can be checked against the emulated arm's).
+    let mut board = rng.random_bool(0.1);
+    if rng.random_bool(0.1) {
+        board = true;
+        faults.hostile = None;
+        faults.missed_step_probability = 0.0;
+        faults.hostile_board =
+            Some(HostileBoard::ALL[rng.random_range(0..HostileBoard::ALL.len())]);
+        faults.hostile_board_after = rng.random_range(0..300);
+    }
     let b = rng.random_range(0..=3);
     let actuators = Actuators {
         backlash_half_steps: [b, b, b],
         missed_step_probability: 0.0,
         seed,
     };
-    (faults, actuators)
+    (faults, actuators, board)
 }
 
 /// How one run ended.
@@ -90,12 +110,30 @@ struct Run {
     steps_sent: (u64, u64),
     /// The registers the rig last read, on success.
     read: Option<[i64; 6]>,
+    /// Whether the trigger came from the sensor board.
+    board: bool,
+    /// On success: how far the emulated arm's wrist ended from the engine's fixed point
+    /// (mm), and its waist from the engine's (degrees).
+    pose_error: Option<(f64, f64)>,
 }
 
 fn soak_run(seed: u64) -> Run {
-    let (faults, actuators) = draw(seed);
+    soak_run_with(seed, None)
+}
+
+/// One run from `seed`, its board made hostile with `force` where given.
+fn soak_run_with(seed: u64, force: Option<HostileBoard>) -> Run {
+    let (mut faults, actuators, mut board) = draw(seed);
+    if let Some(h) = force {
+        board = true;
+        faults.hostile = None;
+        faults.missed_step_probability = 0.0;
+        faults.hostile_board = Some(h);
+        faults.hostile_board_after = seed % 200;
+    }
     let arm = ArmConfig::teachmover();
     let line = pty().unwrap();
+    let board_line = board.then(|| pty().unwrap());
     let rig = SteppedRig::new(
         arm.clone(),
         TargetDescriptor::teachmover_t(),
@@ -107,18 +145,28 @@ fn soak_run(seed: u64) -> Run {
     let stop = Arc::new(AtomicBool::new(false));
     let (master, path) = (line.master, line.path.clone());
     let s = stop.clone();
-    let server = std::thread::spawn(move || emulator.serve(master, None, s));
+    let board_path = board_line.as_ref().map(|b| b.path.clone());
+    let (board_master, board_slave) = match board_line {
+        Some(b) => (Some(b.master), Some(b.slave)),
+        None => (None, None),
+    };
+    let server = std::thread::spawn(move || emulator.serve(master, board_master, s));
     let clock = Instant::now();
     let mut belief = (None, None);
     let mut steps_sent = (0, 0);
     let mut read = None;
+    let mut outcome = None;
     let result = (|| {
         let robot = TeachMover::open(&path, config()).map_err(|e| e.to_string())?;
+        let readout = match &board_path {
+            Some(p) => Readout::Board(SensorBoard::open(p, config()).map_err(|e| e.to_string())?),
+            None => Readout::InputBit,
+        };
         let mut rig = LiveRig::connect(
             arm.clone(),
             config(),
             robot,
-            Readout::InputBit,
+            readout,
             start(),
             Arc::new(AtomicBool::new(false)),
         )
@@ -134,7 +182,8 @@ fn soak_run(seed: u64) -> Run {
         belief = rig.belief();
         steps_sent.0 = rig.steps_sent();
         match result {
-            Ok(_) => {
+            Ok(o) => {
+                outcome = Some(o);
                 read = Some(rig.motor_counts());
                 steps_sent.1 = steps_sent.0;
                 Ok(())
@@ -156,7 +205,16 @@ fn soak_run(seed: u64) -> Run {
     std::thread::sleep(Duration::from_millis(10));
     stop.store(true, Ordering::SeqCst);
     let emulator = server.join().unwrap();
-    drop(line.slave);
+    drop((line.slave, board_slave));
+    let pose_error = outcome.map(|o| {
+        let w = arm.wrist(&emulator.truth);
+        (
+            (w.radial_mm - o.wrist.radial_mm).hypot(w.height_mm - o.wrist.height_mm),
+            (emulator.truth.waist_rad - o.pose.waist_rad)
+                .to_degrees()
+                .abs(),
+        )
+    });
     Run {
         seed,
         faults,
@@ -166,6 +224,8 @@ fn soak_run(seed: u64) -> Run {
         belief,
         steps_sent,
         read,
+        board,
+        pose_error,
     }
 }
 
@@ -192,12 +252,33 @@ fn check(r: &Run) -> String {
         r.emulator.steps_after_lie, 0,
         "{what}: a @STEP after a hostile answer"
     );
+    // A hostile board's lie is caught at the answer, except a stuck signal, which the
+    // motion contradicts (on the driver's estimate of the height against the truth).
+    assert!(
+        r.emulator.steps_after_board_lie <= 1,
+        "{what}: {} @STEPs after the board's first impossible or contradictory answer: {:?}",
+        r.emulator.steps_after_board_lie,
+        r.result
+    );
+    assert!(r.board || r.faults.hostile_board.is_none(), "{what}");
     let hostile = r.faults.hostile.is_some() && r.emulator.first_lie_at.is_some();
     let truth = r.emulator.counts;
     let (expected, in_flight) = r.belief;
     match &r.result {
         Ok(()) => {
             assert!(!hostile, "{what}: a run believed a hostile controller");
+            assert!(
+                r.emulator.first_board_lie_at.is_none(),
+                "{what}: a run believed a hostile board"
+            );
+            if r.faults.missed_step_probability == 0.0 {
+                // Success only with the pose it reports.
+                let (mm, deg) = r.pose_error.unwrap();
+                assert!(
+                    mm < 0.5 && deg < 0.5,
+                    "{what}: exit 0 with the arm {mm:.3} mm and {deg:.3}° from the pose reported"
+                );
+            }
             // Exactly the steps the driver believes made: none lost, none doubled.
             assert_eq!(Some(truth), expected, "{what}: registers");
             assert_eq!(Some(truth), r.read, "{what}: registers read");
@@ -216,6 +297,19 @@ fn check(r: &Run) -> String {
                 );
             }
             let kind = [
+                (
+                    "sensor board cannot be trusted",
+                    "error: the sensor board cannot be trusted",
+                ),
+                // At the connection, before the rig's own words.
+                (
+                    "protocol violation",
+                    "error: the sensor board cannot be trusted",
+                ),
+                (
+                    "impossible answer from the sensor board",
+                    "error: the sensor board cannot be trusted",
+                ),
                 (
                     "cannot be trusted",
                     "error: the controller cannot be trusted",
@@ -268,10 +362,11 @@ fn soak(runs: u64, first_seed: u64, threads: u64) -> (BTreeMap<String, u64>, Dur
             let kind = check(&r);
             if std::env::var_os("COINCIDE_SOAK_VERBOSE").is_some() {
                 eprintln!(
-                    "seed {}: {:.2?} {} {} commands: {kind}",
+                    "seed {}: {:.2?} {}{} {} commands: {kind}",
                     r.seed,
                     r.elapsed,
                     r.faults.kinds(),
+                    if r.board { " (board)" } else { "" },
                     r.emulator.commands
                 );
                 if let Err(e) = &r.result {
@@ -281,6 +376,12 @@ fn soak(runs: u64, first_seed: u64, threads: u64) -> (BTreeMap<String, u64>, Dur
             *tally.entry(kind).or_default() += 1;
             for k in r.faults.kinds().split('+') {
                 *faults.entry(k.to_string()).or_default() += 1;
+            }
+            if let Some(h) = r.faults.hostile_board {
+                *faults.entry(format!("board {h:?}")).or_default() += 1;
+            }
+            if r.board {
+                *faults.entry("board".into()).or_default() += 1;
             }
             longest = longest.max(r.elapsed);
         }
@@ -300,6 +401,18 @@ fn a_smoke_soak_of_20_faulty_live_runs_loses_no_step_and_moves_nothing_after_an_
     assert_eq!(tally.values().sum::<u64>(), 20);
     assert!(tally.contains_key("success"), "{tally:?}");
     assert!(wall < Duration::from_secs(60), "{wall:?}");
+}
+
+#[test]
+fn every_hostile_board_in_a_short_soak_stops_with_at_most_one_motion_after_its_lie() {
+    // Each mode once, at a random point of a faulty run (the full soak draws them).
+    for (i, h) in HostileBoard::ALL.into_iter().enumerate() {
+        let r = soak_run_with(2_000_000 + i as u64 * 37, Some(h));
+        let kind = check(&r);
+        if r.emulator.first_board_lie_at.is_some() {
+            assert!(kind.starts_with("error"), "{h:?}: {kind}");
+        }
+    }
 }
 
 #[test]

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 
 pub use read::{check_bytes, check_file, Recording, MAX_FILE_BYTES, MAX_ROWS, MAX_TEXT_BYTES};
 pub use replay::{replay, Divergence, ReplayEnd, ReplayReport};
-pub use row::{events_sha256, phase_code, EventRow, PHASE_CODES};
+pub use row::{events_sha256, phase_code, EventRow, MAX_SIGNAL_V, PHASE_CODES};
 pub use write::{Recorder, RecordingLock};
 
 /// The root attribute `schema` of every recording.

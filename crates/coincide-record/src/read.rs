@@ -262,7 +262,10 @@ impl Recording {
             _ => io(e.to_string()),
         })?;
         if !meta.is_file() {
-            return Err(io("not a regular file".into()));
+            return Err(io(format!(
+                "not a regular file (it is {}): give a recording from `coincide init --record`",
+                coincide_arm::file_kind(&meta)
+            )));
         }
         if meta.len() > MAX_FILE_BYTES {
             return Err(io(format!(
@@ -270,7 +273,10 @@ impl Recording {
                 meta.len()
             )));
         }
-        let bytes = std::fs::read(path).map_err(|e| io(e.to_string()))?;
+        // Opened without blocking and checked again on the descriptor: a FIFO swapped in
+        // after the check above cannot hold the reader.
+        let bytes =
+            coincide_arm::read_input_file(path, MAX_FILE_BYTES).map_err(|e| io(e.to_string()))?;
         crate::heap::check(&bytes)
             .and_then(|()| crate::heap::check_attribute_messages(&bytes))
             .map_err(|why| RecordError::NotHdf5 {

@@ -55,6 +55,9 @@ const MAX_CYCLE: u32 = 1_000_000;
 const MAX_ROTATION_RAD: f64 = 4.0 * std::f64::consts::PI;
 /// The largest register or true angle a row may carry (rad).
 const MAX_REGISTER_RAD: f64 = 1000.0;
+/// The largest analog signal a row may carry (V, either sign): a sensor's output is a few
+/// volts; anything beyond a kilovolt is not a measurement but a damaged or made-up file.
+pub const MAX_SIGNAL_V: f64 = 1e3;
 
 /// SHA-256 (hex) of rows in the schema's canonical byte form: each row's 21 fields in
 /// the schema's order, little-endian, packed (the `/events` attribute `sha256` of a
@@ -333,8 +336,11 @@ impl EventRow {
         if !(self.time_s.is_finite() && self.time_s >= 0.0) {
             return Err(format!("time_s = {}: a time from 0 on", self.time_s));
         }
-        if self.signal_v.is_infinite() {
-            return Err(format!("signal_v = {}: finite, or NaN", self.signal_v));
+        if self.signal_v.is_infinite() || self.signal_v.abs() > MAX_SIGNAL_V {
+            return Err(format!(
+                "signal_v = {}: a sensor's voltage within ±{MAX_SIGNAL_V} V, or NaN",
+                self.signal_v
+            ));
         }
         let truth = [
             self.true_waist_rad,

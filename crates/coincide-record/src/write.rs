@@ -24,7 +24,8 @@ const CHUNK_ROWS: usize = 256;
 #[derive(Debug)]
 pub struct RecordingLock {
     path: PathBuf,
-    lock_path: PathBuf,
+    /// The lock file, removed on drop and by the signal handler's sweep.
+    lock_file: Option<coincide_arm::TempPath>,
     file: Option<std::fs::File>,
 }
 
@@ -55,25 +56,31 @@ impl RecordingLock {
             path: path.to_path_buf(),
             message: format!("cannot create the lock file {}: {e}", lock_path.display()),
         };
-        let file = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(io)?;
+        // A regular file only, opened without blocking: a FIFO or a device under the
+        // lock's name is refused, not waited on.
+        let existed = lock_path.exists();
+        let file = coincide_arm::open_lock_file(&lock_path).map_err(io)?;
+        // Ours to remove unless another run's (whose lock we fail to take below).
+        let guard = coincide_arm::TempPath::new(&lock_path);
         match file.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
+                guard.release();
                 return Err(RecordError::Busy {
                     path: path.to_path_buf(),
                     lock: lock_path,
-                })
+                });
             }
-            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
+            Err(std::fs::TryLockError::Error(e)) => {
+                if existed {
+                    guard.release();
+                }
+                return Err(io(e));
+            }
         }
         let lock = Self {
             path: path.to_path_buf(),
-            lock_path,
+            lock_file: Some(guard),
             file: Some(file),
         };
         // A run that finished while this one was taking the lock.
@@ -92,7 +99,7 @@ impl RecordingLock {
 impl Drop for RecordingLock {
     fn drop(&mut self) {
         // Removed while still held, so that no other writer can hold it meanwhile.
-        let _ = std::fs::remove_file(&self.lock_path);
+        drop(self.lock_file.take());
         drop(self.file.take());
     }
 }
@@ -111,7 +118,9 @@ impl Drop for RecordingLock {
 #[derive(Debug)]
 pub struct Recorder {
     path: PathBuf,
-    tmp: PathBuf,
+    /// `FILE.h5.tmp`: removed on drop (a refused or failed recording leaves none) and
+    /// by the signal handler's sweep.
+    tmp: coincide_arm::TempPath,
     header: Header,
     rows: Vec<EventRow>,
     arm: coincide_arm::ArmConfig,
@@ -142,7 +151,7 @@ impl Recorder {
         let path = lock.path.clone();
         let now = Instant::now();
         let mut recorder = Self {
-            tmp: sibling(&path, ".tmp"),
+            tmp: coincide_arm::TempPath::new(sibling(&path, ".tmp")),
             path,
             header: header.clone(),
             rows: Vec::new(),
@@ -193,11 +202,11 @@ impl Recorder {
     /// the recording.
     fn write(&mut self, result: Option<&RunResult>) -> Result<(), RecordError> {
         let w = write_err(&self.path);
-        let _ = std::fs::remove_file(&self.tmp);
+        let _ = std::fs::remove_file(self.tmp.path());
         {
             let file = File::with_options()
                 .with_fapl(|p| p.libver_v110().file_locking(false))
-                .create_excl(&self.tmp)
+                .create_excl(self.tmp.path())
                 .map_err(&w)?;
             self.write_into(&file, result).map_err(&w)?;
             file.flush().map_err(&w)?;
@@ -206,27 +215,27 @@ impl Recorder {
             path: self.path.clone(),
             message: e.to_string(),
         };
-        std::fs::File::open(&self.tmp)
+        std::fs::File::open(self.tmp.path())
             .and_then(|f| f.sync_all())
             .map_err(io)?;
         if self.published {
-            std::fs::rename(&self.tmp, &self.path).map_err(io)?;
+            std::fs::rename(self.tmp.path(), &self.path).map_err(io)?;
         } else {
             // The first flush never replaces a file: a link fails where one appeared.
-            match std::fs::hard_link(&self.tmp, &self.path) {
+            match std::fs::hard_link(self.tmp.path(), &self.path) {
                 Ok(()) => {
-                    let _ = std::fs::remove_file(&self.tmp);
+                    let _ = std::fs::remove_file(self.tmp.path());
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let _ = std::fs::remove_file(&self.tmp);
+                    let _ = std::fs::remove_file(self.tmp.path());
                     return Err(exists_already(&self.path));
                 }
                 // A file system without hard links: the lock and the check before it.
                 Err(_) if !self.path.exists() => {
-                    std::fs::rename(&self.tmp, &self.path).map_err(io)?;
+                    std::fs::rename(self.tmp.path(), &self.path).map_err(io)?;
                 }
                 Err(_) => {
-                    let _ = std::fs::remove_file(&self.tmp);
+                    let _ = std::fs::remove_file(self.tmp.path());
                     return Err(exists_already(&self.path));
                 }
             }

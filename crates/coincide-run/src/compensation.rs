@@ -315,15 +315,13 @@ impl EdgeModelFile {
     pub fn read(path: &std::path::Path) -> Result<Self, Error> {
         let bad =
             |why: String| Error::Conflict(format!("--compensation {}: {why}", path.display()));
-        let meta = std::fs::metadata(path)
+        let bytes = coincide_arm::read_input_file(path, coincide_arm::MAX_SETTINGS_BYTES)
             .map_err(|e| bad(format!("cannot read it: {e}; give model, none or a TOML file with an [edge_model] table (the fields of engine.edge_model in `init --format json`)")))?;
-        if !meta.is_file() || meta.len() > 1 << 20 {
-            return Err(bad("not a regular file of at most 1 MiB".into()));
-        }
-        let text =
-            std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
+        let text = String::from_utf8(bytes).map_err(|_| bad("not UTF-8 text".into()))?;
         let file: EdgeModelFile =
             toml::from_str(&text).map_err(|e| bad(format!("not an edge-model file (a TOML [edge_model] table, the fields of engine.edge_model in `init --format json`): {e}")))?;
+        coincide_arm::check_text("comment", &file.comment, 16 * 1024, true)
+            .map_err(|e| bad(e.to_string()))?;
         file.edge_model
             .validate(file.edge_model.waist_offset_deg.unwrap_or(5.0))
             .map_err(|e| bad(e.to_string()))?;

@@ -180,7 +180,14 @@ pub fn build_rig(
                 crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
             }
             let stop = options.stop.clone().unwrap_or_default();
-            let (rig, report) = live_rig(live, &s, spec.start(), stop)?;
+            let mut live = live.clone();
+            if live.sensor_port.is_some() && live.config.board_v_on.is_none() {
+                // The board's bit is checked against the configured sensor's trigger.
+                let (on, off) = crate::sensor::trigger_thresholds(&spec.physical(), &s)?;
+                live.config.board_v_on = Some(on);
+                live.config.board_v_off = Some(live.config.board_v_off.unwrap_or(off).min(on));
+            }
+            let (rig, report) = live_rig(&live, &s, spec.start(), stop)?;
             (Box::new(rig), report, s)
         }
     };

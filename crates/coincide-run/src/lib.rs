@@ -18,6 +18,7 @@
 pub mod compensation;
 mod error;
 mod execute;
+pub mod procedure;
 mod replay;
 mod report;
 mod sensor;
@@ -30,6 +31,7 @@ mod text;
 pub use compensation::Compensation;
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
+pub use procedure::SensorProcedure;
 pub use replay::{
     replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay, ReplayDetail,
     ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,

@@ -209,6 +209,19 @@ pub struct BuiltSensor {
     pub sensing_floor_mm: f64,
 }
 
+/// The configured sensor's trigger thresholds (V_on, V_off), calibrated as
+/// [`physical_sensor`] calibrates them (to fire at the engine's trigger height over the
+/// standard paper), without its artwork: what a live sensor board's bit is checked
+/// against.
+pub(crate) fn trigger_thresholds(spec: &PhysicalSpec, s: &Settings) -> Result<(f64, f64), Error> {
+    let mut config = spec.sensor_config.clone().unwrap_or_default();
+    let inks = spec.inks.clone().unwrap_or_default();
+    config.calibration.trigger_height_mm = s.engine.trigger_height_mm;
+    config.calibration.background_reflectance = inks.get("paper")?;
+    let sensor = Sensor::new(config)?;
+    Ok((sensor.v_on(), sensor.v_off()))
+}
+
 /// The physical sensor of `spec` over `target`'s artwork (or the artwork file),
 /// calibrated to fire at the engine's trigger height over the standard paper.
 pub fn physical_sensor(

@@ -12,13 +12,21 @@ use serde::{Deserialize, Serialize};
 pub struct Geometry {
     /// Emitter-receiver separation, centre to centre, in the plane of the axes.
     pub separation_mm: f64,
-    /// Where the two axes cross, in front of the face.
+    /// Where the two axes cross, in front of the package's front face.
     pub crossing_distance_mm: f64,
+    /// How far the emitter and receiver sit behind the front face (mm). Every height
+    /// (a pose's, the trigger height, a datasheet's distance) is the front face's; the
+    /// optics are `recess_mm` higher. 0 for the reference sensor.
+    pub recess_mm: f64,
     /// Explicit emitter position (package frame); overrides the separation.
+    #[serde(default, deserialize_with = "coincide_arm::exact::option_array")]
     pub emitter_position_mm: Option<[f64; 3]>,
     /// Explicit emitter axis (package frame, normalised on use).
+    #[serde(default, deserialize_with = "coincide_arm::exact::option_array")]
     pub emitter_axis: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "coincide_arm::exact::option_array")]
     pub receiver_position_mm: Option<[f64; 3]>,
+    #[serde(default, deserialize_with = "coincide_arm::exact::option_array")]
     pub receiver_axis: Option<[f64; 3]>,
 }
 
@@ -27,6 +35,7 @@ impl Default for Geometry {
         Self {
             separation_mm: 5.0,
             crossing_distance_mm: 10.0,
+            recess_mm: 0.0,
             emitter_position_mm: None,
             emitter_axis: None,
             receiver_position_mm: None,
@@ -125,6 +134,7 @@ pub struct Optics {
     pub ambient_w: f64,
     /// Tilt of the package about its baseline (x) and across it (y): the wrist not
     /// quite vertical.
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub tilt_deg: [f64; 2],
 }
 
@@ -259,6 +269,7 @@ impl SensorConfig {
             1000.0,
             true,
         )?;
+        range("sensor.geometry.recess_mm", g.recess_mm, 0.0, 50.0, false)?;
         vector(
             "sensor.geometry.emitter_position_mm",
             &g.emitter_position_mm,

@@ -13,14 +13,21 @@
 #![warn(unreachable_pub)]
 
 mod config;
+mod curve;
 mod electronics;
 mod fast;
 mod integrate;
 mod pose;
 mod surface;
 
+pub use coincide_fit::{FitOptions, Status as FitStatus};
 pub use config::{
     Aperture, Calibration, Electronics, Emitter, Geometry, Optics, Receiver, SensorConfig, Specular,
+};
+pub use curve::{
+    curve_peak_mm, fit_curve, model_curve_uw, uniform_card_flux_w, CurveError, CurveFit,
+    CurveFitError, CurveFitSpec, CurvePoint, CurveQuadrature, CurveUnit, DistanceCurve, FitPoint,
+    FittedModelParameter, ModelParameter,
 };
 pub use electronics::{Sensor, Trigger};
 pub use fast::{

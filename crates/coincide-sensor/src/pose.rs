@@ -11,7 +11,8 @@ use crate::SensorConfig;
 pub struct SensorPose {
     /// World `[x, y]` of the face centre (mm).
     pub xy_mm: [f64; 2],
-    /// Height of the face centre above the surface (mm).
+    /// Height of the front face's centre above the surface (mm); the optics sit
+    /// `geometry.recess_mm` higher.
     pub height_mm: f64,
     /// Azimuth of the baseline, counter-clockwise from the world x axis (rad).
     pub baseline_rad: f64,
@@ -28,7 +29,8 @@ impl SensorPose {
     }
 }
 
-/// The emitter and receiver in world coordinates for one pose.
+/// The emitter and receiver in world coordinates for one pose. The package frame's
+/// origin is the centre of the front face; the optics sit `recess_mm` above it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Package {
     pub emitter: DVec3,
@@ -48,12 +50,13 @@ impl Package {
     pub fn new(config: &SensorConfig, pose: &SensorPose) -> Self {
         let g = &config.geometry;
         let half = 0.5 * g.separation_mm;
+        // The optics sit `recess_mm` behind the front face (the pose's height).
         let e_pos = g
             .emitter_position_mm
-            .map_or(DVec3::new(half, 0.0, 0.0), DVec3::from_array);
+            .map_or(DVec3::new(half, 0.0, g.recess_mm), DVec3::from_array);
         let r_pos = g
             .receiver_position_mm
-            .map_or(DVec3::new(-half, 0.0, 0.0), DVec3::from_array);
+            .map_or(DVec3::new(-half, 0.0, g.recess_mm), DVec3::from_array);
         let crossing = DVec3::new(0.0, 0.0, -g.crossing_distance_mm);
         let e_axis = g
             .emitter_axis
@@ -96,5 +99,18 @@ mod tests {
         assert!((hit - DVec3::new(0.0, 0.0, 10.0)).length() < 1e-12);
         let t = 10.0 / -p.receiver_axis.z;
         assert!((p.receiver + t * p.receiver_axis - hit).length() < 1e-12);
+    }
+
+    /// Heights are the front face's: a recess lifts the optics, not the face, and the
+    /// axes still cross `crossing_distance_mm` in front of the face.
+    #[test]
+    fn a_recess_lifts_the_optics_behind_the_front_face() {
+        let mut c = SensorConfig::default();
+        c.geometry.recess_mm = 1.5;
+        let p = Package::new(&c, &SensorPose::at_height(4.0));
+        assert!((p.emitter - DVec3::new(2.5, 0.0, 5.5)).length() < 1e-12);
+        assert!((p.receiver - DVec3::new(-2.5, 0.0, 5.5)).length() < 1e-12);
+        let t = 11.5 / -p.emitter_axis.z;
+        assert!((p.emitter + t * p.emitter_axis - DVec3::new(0.0, 0.0, -6.0)).length() < 1e-9);
     }
 }

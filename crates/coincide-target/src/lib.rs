@@ -122,6 +122,8 @@ impl TargetDescriptor {
                 Err(E::out_of_range(name, v, "must be a finite number"))
             }
         };
+        coincide_arm::check_text("target.name", &self.name, 256, false)?;
+        coincide_arm::check_text("target.description", &self.description, 16 * 1024, true)?;
         finite("target.line_a.azimuth_deg", self.line_a.azimuth_deg)?;
         finite("target.line_a.e_mm", self.line_a.e_mm)?;
         positive_mm("target.line_b.k_mm", self.line_b.k_mm)?;

@@ -51,13 +51,15 @@ function pageData() {
 /** About `n` round tick values covering [lo, hi]. */
 function niceTicks(lo, hi, n = 6, integer = false) {
   if (!(hi > lo)) { hi = lo + 1; lo = lo - 1; }
+  // A range wider than a double holds (±1e308): its ends and zero.
+  if (!Number.isFinite(hi - lo)) return [lo, 0, hi];
   let step = Math.pow(10, Math.floor(Math.log10((hi - lo) / n)));
   for (const m of [1, 2, 5, 10]) {
     if ((hi - lo) / (step * m) <= n) { step *= m; break; }
   }
   if (integer) step = Math.max(1, Math.round(step));
   const ticks = [];
-  for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) {
+  for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9 && ticks.length < 100; t += step) {
     ticks.push(Math.abs(t) < step * 1e-9 ? 0 : t);
   }
   return ticks;
@@ -78,10 +80,19 @@ function extent(values, pad = 0.05) {
   if (!Number.isFinite(lo)) return [0, 1];
   if (hi - lo < 1e-12 * Math.max(1, Math.abs(lo))) {
     const w = Math.max(0.5, Math.abs(lo) * 0.05);
-    return [lo - w, hi + w];
+    return [Math.max(-Number.MAX_VALUE, lo - w), Math.min(Number.MAX_VALUE, hi + w)];
   }
-  const p = (hi - lo) * pad;
-  return [lo - p, hi + p];
+  // Halves first, so that a range as wide as a double holds (±1e308) stays finite.
+  const p = (hi / 2 - lo / 2) * (2 * pad);
+  const big = Number.MAX_VALUE;
+  return [Math.max(-big, lo - p), Math.min(big, hi + p)];
+}
+
+/** A map from [a0, a1] onto [b0, b1], finite for any finite values (a range as wide as a
+ * double holds, too). */
+function scale(a0, a1, b0, b1) {
+  const half = a1 / 2 - a0 / 2;
+  return (v) => b0 + ((v / 2 - a0 / 2) / half) * (b1 - b0);
 }
 
 /**
@@ -99,8 +110,8 @@ function linePlot(spec) {
   for (const v of spec.vlines || []) xs.push(v.x);
   const [x0, x1] = spec.xDomain || extent(xs, 0.02);
   const [y0, y1] = spec.yDomain || extent(ys, 0.08);
-  const X = (x) => m.l + ((x - x0) / (x1 - x0)) * (W - m.l - m.r);
-  const Y = (y) => H - m.b - ((y - y0) / (y1 - y0)) * (H - m.t - m.b);
+  const X = scale(x0, x1, m.l, W - m.r);
+  const Y = scale(y0, y1, H - m.b, m.t);
   const svg = sv("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", id: spec.id || null, "data-plot": "line" });
   svg.append(sv("title", {}, spec.title || spec.yLabel || "plot"));
   const grid = sv("g", {});
@@ -167,7 +178,8 @@ function linePlot(spec) {
   svg.addEventListener("click", (ev) => {
     const r = svg.getBoundingClientRect();
     const px = ((ev.clientX - r.left) / r.width) * W;
-    const x = x0 + ((px - m.l) / (W - m.l - m.r)) * (x1 - x0);
+    const t = (px - m.l) / (W - m.l - m.r);
+    const x = (1 - t) * x0 + t * x1;
     for (const h of handlers) h(x);
   });
   const legend = el("ul", { class: "legend" },

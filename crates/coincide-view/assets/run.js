@@ -14,6 +14,16 @@ const firstFrameOf = [];
 frames.forEach((f, k) => { if (firstFrameOf[f.req] === undefined) firstFrameOf[f.req] = k; });
 const lastFrameOf = [];
 frames.forEach((f, k) => { lastFrameOf[f.req] = k; });
+/** The drawn request nearest the recording's row `index` (a long recording's page draws
+ * some of its rows). */
+function posOf(index) {
+  let lo = 0, hi = D.requests.length - 1;
+  while (lo < hi) {
+    const mid = (lo + hi) >> 1;
+    if (D.requests[mid].index < index) lo = mid + 1; else hi = mid;
+  }
+  return lo;
+}
 /** The pose a frame draws: the truth where the rig knew it, else the estimate. */
 const shown = (f) => (f ? f.truth || f.estimate : null);
 
@@ -27,8 +37,22 @@ app.append(
     D.has_truth ? "The rig knew the arm's true pose: blue is the truth, orange the engine's estimate (registers + the offsets it fixed)."
       : "The rig did not know the true pose (a robot): what is drawn is the engine's estimate (registers + the offsets it fixed)."),
   el("p", { class: "warning", hidden: !D.error }, "The run stopped: " + (D.error || "")),
+  drawnNote(),
   el("p", { class: "note" }, "Yang & Siegel's initialization: the waist finds line A (the T's body edge), then cycles of step 1 (shoulder down until the sensor fires at height h), step 2 (elbow inward until the sensor releases at line B, the head's outer edge) and step 3 (a small back rotation) converge on a pose that does not depend on the start. Lengths in mm, angles in degrees; x is along the arm's plane from the waist axis, y the height above the work surface."),
 );
+
+/** What a long recording's page leaves out, where it leaves anything out. */
+function drawnNote() {
+  const d = D.drawn;
+  if (d.requests === d.requests_total && d.fixes === d.fixes_total && d.cycles === d.cycles_total) return null;
+  const n = (v) => v.toLocaleString("en-US");
+  return el("p", { class: "warning", id: "drawn-note" },
+    `This page draws ${n(d.requests)} of the recording's ${n(d.requests_total)} requests` +
+    (d.fixes < d.fixes_total ? `, ${n(d.fixes)} of its ${n(d.fixes_total)} fixes` : "") +
+    (d.cycles < d.cycles_total ? `, ${n(d.cycles)} of its ${n(d.cycles_total)} cycles` : "") +
+    ": in each stretch of the run its first and last request, the extremes of each register, the signal and the face height, the first trigger change and the first found seek (so the plots keep their range and their edges, but not every step between). The full data is in the recording, ",
+    el("code", {}, D.file.path), " (", el("code", {}, "coincide replay"), ", or any HDF5 reader).");
+}
 
 // ---------------------------------------------------------------- replay
 if (D.replay) {
@@ -43,7 +67,7 @@ if (D.replay) {
     sec.append(el("p", {}, `The engine's estimate there: waist ${fmt(R.estimate_deg[0])}°, shoulder ${fmt(R.estimate_deg[1])}°, elbow ${fmt(R.estimate_deg[2])}°.`));
   }
   const rows = R.rows.map((r) => el("tr", { class: r.same ? null : "diverged", id: "replay-" + r.index,
-    title: "show this request", style: "cursor:pointer", onclick: () => { if (r.index < D.requests.length) setFrame(lastFrameOf[r.index]); } },
+    title: "show this request", style: "cursor:pointer", onclick: () => { if (D.requests.length > 0) setFrame(lastFrameOf[posOf(r.index)]); } },
     el("td", { class: "num" }, r.index), el("td", {}, r.recorded || "—"),
     el("td", {}, r.same ? "the same" : r.new || "—"), el("td", {}, r.same ? "✓" : "✗ differs")));
   sec.append(el("div", { class: "scroll" }, table(["#", "recorded request", "current engine's request", ""], rows, { id: "replay-table" })));
@@ -459,7 +483,7 @@ function setFrame(k) {
   const cyc = ["lift", "step1", "step2", "back_shoulder", "back_elbow"].includes(r.phase) ? `cycle ${r.cycle}` : r.phase === "retreat" || r.phase === "reread" ? `reading ${r.cycle}` : "before the cycles";
   const moving = k < lastFrameOf[f.req] ? " (moving)" : "";
   readout.replaceChildren(
-    el("b", {}, `request ${r.index} (of 0 to ${D.requests.length - 1})${moving}`), ` · ${cyc} · phase `, el("b", { id: "readout-phase" }, r.phase), ` — ${r.phase_text}`, el("br", {}),
+    el("b", {}, `request ${r.index} (of 0 to ${D.drawn.requests_total - 1})${moving}`), ` · ${cyc} · phase `, el("b", { id: "readout-phase" }, r.phase), ` — ${r.phase_text}`, el("br", {}),
     `${r.text}; trigger ${r.fired ? "fired" : "released"}${r.seek ? `, seek ${r.seek}` : ""} · t = ${fmt(r.time_s, 3)} s`,
     p ? ` · joints ${p.joints_deg.map((v) => fmt(v, 2)).join("°, ")}° · face ${fmt(p.face[1], 2)} mm above the surface` : "");
 }

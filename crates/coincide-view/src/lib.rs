@@ -19,10 +19,11 @@ mod run;
 mod study;
 
 pub use run::{
-    ArmGeometry, CycleView, FileInfo, FixView, Frame, Hashes, Pose, ReplayRow, ReplayView,
-    RequestView, RunView, SummaryItem, TargetDrawing, Trigger,
+    ArmGeometry, CycleView, Drawn, FileInfo, FixView, Frame, Hashes, Pose, ReplayRow, ReplayView,
+    RequestView, RunView, SummaryItem, TargetDrawing, Trigger, MAX_DRAWN_FIXES, MAX_DRAWN_REQUESTS,
+    MAX_REPLAY_ROWS, PAGE_CAP_BYTES,
 };
-pub use study::{Curve, CurveSeries, FailureView, StudyView};
+pub use study::{shell_quote, Curve, CurveSeries, FailureView, StudyView};
 
 /// The id of the `<script type="application/json">` element that holds a page's data.
 pub const DATA_ELEMENT_ID: &str = "view-data";

@@ -14,9 +14,26 @@ use crate::ViewError;
 const MAX_FRAMES_PER_REQUEST: usize = 40;
 /// One pose drawn per this much rotation of the moving joint (deg).
 const FRAME_STEP_DEG: f64 = 0.5;
-/// The most poses drawn in a whole run: a recording of many requests (the schema allows
-/// 100,000) gets fewer per request, so the page stays a few MB.
-const MAX_FRAMES: usize = 20_000;
+/// The most poses drawn in a whole run: a recording of many requests gets fewer per
+/// request (one, beyond [`MAX_DRAWN_REQUESTS`]).
+const MAX_FRAMES: usize = 6_000;
+/// The most requests a page draws. A longer recording (the schema allows 100,000 rows)
+/// is drawn from this many: in each of [`MAX_DRAWN_REQUESTS`] / [`PICKS_PER_STRETCH`]
+/// equal stretches of the run, its first and last request, the extremes of each
+/// register, of the signal and of the face height, its first trigger change and its first
+/// found seek, then rows evenly spaced over the run; the page says so, and the full data
+/// stays in the recording. With the fixes and
+/// cycles capped too, a page stays under [`PAGE_CAP_BYTES`].
+pub const MAX_DRAWN_REQUESTS: usize = 3_000;
+/// The requests picked from one stretch of a long recording (at most).
+const PICKS_PER_STRETCH: usize = 14;
+/// The most fixes and cycles a page lists (evenly spread over the run beyond that).
+pub const MAX_DRAWN_FIXES: usize = 1_000;
+/// The most rows of a replay's side-by-side table: the last ones, up to the divergence.
+pub const MAX_REPLAY_ROWS: usize = 500;
+/// The size a page of a recording stays within (bytes), at the schema's maximum of rows
+/// too (tests/browser checks it at 100,000 rows).
+pub const PAGE_CAP_BYTES: usize = 10_000_000;
 
 /// Everything the page of one recorded run shows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -65,6 +82,117 @@ pub struct RunView {
     pub config: Vec<(String, serde_json::Value)>,
     /// With `--replay`: the current engine against the recording.
     pub replay: Option<ReplayView>,
+    /// What the page draws of the recording, where it is long.
+    pub drawn: Drawn,
+}
+
+/// How much of the recording the page holds: all of it, or (a recording of more than
+/// [`MAX_DRAWN_REQUESTS`] requests) a faithful selection.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Drawn {
+    /// The recording's requests (rows), fixes and cycles.
+    pub requests_total: usize,
+    pub fixes_total: usize,
+    pub cycles_total: usize,
+    /// Of them, those in the page's data.
+    pub requests: usize,
+    pub fixes: usize,
+    pub cycles: usize,
+}
+
+impl Drawn {
+    /// Whether the page holds every request, fix and cycle.
+    pub fn is_whole(&self) -> bool {
+        self.requests == self.requests_total
+            && self.fixes == self.fixes_total
+            && self.cycles == self.cycles_total
+    }
+}
+
+/// The rows a page draws: all of them up to [`MAX_DRAWN_REQUESTS`]; beyond, in each equal
+/// stretch of the run, its first and last row, where each register, the signal and the
+/// face height are lowest and highest, the first row whose trigger state differs from
+/// the one before, and the first found seek (a fix's candidate); then rows evenly spaced
+/// over the run up to [`MAX_DRAWN_REQUESTS`] rows at most.
+fn drawn_rows(rec: &Recording, arm: &ArmConfig) -> Vec<bool> {
+    let n = rec.events.len();
+    if n <= MAX_DRAWN_REQUESTS {
+        return vec![true; n];
+    }
+    let mut keep = vec![false; n];
+    let stretches = MAX_DRAWN_REQUESTS / PICKS_PER_STRETCH;
+    let face = |r: &EventRow| {
+        r.truth()
+            .map_or(f64::NAN, |t| arm.sensor_face(&t).height_mm)
+    };
+    let values: [&dyn Fn(&EventRow) -> f64; 5] = [
+        &|r| r.reg_waist_rad,
+        &|r| r.reg_shoulder_rad,
+        &|r| r.reg_elbow_rad,
+        &|r| r.signal_v,
+        &face,
+    ];
+    for k in 0..stretches {
+        let (a, b) = (k * n / stretches, (k + 1) * n / stretches);
+        if a >= b {
+            continue;
+        }
+        keep[a] = true;
+        keep[b - 1] = true;
+        for value in &values {
+            let (mut lo, mut hi) = (None::<(usize, f64)>, None::<(usize, f64)>);
+            for (i, r) in rec.events[a..b].iter().enumerate() {
+                let v = value(r);
+                if !v.is_finite() {
+                    continue;
+                }
+                if lo.is_none_or(|(_, l)| v < l) {
+                    lo = Some((a + i, v));
+                }
+                if hi.is_none_or(|(_, h)| v > h) {
+                    hi = Some((a + i, v));
+                }
+            }
+            for (i, _) in lo.into_iter().chain(hi) {
+                keep[i] = true;
+            }
+        }
+        let changes = (a.max(1)..b).find(|&i| rec.events[i].fired != rec.events[i - 1].fired);
+        let found = (a..b).find(|&i| rec.events[i].seek_outcome == 1);
+        for i in changes.into_iter().chain(found) {
+            keep[i] = true;
+        }
+    }
+    // The rest of the budget: rows evenly spaced over the run (some already picked).
+    let room = MAX_DRAWN_REQUESTS - keep.iter().filter(|k| **k).count();
+    for j in 0..room {
+        keep[j * n / room] = true;
+    }
+    keep
+}
+
+/// At most `most` of `items`, evenly spread, the first and the last among them.
+fn spread<T>(items: Vec<T>, most: usize) -> Vec<T> {
+    let n = items.len();
+    if n <= most {
+        return items;
+    }
+    if most < 2 {
+        return items.into_iter().take(most).collect();
+    }
+    let mut picks = (0..most).map(|k| k * (n - 1) / (most - 1)).peekable();
+    items
+        .into_iter()
+        .enumerate()
+        .filter_map(|(i, x)| {
+            (picks.peek() == Some(&i)).then(|| {
+                while picks.peek() == Some(&i) {
+                    picks.next();
+                }
+                x
+            })
+        })
+        .collect()
 }
 
 /// The recording file.
@@ -256,7 +384,8 @@ pub struct ReplayView {
     pub why: String,
     /// The engine's estimate at the divergence (deg).
     pub estimate_deg: Option<[f64; 3]>,
-    /// Recorded and new requests, up to and at the first difference.
+    /// Recorded and new requests, up to and at the first difference (the last
+    /// [`MAX_REPLAY_ROWS`] of them).
     pub rows: Vec<ReplayRow>,
 }
 
@@ -571,7 +700,14 @@ impl RunView {
         let mut requests = Vec::with_capacity(rec.events.len());
         let mut fixes = Vec::new();
         let mut cycles = Vec::new();
-        let per_request = (MAX_FRAMES / rec.events.len().max(1)).clamp(1, MAX_FRAMES_PER_REQUEST);
+        let keep = drawn_rows(rec, &arm);
+        let drawn_requests = keep.iter().filter(|k| **k).count();
+        // A long recording's drawn requests are not one motion apart: one pose each.
+        let per_request = if drawn_requests < rec.events.len() {
+            1
+        } else {
+            (MAX_FRAMES / drawn_requests.max(1)).clamp(1, MAX_FRAMES_PER_REQUEST)
+        };
         let mut previous_truth: Option<Joints> = None;
         let mut previous_estimate: Option<(Joints, Joints)> = None; // (estimate, registers)
         for (i, row) in rec.events.iter().enumerate() {
@@ -584,10 +720,13 @@ impl RunView {
             let registers = Joints::new(row.reg_waist_rad, row.reg_shoulder_rad, row.reg_elbow_rad);
             let truth = row.truth();
             let estimate = estimates[i];
+            let drawn = keep[i];
             // The motion: the truth as it went; the estimate with the offset it had
             // before this request's fix, then where the fix put it.
-            let truth_path = truth.map(|t| interpolate(&arm, previous_truth, t, per_request));
-            let estimate_path = estimate.map(|e| {
+            let truth_path = truth
+                .filter(|_| drawn)
+                .map(|t| interpolate(&arm, previous_truth, t, per_request));
+            let estimate_path = estimate.filter(|_| drawn).map(|e| {
                 let mut path = match previous_estimate {
                     Some((pe, pr)) => {
                         interpolate(&arm, Some(pe), registers + (pe - pr), per_request - 1)
@@ -678,6 +817,9 @@ impl RunView {
                     residual_by: by,
                 });
             }
+            if !drawn {
+                continue;
+            }
             requests.push(RequestView {
                 index: row.index,
                 time_s: row.time_s,
@@ -722,6 +864,16 @@ impl RunView {
             }
         }
 
+        let drawn = Drawn {
+            requests_total: rec.events.len(),
+            fixes_total: fixes.len(),
+            cycles_total: cycles.len(),
+            requests: requests.len(),
+            fixes: fixes.len().min(MAX_DRAWN_FIXES),
+            cycles: cycles.len().min(MAX_DRAWN_FIXES),
+        };
+        let fixes = spread(fixes, MAX_DRAWN_FIXES);
+        let cycles = spread(cycles, MAX_DRAWN_FIXES);
         let has_truth = rec.events.iter().any(|r| r.truth().is_some());
         let misplace_e_mm = number(&summary, &["misplace_e_mm"])
             .or_else(|| number(&run, &["misplace_e_mm"]))
@@ -777,6 +929,7 @@ impl RunView {
                 ("summary".into(), summary),
             ],
             replay: None,
+            drawn,
         })
     }
 
@@ -835,7 +988,7 @@ impl RunView {
             ),
         };
         let upto = diverged_at.map_or(replay.matched, |d| d + 1);
-        let rows = (0..upto)
+        let rows = (upto.saturating_sub(MAX_REPLAY_ROWS)..upto)
             .map(|i| {
                 let rec_text = recorded(i);
                 if Some(i) == diverged_at {
@@ -929,5 +1082,97 @@ mod tests {
             MAX_FRAMES_PER_REQUEST
         );
         assert_eq!(interpolate(&arm, Some(a), c, 1).len(), 1);
+    }
+}
+
+#[cfg(test)]
+mod long_tests {
+    use super::*;
+
+    /// A recording of the schema's most rows: the fixture's run repeated.
+    fn longest() -> Recording {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/ideal-sim-backlash-rereads.h5");
+        let mut rec = Recording::open(&path).unwrap();
+        let one = rec.events.clone();
+        let span = one.last().unwrap().time_s + 0.01;
+        rec.events = (0..coincide_record::MAX_ROWS)
+            .map(|i| {
+                let mut r = one[i % one.len()];
+                r.index = i as u32;
+                r.time_s += span * (i / one.len()) as f64;
+                r
+            })
+            .collect();
+        rec
+    }
+
+    #[test]
+    fn a_page_of_the_schemas_most_rows_stays_within_its_cap_and_says_what_it_dropped() {
+        let rec = longest();
+        let file = FileInfo {
+            path: "long.h5".into(),
+            bytes: None,
+            sha256: None,
+        };
+        let view = RunView::new(&rec, file).unwrap();
+        let d = view.drawn;
+        assert_eq!(d.requests_total, coincide_record::MAX_ROWS);
+        assert!(
+            d.requests <= MAX_DRAWN_REQUESTS && d.requests > MAX_DRAWN_REQUESTS * 3 / 4,
+            "{d:?}"
+        );
+        assert!(!d.is_whole());
+        assert_eq!(view.requests.len(), d.requests);
+        assert!(view.fixes.len() <= MAX_DRAWN_FIXES && view.cycles.len() <= MAX_DRAWN_FIXES);
+        // In order, the first and the last row among them.
+        assert!(view.requests.windows(2).all(|w| w[0].index < w[1].index));
+        assert_eq!(view.requests[0].index, 0);
+        assert_eq!(
+            view.requests.last().map(|r| r.index as usize),
+            Some(coincide_record::MAX_ROWS - 1)
+        );
+        // Every trigger state and every register's extremes are still drawn.
+        for k in 0..3 {
+            let all = |f: fn(f64, f64) -> f64| {
+                rec.events
+                    .iter()
+                    .map(|r| [r.reg_waist_rad, r.reg_shoulder_rad, r.reg_elbow_rad][k].to_degrees())
+                    .fold(f64::NAN, f)
+            };
+            let drawn = |f: fn(f64, f64) -> f64| {
+                view.requests
+                    .iter()
+                    .map(|r| r.registers_deg[k])
+                    .fold(f64::NAN, f)
+            };
+            assert_eq!(all(f64::min), drawn(f64::min), "register {k}");
+            assert_eq!(all(f64::max), drawn(f64::max), "register {k}");
+        }
+        assert!(view.requests.iter().any(|r| r.fired) && view.requests.iter().any(|r| !r.fired));
+        let html = crate::run_page(&view).unwrap();
+        assert!(html.len() <= PAGE_CAP_BYTES, "{} bytes", html.len());
+        eprintln!(
+            "the page of {} rows: {} bytes",
+            d.requests_total,
+            html.len()
+        );
+        // A short recording is whole.
+        let mut short = rec.clone();
+        short.events.truncate(39);
+        let file = FileInfo {
+            path: "short.h5".into(),
+            bytes: None,
+            sha256: None,
+        };
+        assert!(RunView::new(&short, file).unwrap().drawn.is_whole());
+    }
+
+    #[test]
+    fn spread_keeps_the_first_and_the_last_evenly() {
+        assert_eq!(spread((0..10).collect(), 4), vec![0, 3, 6, 9]);
+        assert_eq!(spread((0..3).collect(), 4), vec![0, 1, 2]);
+        assert_eq!(spread((0..1000).collect::<Vec<_>>(), 1000).len(), 1000);
+        assert_eq!(spread((0..1001).collect::<Vec<_>>(), 1000).len(), 1000);
     }
 }

@@ -120,31 +120,64 @@ fn deg3(d: [f64; 3]) -> String {
     )
 }
 
-/// The options of `coincide init` that give the study's shared settings, and what they
-/// cannot give.
+/// `word` as one argument of a POSIX shell command line: as it is where it holds only
+/// characters no shell treats specially, else in single quotes (a `'` inside written
+/// `'\''`). Every argument of every command line the page shows goes through here, so
+/// that pasting one runs `coincide` with exactly these arguments and nothing else,
+/// whatever a file name or a text from the study's folder holds.
+pub fn shell_quote(word: &str) -> String {
+    let plain = |c: char| c.is_ascii_alphanumeric() || "-_.,/=:+@%".contains(c);
+    if !word.is_empty() && word.chars().all(plain) {
+        word.to_owned()
+    } else {
+        format!("'{}'", word.replace('\'', "'\\''"))
+    }
+}
+
+/// A command line: its arguments, each [`shell_quote`]d, and a trailing comment of our
+/// own text (never data).
+fn command_line(args: &[String], comment: Option<String>) -> String {
+    let mut line = args
+        .iter()
+        .map(|a| shell_quote(a))
+        .collect::<Vec<_>>()
+        .join(" ");
+    if let Some(c) = comment {
+        line.push_str("  # ");
+        line.push_str(&c);
+    }
+    line
+}
+
+/// The options of `coincide init` that give the study's shared settings (one argument
+/// per element, unquoted), and what they cannot give.
 fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
-    let mut o = vec!["--rig sim".to_owned()];
-    o.push(format!("--sensor {}", sim.sensor.name()));
+    let mut o: Vec<String> = vec!["--rig".into(), "sim".into()];
+    let opt = |o: &mut Vec<String>, name: &str, value: String| {
+        o.push(name.to_owned());
+        o.push(value);
+    };
+    opt(&mut o, "--sensor", sim.sensor.name().to_owned());
     if sim.sensor == SensorKind::Physical {
         let p = &sim.physical;
         if let Ok(serde_json::Value::String(b)) = serde_json::to_value(p.backend) {
-            o.push(format!("--backend {b}"));
+            opt(&mut o, "--backend", b);
         }
         if p.dpi != 300.0 {
-            o.push(format!("--dpi {}", p.dpi));
+            opt(&mut o, "--dpi", p.dpi.to_string());
         }
         if p.ink != "carbon-black" {
-            o.push(format!("--ink {}", p.ink));
+            opt(&mut o, "--ink", p.ink.clone());
         }
         if p.baseline_deg != 0.0 {
-            o.push(format!("--baseline {}", p.baseline_deg));
+            opt(&mut o, "--baseline", p.baseline_deg.to_string());
         }
         if let Some(a) = &p.artwork {
-            o.push(format!("--artwork {}", a.png.display()));
+            opt(&mut o, "--artwork", a.png.to_string_lossy().into_owned());
         }
         match p.compensation {
             coincide_run::Compensation::Model => {}
-            coincide_run::Compensation::None => o.push("--compensation none".into()),
+            coincide_run::Compensation::None => opt(&mut o, "--compensation", "none".into()),
             coincide_run::Compensation::Given => notes.push(
                 "the study's calibration file (--compensation FILE) is not repeated: add it".into(),
             ),
@@ -153,9 +186,13 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
             notes.push("the study's sensor settings or inks file (--sensor-file, --inks) are not repeated: add them".into());
         }
     }
-    o.push(format!("--backlash {}", sim.backlash_half_steps));
+    opt(&mut o, "--backlash", sim.backlash_half_steps.to_string());
     if sim.missed_step_probability > 0.0 {
-        o.push(format!("--missed-steps {}", sim.missed_step_probability));
+        opt(
+            &mut o,
+            "--missed-steps",
+            sim.missed_step_probability.to_string(),
+        );
     }
     let e = &sim.settings.engine;
     let d = EngineConfig::default();
@@ -163,7 +200,7 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
     macro_rules! flag {
         ($field:ident, $name:literal) => {
             if e.$field != d.$field {
-                o.push(format!(concat!($name, " {}"), e.$field));
+                opt(&mut o, $name, e.$field.to_string());
             }
             rest.$field = d.$field.clone();
         };
@@ -193,7 +230,8 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
     o
 }
 
-/// `coincide init ...` for one run of `spec`.
+/// `coincide init ...` for one run of `spec`: `shared` and the run's own options, each
+/// argument shell-quoted.
 fn command(
     spec: &StudySpec,
     row: &RunRow,
@@ -201,32 +239,50 @@ fn command(
     estimate: Option<([f64; 3], [f64; 3])>,
 ) -> String {
     let d: &Draw = &row.draw;
-    let mut c = vec!["coincide init".to_owned()];
+    let mut c: Vec<String> = vec!["coincide".into(), "init".into()];
     c.extend(shared.iter().cloned());
-    c.push(format!("--seed {}", d.seed));
+    let mut opt = |name: &str, value: String| {
+        c.push(name.to_owned());
+        c.push(value);
+    };
+    opt("--seed", d.seed.to_string());
     match estimate {
         // A tolerance study tells the engine the region's centre and extent only.
         Some((centre, half)) => {
-            c.push(format!("--start {}", deg3(centre)));
-            c.push(format!("--start-uncertainty {}", deg3(half)));
-            c.push(format!("--true-start {}", deg3(d.start_deg)));
+            opt("--start", deg3(centre));
+            opt("--start-uncertainty", deg3(half));
+            opt("--true-start", deg3(d.start_deg));
         }
-        None => c.push(format!("--start {}", deg3(d.start_deg))),
+        None => opt("--start", deg3(d.start_deg)),
     }
+    let mut comment = None;
     if let (StudySpec::Sweep(s), Some(v)) = (spec, row.value) {
-        match s.param {
-            SweepParam::BackRotation => c.push(format!("--back-rotation-elbow {v}")),
-            SweepParam::TriggerHeight => c.push(format!("--trigger-height {v}")),
-            SweepParam::StartElbow => {}
-            SweepParam::K => c.push(format!("--target FILE  # with line_b.k_mm = {v}")),
-            SweepParam::Background => c.push(format!("--inks FILE  # with paper = {v}")),
-            SweepParam::Ink => c.push(format!("--inks FILE  # with carbon-black = {v}")),
-            SweepParam::Tilt => c.push(format!(
-                "--sensor-file FILE  # with optics.tilt_deg = [{v}, 0]"
-            )),
-        }
+        // A number (f64's Display: digits, '-', '.', 'e', "inf", "NaN"), never text.
+        let file = |opt: &mut dyn FnMut(&str, String), name: &str, what: String| {
+            opt(name, "FILE".into());
+            Some(what)
+        };
+        comment = match s.param {
+            SweepParam::BackRotation => {
+                opt("--back-rotation-elbow", v.to_string());
+                None
+            }
+            SweepParam::TriggerHeight => {
+                opt("--trigger-height", v.to_string());
+                None
+            }
+            SweepParam::StartElbow => None,
+            SweepParam::K => file(&mut opt, "--target", format!("with line_b.k_mm = {v}")),
+            SweepParam::Background => file(&mut opt, "--inks", format!("with paper = {v}")),
+            SweepParam::Ink => file(&mut opt, "--inks", format!("with carbon-black = {v}")),
+            SweepParam::Tilt => file(
+                &mut opt,
+                "--sensor-file",
+                format!("with optics.tilt_deg = [{v}, 0]"),
+            ),
+        };
     }
-    c.join(" ")
+    command_line(&c, comment)
 }
 
 impl StudyView {
@@ -364,5 +420,135 @@ impl StudyView {
                 ViewError::new(format!("cannot render the study's specification: {e}"))
             })?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use coincide_run::study::repeatability::RepeatabilitySpec;
+    use coincide_run::study::{RunResult, Shard};
+    use std::os::unix::fs::PermissionsExt;
+
+    /// Names that run code when pasted into a shell unquoted.
+    const HOSTILE: [&str; 7] = [
+        "a;touch INJECTED;.png",
+        "$(touch DOLLAR)",
+        "`touch BACKTICK`",
+        "it's \"quoted\" \\ here",
+        "two  spaces\tand a tab",
+        "new\nline; touch NEWLINE",
+        "",
+    ];
+
+    fn study(artwork: &str, ink: &str) -> StudyRuns {
+        let mut physical = coincide_run::PhysicalSpec::defaults(coincide_run::Backend::Cpu);
+        physical.ink = ink.into();
+        physical.artwork = Some(coincide_run::ArtworkFile {
+            png: artwork.into(),
+            top_left_mm: [0.0, 0.0],
+            dpi: 300.0,
+        });
+        let sim = SimStudy {
+            settings: Settings::default(),
+            sensor: SensorKind::Physical,
+            physical,
+            start_deg: [-8.0, 38.0, 277.0],
+            spread_deg: 1.0,
+            travel_deg: 1.0,
+            backlash_half_steps: 1,
+            missed_step_probability: 0.0,
+            seed: 1,
+        };
+        StudyRuns {
+            spec: StudySpec::Repeatability(RepeatabilitySpec { sim, runs: 1 }),
+            shards: vec![Shard { index: 0, count: 1 }],
+            sensor: None,
+            wall_time_s: 0.0,
+            rows: vec![RunRow {
+                index: 0,
+                draw: Draw {
+                    seed: 7,
+                    start_deg: [-8.0, 38.0, 277.0],
+                    travel_deg: [0.0; 3],
+                },
+                value: None,
+                lowest_face_mm: Some(3.0),
+                result: RunResult::failed("it stopped"),
+                uncompensated: None,
+            }],
+        }
+    }
+
+    #[test]
+    fn shell_quote_leaves_plain_words_and_quotes_the_rest() {
+        assert_eq!(shell_quote("--seed"), "--seed");
+        assert_eq!(
+            shell_quote("waist=1.5,shoulder=-2"),
+            "waist=1.5,shoulder=-2"
+        );
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), "'it'\\''s'");
+        assert_eq!(shell_quote(""), "''");
+        assert_eq!(shell_quote("*"), "'*'");
+        assert_eq!(shell_quote("~"), "'~'");
+    }
+
+    /// Every re-run command of a study whose artwork and ink names hold shell syntax,
+    /// run through `sh -c` with a stand-in `coincide` that prints its arguments: the
+    /// arguments arrive as they are in the study, and nothing else runs.
+    #[test]
+    fn rerun_commands_are_shell_quoted_and_run_nothing_from_data() {
+        let dir = std::env::temp_dir().join(format!("coincide-view-quote-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let bin = dir.join("bin");
+        std::fs::create_dir_all(&bin).unwrap();
+        let stub = bin.join("coincide");
+        // NUL-separated, so that a newline inside an argument shows.
+        std::fs::write(
+            &stub,
+            "#!/bin/sh\nfor a in \"$@\"; do printf '%s\\0' \"$a\"; done\n",
+        )
+        .unwrap();
+        std::fs::set_permissions(&stub, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let work = dir.join("work");
+        std::fs::create_dir_all(&work).unwrap();
+        for (k, artwork) in HOSTILE.iter().enumerate() {
+            let ink = HOSTILE[(k + 1) % HOSTILE.len()];
+            let runs = study(artwork, ink);
+            let view = StudyView::new(&runs, "study", vec![]).unwrap();
+            let line = view.failures[0].command.clone().unwrap();
+            let out = std::process::Command::new("sh")
+                .arg("-c")
+                .arg(&line)
+                .current_dir(&work)
+                .env(
+                    "PATH",
+                    format!("{}:{}", bin.display(), std::env::var("PATH").unwrap()),
+                )
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{line}: {out:?}");
+            let argv: Vec<String> = String::from_utf8(out.stdout)
+                .unwrap()
+                .split_terminator('\0')
+                .map(str::to_owned)
+                .collect();
+            let after = |name: &str| {
+                let i = argv.iter().position(|a| a == name).unwrap_or_else(|| {
+                    panic!("{line}: no {name} in {argv:?}");
+                });
+                argv[i + 1].clone()
+            };
+            assert_eq!(argv[0], "init", "{line}");
+            assert_eq!(after("--artwork"), *artwork, "{line}");
+            if !ink.is_empty() && ink != "carbon-black" {
+                assert_eq!(after("--ink"), ink, "{line}");
+            }
+            assert_eq!(after("--seed"), "7", "{line}");
+            let made: Vec<_> = std::fs::read_dir(&work).unwrap().collect();
+            assert!(made.is_empty(), "{line} created {made:?}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

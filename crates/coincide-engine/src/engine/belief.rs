@@ -227,7 +227,8 @@ impl Engine {
             return Ok(());
         };
         let f1 = self.arm.sensor_face(&self.pose()?).height_mm;
-        if f0 - f1 >= 2.0 && !(v1 >= 1.05 * v0 && v1 - v0 >= 1e-3) {
+        let (over, ratio, volts) = SIGNAL_RISE;
+        if f0 - f1 >= over && !(v1 >= ratio * v0 && v1 - v0 >= volts) {
             return Err(EngineError::Contradiction {
                 phase,
                 why: format!(
@@ -241,3 +242,8 @@ impl Engine {
         Ok(())
     }
 }
+
+/// The dead-sensor check of a silent descent: once the face has come down this far (mm)
+/// by the estimate, the signal must have grown by this factor and this many volts. A
+/// start region must begin where a working sensor passes it (`coincide_run::procedure`).
+pub const SIGNAL_RISE: (f64, f64, f64) = (2.0, 1.05, 1e-3);

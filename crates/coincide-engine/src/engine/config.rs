@@ -55,6 +55,7 @@ pub struct EngineConfig {
     /// check holds for every pose still consistent with what the sensor has said (a box
     /// around the estimate, narrowed at each fix), and step 1 descends in seeks each safe
     /// for the lowest such pose, until the sensor fires.
+    #[serde(deserialize_with = "coincide_arm::exact::array")]
     pub start_uncertainty_deg: [f64; 3],
     /// Where a person sets the hand by eye (`init --rig live` without `--start` starts
     /// from it; `study tolerance` draws its true starts over it).

@@ -25,6 +25,7 @@ mod edge;
 mod error;
 mod protocol;
 
+pub use belief::SIGNAL_RISE;
 pub use config::EngineConfig;
 pub use edge::EdgeModel;
 pub use error::{ConfigErrorText, EngineError};

@@ -11,13 +11,17 @@
 
 mod draws;
 pub mod repeatability;
+pub mod sensors;
 mod shard;
 mod stats;
 pub mod sweep;
 pub mod tolerance;
 
 pub use draws::{run_rng, Draw, SimStudy};
-pub use shard::{merge, read_shard_file, shard_file_name, write_shard_file, Shard, StudyRuns};
+pub use shard::{
+    merge, read_shard_file, shard_file_name, write_shard_file, Shard, StudyRuns,
+    MAX_SHARD_FILE_BYTES, MAX_SHARD_LINE_BYTES,
+};
 pub use stats::Summary;
 
 use serde::{Deserialize, Serialize};
@@ -222,6 +226,99 @@ impl RunRow {
     /// The wrist error (µm), for a run that finished.
     pub fn error_um(&self) -> Option<[f64; 2]> {
         self.result.error_um()
+    }
+}
+
+/// The largest wrist error a row may hold (µm): a metre, beyond any arm on a bench; a
+/// larger number in a file is damage, not a run.
+pub const MAX_WRIST_ERROR_UM: f64 = 1e6;
+/// The largest joint error a row may hold (half-steps): the largest register limit any
+/// setting allows (`live.register_limit_half_steps` ≤ 1,000,000).
+pub const MAX_JOINT_ERROR_HALF_STEPS: i64 = 1_000_000;
+/// The largest angle a row's start or travel may hold (deg): ten turns.
+pub const MAX_ROW_ANGLE_DEG: f64 = 3600.0;
+/// The longest error text a row may hold (bytes).
+pub const MAX_ROW_ERROR_BYTES: usize = 16 * 1024;
+
+impl RunResult {
+    /// Checks the numbers are ones a run can give: finite wrist errors within
+    /// [`MAX_WRIST_ERROR_UM`], joint errors within [`MAX_JOINT_ERROR_HALF_STEPS`], an
+    /// error text of bounded length without NUL.
+    pub fn check(&self) -> Result<(), String> {
+        match self {
+            RunResult::Ok {
+                error_x_um,
+                error_y_um,
+                joint_error_half_steps,
+            } => {
+                for (name, v) in [("error_x_um", error_x_um), ("error_y_um", error_y_um)] {
+                    if !(v.is_finite() && v.abs() <= MAX_WRIST_ERROR_UM) {
+                        return Err(format!(
+                            "{name} = {}: beyond ±{MAX_WRIST_ERROR_UM:e} µm (a metre), which no run can give",
+                            coincide_arm::display_number(*v)
+                        ));
+                    }
+                }
+                if let Some(h) = joint_error_half_steps
+                    .iter()
+                    .find(|h| h.unsigned_abs() > MAX_JOINT_ERROR_HALF_STEPS as u64)
+                {
+                    return Err(format!(
+                        "joint_error_half_steps holds {h}: beyond ±{MAX_JOINT_ERROR_HALF_STEPS} half-steps, past any register"
+                    ));
+                }
+            }
+            RunResult::Failed { error, .. } => {
+                if error.len() > MAX_ROW_ERROR_BYTES || error.contains('\0') {
+                    return Err(format!(
+                        "an error text of {} bytes{}: not one a run writes",
+                        error.len(),
+                        if error.contains('\0') {
+                            " holding a NUL"
+                        } else {
+                            ""
+                        }
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl RunRow {
+    /// Checks a row read from a file: its result (and the uncompensated one) by
+    /// [`RunResult::check`], finite angles within ±[`MAX_ROW_ANGLE_DEG`], a finite
+    /// swept value and lowest face height (within ±10 m).
+    pub fn check(&self) -> Result<(), String> {
+        self.result.check()?;
+        if let Some(u) = &self.uncompensated {
+            u.check().map_err(|e| format!("uncompensated: {e}"))?;
+        }
+        let angles = self.draw.start_deg.iter().chain(&self.draw.travel_deg);
+        if let Some(a) = angles
+            .copied()
+            .find(|a| !(a.is_finite() && a.abs() <= MAX_ROW_ANGLE_DEG))
+        {
+            return Err(format!(
+                "a start or travel angle of {} deg: beyond ±{MAX_ROW_ANGLE_DEG} deg",
+                coincide_arm::display_number(a)
+            ));
+        }
+        if let Some(v) = self.value.filter(|v| !v.is_finite()) {
+            return Err(format!("the swept value is {v}: not a number"));
+        }
+        if let Some(h) = self
+            .lowest_face_mm
+            .filter(|h| !(h.is_finite() && h.abs() <= coincide_arm::MAX_LENGTH_MM))
+        {
+            return Err(format!(
+                "lowest_face_mm = {}: beyond ±{} mm",
+                coincide_arm::display_number(h),
+                coincide_arm::MAX_LENGTH_MM
+            ));
+        }
+        Ok(())
     }
 }
 

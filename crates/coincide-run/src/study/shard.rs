@@ -106,7 +106,7 @@ pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> 
     };
     std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
     let path = dir.join(shard_file_name(&runs.spec, shard));
-    let tmp = path.with_extension("jsonl.partial");
+    let tmp = coincide_arm::TempPath::new(path.with_extension("jsonl.partial"));
     let header = ShardHeader {
         format: FORMAT.into(),
         version: VERSION,
@@ -123,39 +123,84 @@ pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> 
         text.push_str(&serde_json::to_string(r).unwrap_or_default());
         text.push('\n');
     }
-    let mut f = std::fs::File::create(&tmp).map_err(Error::write(&tmp))?;
-    f.write_all(text.as_bytes()).map_err(Error::write(&tmp))?;
-    f.sync_all().map_err(Error::write(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(Error::write(&path))?;
+    let mut f = std::fs::File::create(tmp.path()).map_err(Error::write(tmp.path()))?;
+    f.write_all(text.as_bytes())
+        .map_err(Error::write(tmp.path()))?;
+    f.sync_all().map_err(Error::write(tmp.path()))?;
+    tmp.persist(&path).map_err(Error::write(&path))?;
     Ok(path)
 }
 
-/// Reads a shard file, checking every line.
+/// The largest shard file read (bytes): a million runs' rows take a few hundred MB.
+pub const MAX_SHARD_FILE_BYTES: u64 = 1 << 30;
+/// The longest line of a shard file (bytes): a row is a few hundred bytes, the header
+/// (the specification and the sensor) a few kB; a longer line is not a shard's.
+pub const MAX_SHARD_LINE_BYTES: usize = 1 << 20;
+
+/// Reads a shard file, checking every line: a regular file of at most
+/// [`MAX_SHARD_FILE_BYTES`], read a line at a time (at most [`MAX_SHARD_LINE_BYTES`]
+/// each), every row's numbers within what a run can give ([`RunRow::check`]).
 pub fn read_shard_file(path: &Path) -> Result<StudyRuns, Error> {
+    use std::io::{BufRead, Read};
     let bad = |why: String| Error::Shards(format!("{}: {why}", path.display()));
-    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read it: {e}")))?;
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let (_, first) = lines
-        .next()
-        .ok_or_else(|| bad("the file is empty".into()))?;
-    let header: ShardHeader = serde_json::from_str(first)
-        .map_err(|e| bad(format!("line 1 is not a study shard header: {e}")))?;
-    if header.format != FORMAT || header.version != VERSION {
-        return Err(bad(format!(
-            "format {} version {}; this coincide reads {FORMAT} version {VERSION}",
-            header.format, header.version
-        )));
-    }
-    header.shard.check().map_err(|e| bad(e.to_string()))?;
+    let file = coincide_arm::open_input_file(path, MAX_SHARD_FILE_BYTES)
+        .map_err(|e| bad(format!("cannot read it: {e}")))?;
+    let mut reader = std::io::BufReader::new(file.take(MAX_SHARD_FILE_BYTES + 1));
+    let mut next_line = |buf: &mut Vec<u8>| -> Result<bool, Error> {
+        buf.clear();
+        let n = (&mut reader)
+            .take(MAX_SHARD_LINE_BYTES as u64 + 1)
+            .read_until(b'\n', buf)
+            .map_err(|e| bad(format!("cannot read it: {e}")))?;
+        if buf.len() > MAX_SHARD_LINE_BYTES {
+            return Err(bad(format!(
+                "a line longer than {MAX_SHARD_LINE_BYTES} bytes: not a study shard file"
+            )));
+        }
+        Ok(n > 0)
+    };
+    let mut buf = Vec::new();
+    let mut number = 0usize;
+    let mut header: Option<ShardHeader> = None;
     let mut rows = Vec::new();
-    for (n, line) in lines {
-        let row: RunRow = serde_json::from_str(line)
-            .map_err(|e| bad(format!("line {} is not a run: {e}", n + 1)))?;
-        rows.push(row);
+    while next_line(&mut buf)? {
+        number += 1;
+        let line = std::str::from_utf8(&buf)
+            .map_err(|_| bad(format!("line {number} is not UTF-8 text")))?
+            .trim();
+        if line.is_empty() {
+            continue;
+        }
+        match &header {
+            None => {
+                let h: ShardHeader = serde_json::from_str(line)
+                    .map_err(|e| bad(format!("line {number} is not a study shard header: {e}")))?;
+                if h.format != FORMAT || h.version != VERSION {
+                    return Err(bad(format!(
+                        "format {} version {}; this coincide reads {FORMAT} version {VERSION}",
+                        coincide_arm::escape_text(&h.format),
+                        h.version
+                    )));
+                }
+                h.shard.check().map_err(|e| bad(e.to_string()))?;
+                header = Some(h);
+            }
+            Some(h) => {
+                let row: RunRow = serde_json::from_str(line)
+                    .map_err(|e| bad(format!("line {number} is not a run: {e}")))?;
+                row.check()
+                    .map_err(|why| bad(format!("line {number}: {why}")))?;
+                if rows.len() as u64 >= h.total_runs {
+                    return Err(bad(format!(
+                        "more rows than the study's {} runs (a damaged or edited file?)",
+                        h.total_runs
+                    )));
+                }
+                rows.push(row);
+            }
+        }
     }
+    let header = header.ok_or_else(|| bad("the file is empty".into()))?;
     if header.total_runs != header.spec.total_runs() {
         return Err(bad(format!(
             "the header says {} runs, its specification {}",
@@ -184,11 +229,35 @@ pub fn read_shard_file(path: &Path) -> Result<StudyRuns, Error> {
     })
 }
 
-/// The shard files among `paths`: files as given, folders' `*.jsonl` files.
+/// The shard files among `paths`: files as given, folders' `*.jsonl` files. Each must
+/// be a regular file (a link to one is followed): a FIFO, a device or a link to one is
+/// refused by name, before anything is opened.
 fn shard_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
+    let not_regular = |p: &Path, meta: &std::fs::Metadata| {
+        Error::Shards(format!(
+            "{}: it is {}, not a shard file; a study's folder holds the regular *.jsonl files that `coincide study --out` writes",
+            p.display(),
+            coincide_arm::file_kind(meta)
+        ))
+    };
     let mut files = Vec::new();
     for p in paths {
-        if p.is_dir() {
+        let meta = match std::fs::metadata(p) {
+            Ok(meta) => meta,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                return Err(Error::Shards(format!(
+                    "{}: no such file or folder",
+                    p.display()
+                )))
+            }
+            Err(e) => {
+                return Err(Error::Shards(format!(
+                    "{}: cannot read it: {e}",
+                    p.display()
+                )))
+            }
+        };
+        if meta.is_dir() {
             let entries = std::fs::read_dir(p)
                 .map_err(|e| Error::Shards(format!("{}: cannot list it: {e}", p.display())))?;
             let mut found: Vec<PathBuf> = entries
@@ -202,14 +271,23 @@ fn shard_files(paths: &[PathBuf]) -> Result<Vec<PathBuf>, Error> {
                     p.display()
                 )));
             }
+            for f in &found {
+                match std::fs::metadata(f) {
+                    Ok(m) if m.is_file() => {}
+                    Ok(m) => return Err(not_regular(f, &m)),
+                    Err(e) => {
+                        return Err(Error::Shards(format!(
+                            "{}: cannot read it: {e} (a dangling link?)",
+                            f.display()
+                        )))
+                    }
+                }
+            }
             files.extend(found);
-        } else if p.is_file() {
+        } else if meta.is_file() {
             files.push(p.clone());
         } else {
-            return Err(Error::Shards(format!(
-                "{}: no such file or folder",
-                p.display()
-            )));
+            return Err(not_regular(p, &meta));
         }
     }
     Ok(files)

@@ -80,9 +80,27 @@ impl ToleranceSpec {
     }
 
     pub fn validate(&self) -> Result<(), Error> {
-        self.region.validate()?;
-        if let Some(r) = &self.true_region {
-            r.validate()?;
+        let s = &self.sim.settings;
+        for (option, region) in [
+            ("--region", Some(&self.region)),
+            ("--true-region", self.true_region.as_ref()),
+        ] {
+            let Some(region) = region else { continue };
+            region.validate()?;
+            // A region none of whose poses the arm can take would fail every run.
+            if region.joint_box(&s.arm, &s.target).is_none() {
+                return Err(Error::out_of_range(
+                    option,
+                    format!(
+                        "waist off line A {:?} deg, face {:?} mm, beyond line B {:?} mm",
+                        region.waist_off_line_a_deg, region.face_height_mm, region.beyond_line_b_mm
+                    ),
+                    format!(
+                        "a region holding poses the arm can reach with its forearm within {}° of vertical; none of this one's can",
+                        region.forearm_from_vertical_deg
+                    ),
+                ));
+            }
         }
         match self.spread {
             Spread::Uniform { runs } if runs == 0 || runs > super::repeatability::MAX_RUNS => {

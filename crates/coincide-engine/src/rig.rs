@@ -225,6 +225,8 @@ impl AnalyticRig {
         Observation {
             signal_v: None,
             registers: self.pose - self.register_zero,
+            signal_held_v: None,
+            roll_rad: None,
             fired: self.fired,
             seek,
         }

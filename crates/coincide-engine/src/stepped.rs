@@ -234,6 +234,8 @@ impl SteppedRig {
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
         Observation {
             signal_v: self.sensor.signal_v(),
+            signal_held_v: None,
+            roll_rad: None,
             registers: self.arm.from_half_steps(&self.registers),
             fired: self.fired,
             seek,

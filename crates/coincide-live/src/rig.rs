@@ -296,6 +296,8 @@ impl LiveRig {
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
         Observation {
             signal_v: self.signal_v,
+            signal_held_v: None,
+            roll_rad: None,
             registers: self.registers(),
             fired: self.fired,
             seek,

@@ -443,6 +443,8 @@ impl EventRow {
             fired,
             seek,
             signal_v: self.signal_v.is_finite().then_some(self.signal_v),
+            signal_held_v: None,
+            roll_rad: None,
         })
     }
 

@@ -79,6 +79,16 @@ pub struct Observation {
     /// sensor board).
     #[serde(default)]
     pub signal_v: Option<f64>,
+    /// For a seek that found its state, where the rig reads the analog signal: the
+    /// signal (V) at the half-step before the switch, the last position that held. With
+    /// `signal_v` (the signal at the switch) it brackets where the signal crossed the
+    /// trigger's threshold, which the engine locates between the two half-steps.
+    #[serde(default)]
+    pub signal_held_v: Option<f64>,
+    /// The wrist roll's register (rad, from the rig's register zero), where the rig has
+    /// a wrist roll.
+    #[serde(default)]
+    pub roll_rad: Option<f64>,
 }
 
 /// Which part of the procedure a request belongs to.

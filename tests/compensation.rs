@@ -238,3 +238,47 @@ fn a_studys_side_by_side_runs_are_the_studies_run_each_way() {
         "{text}"
     );
 }
+
+/// The analog signal at each seek's switch (`--signal edges`) locates the switch between
+/// the two half-steps that bracket it: the scatter of the final pose falls well below
+/// what the half-step allows the bit alone (issue 22's bar: σ ≤ 25 µm in x and in y),
+/// draw for draw on the same seeds.
+#[test]
+fn the_signal_locates_each_switch_between_half_steps() {
+    use coincide_run::study::repeatability::{self, RepeatabilitySpec};
+    use coincide_run::study::{Shard, SimStudy, StudySpec};
+    let study = |signal| {
+        let spec = RunSpec {
+            backend: Backend::Cpu,
+            signal,
+            ..RunSpec::default()
+        };
+        let runs = StudySpec::Repeatability(RepeatabilitySpec {
+            sim: SimStudy {
+                physical: spec.physical(),
+                sensor: spec.sensor,
+                start_deg: spec.start_deg,
+                spread_deg: 2.0,
+                travel_deg: 3.0,
+                backlash_half_steps: 2,
+                missed_step_probability: 0.0,
+                seed: 5,
+                settings: spec.settings,
+            },
+            runs: 80,
+        })
+        .run(Shard::ALL, false, &mut std::io::sink(), &mut |_, _| {})
+        .unwrap();
+        repeatability::summarize(&runs).unwrap()
+    };
+    let edges = study(coincide_run::SignalUse::Edges);
+    let bit = study(coincide_run::SignalUse::Bit);
+    assert_eq!((edges.succeeded, bit.succeeded), (80, 80));
+    let (ex, ey) = (edges.error_um.x.unwrap(), edges.error_um.y.unwrap());
+    let (bx, by) = (bit.error_um.x.unwrap(), bit.error_um.y.unwrap());
+    eprintln!("edges: x {ex:?}\n       y {ey:?}\nbit:   x {bx:?}\n       y {by:?}");
+    assert!(ex.std <= 25.0 && ey.std <= 25.0, "edges: {ex:?} {ey:?}");
+    assert!(ex.mean.abs() <= 30.0 && ey.mean.abs() <= 30.0, "edges: {ex:?} {ey:?}");
+    // The bit alone scatters by the half-step (σ ≈ 85 µm in x over 10,000 runs).
+    assert!(bx.std > 2.0 * ex.std, "bit {bx:?} vs edges {ex:?}");
+}

@@ -290,6 +290,15 @@ pub struct SimArgs {
     /// show both.
     #[arg(long, value_name = "model|none|FILE", default_value = "model")]
     pub compensation: String,
+    /// What the engine reads of the sensor. `edges`: where the rig reads the analog
+    /// signal (the simulated physical sensor; a live robot with `--sensor-port`), each
+    /// seek's switch is located between the two half-steps that bracket it, where the
+    /// signal crossed the trigger's threshold (V), instead of half a step back; a single
+    /// run is then finer than the joints' half-step. `bit`: the trigger bit alone, as the
+    /// report. Applies with a compensation other than `none` (which is the report's
+    /// procedure throughout).
+    #[arg(long, value_name = "edges|bit", default_value = "edges", value_parser = parse_signal)]
+    pub signal: coincide_run::SignalUse,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -327,6 +336,7 @@ impl SimArgs {
         let compensation = parse_compensation(&self.compensation, &mut settings)?;
         Ok(RunSpec {
             compensation,
+            signal: self.signal,
             sensor: self.sensor.unwrap_or(SensorKind::Physical),
             backend: self.backend,
             start_deg,
@@ -345,6 +355,17 @@ impl SimArgs {
             settings,
             ..RunSpec::default()
         })
+    }
+}
+
+/// `--signal edges|bit`.
+fn parse_signal(s: &str) -> Result<coincide_run::SignalUse, String> {
+    match s {
+        "edges" => Ok(coincide_run::SignalUse::Edges),
+        "bit" => Ok(coincide_run::SignalUse::Bit),
+        other => Err(format!(
+            "'{other}': give edges (the analog signal locates each switch between half-steps) or bit (the trigger bit alone)"
+        )),
     }
 }
 

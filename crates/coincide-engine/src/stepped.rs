@@ -80,6 +80,14 @@ pub trait PathSensor: std::fmt::Debug + Send {
         None
     }
 
+    /// Where the last `first_change` found a change and the sensor has an analog
+    /// signal: the signal (V) at the pose before the change (the last that held; for a
+    /// change at the path's first pose, the pose the path started from). With
+    /// `signal_v` it brackets the threshold crossing.
+    fn held_signal_v(&self) -> Option<f64> {
+        None
+    }
+
     /// A copy that answers as this one does, for another thread's runs (a study spreads
     /// its runs over the cores); `None` where the sensor cannot be copied (a GPU device).
     fn try_clone(&self) -> Option<Box<dyn PathSensor>> {
@@ -232,9 +240,14 @@ impl SteppedRig {
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
+        let found = matches!(seek, Some(SeekOutcome::Found { travel_rad }) if travel_rad > 0.0);
         Observation {
             signal_v: self.sensor.signal_v(),
-            signal_held_v: None,
+            signal_held_v: if found {
+                self.sensor.held_signal_v()
+            } else {
+                None
+            },
             roll_rad: None,
             registers: self.arm.from_half_steps(&self.registers),
             fired: self.fired,

@@ -383,6 +383,7 @@ fn offset_model() -> coincide_engine::EdgeModel {
         // The analytic rig's seeks are continuous; it has no play.
         seek_step_half_steps: 0.0,
         takeup_deg: 0.0,
+        signal_thresholds_v: None,
     }
 }
 

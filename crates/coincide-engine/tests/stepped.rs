@@ -363,6 +363,7 @@ fn taking_up_the_play_and_half_a_step_leave_no_backlash_in_the_reported_pose() {
         edge_model: coincide_engine::EdgeModel {
             seek_step_half_steps: 1.0,
             takeup_deg: 1.0,
+            signal_thresholds_v: None,
             ..coincide_engine::EdgeModel::none()
         },
         ..EngineConfig::default()
@@ -394,6 +395,7 @@ fn the_half_step_correction_centres_the_reported_pose_on_the_truth() {
         edge_model: coincide_engine::EdgeModel {
             seek_step_half_steps: 1.0,
             takeup_deg: 1.0,
+            signal_thresholds_v: None,
             ..coincide_engine::EdgeModel::none()
         },
         ..EngineConfig::default()

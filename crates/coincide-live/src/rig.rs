@@ -351,8 +351,12 @@ impl Rig for LiveRig {
                 let dir = total.signum();
                 let stride = i64::from(self.config.seek_step_half_steps);
                 let mut moved = 0i64;
+                // The signal a full stride before the switch, where the board reads one:
+                // with the signal at the switch it brackets the threshold crossing.
+                let mut held = None;
                 while self.fired != want && moved < total.abs() {
                     let n = stride.min(total.abs() - moved);
+                    held = self.signal_v.filter(|_| n == stride);
                     self.step(seek.joint, dir * n)?;
                     moved += n;
                 }
@@ -361,9 +365,13 @@ impl Rig for LiveRig {
                         travel_rad: self.arm.half_steps_to_angle(seek.joint, moved).abs(),
                     }
                 } else {
+                    held = None;
                     SeekOutcome::Exhausted
                 };
-                Ok(self.observe(Some(outcome)))
+                Ok(Observation {
+                    signal_held_v: held.filter(|_| moved > 0),
+                    ..self.observe(Some(outcome))
+                })
             }
         }
     }

@@ -38,6 +38,45 @@ pub enum Compensation {
     Given,
 }
 
+/// What the engine reads of the sensor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SignalUse {
+    /// The trigger bit alone: each seek's switch taken half a step back (the report's
+    /// sensor has no more).
+    Bit,
+    /// Where the rig reads the analog signal (a simulated physical sensor, a live
+    /// robot's sensor board): each seek's switch located between the two half-steps
+    /// that bracket it, where the signal crossed the trigger's threshold.
+    #[default]
+    Edges,
+}
+
+impl SignalUse {
+    /// What a description written before the choice existed used: the bit alone.
+    pub fn absent() -> Self {
+        SignalUse::Bit
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            SignalUse::Bit => "bit",
+            SignalUse::Edges => "edges",
+        }
+    }
+}
+
+/// Gives the engine the trigger's thresholds `(on, off)` (V) of a rig that reads the
+/// analog signal, where `signal` asks for it and the edge model is a stepped rig's
+/// (with no compensation the engine is the report's, and takes no offsets at all).
+pub fn use_signal(s: &mut Settings, signal: SignalUse, thresholds_v: Option<(f64, f64)>) {
+    let m = &mut s.engine.edge_model;
+    m.signal_thresholds_v = match (signal, thresholds_v) {
+        (SignalUse::Edges, Some((on, off))) if m.seek_step_half_steps > 0.0 => Some([on, off]),
+        _ => None,
+    };
+}
+
 impl Compensation {
     /// The compensation of a description written before there was one: none (the
     /// report's procedure, as it ran then).
@@ -202,6 +241,7 @@ pub fn model_edge_model(
         line_b_mm,
         seek_step_half_steps: 0.0,
         takeup_deg: 0.0,
+        signal_thresholds_v: None,
     })
 }
 
@@ -380,13 +420,19 @@ pub fn apply_physical(
             false,
             &mut std::io::sink(),
         )?;
-        return apply(
+        apply(
             compensation,
             Some(&mut copy.sensor),
             s,
             &nominal,
             seek_step_half_steps,
-        );
+        )?;
+    } else {
+        apply(compensation, Some(sensor), s, printed, seek_step_half_steps)?;
     }
-    apply(compensation, Some(sensor), s, printed, seek_step_half_steps)
+    // The rig's own trigger: its thresholds are the electronics' settings, which the
+    // operator set and can read off the board.
+    let t = sensor.sensor();
+    use_signal(s, physical.signal, Some((t.v_on(), t.v_off())));
+    s.validate_engine()
 }

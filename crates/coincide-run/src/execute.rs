@@ -187,6 +187,11 @@ pub fn build_rig(
                 live.config.board_v_on = Some(on);
                 live.config.board_v_off = Some(live.config.board_v_off.unwrap_or(off).min(on));
             }
+            if live.sensor_port.is_some() {
+                // The board's thresholds: the bit's switch located by its signal.
+                let t = live.config.board_v_on.zip(live.config.board_v_off);
+                crate::compensation::use_signal(&mut s, spec.signal, t);
+            }
             let (rig, report) = live_rig(&live, &s, spec.start(), stop)?;
             (Box::new(rig), report, s)
         }

@@ -28,7 +28,7 @@ mod spec;
 pub mod study;
 mod text;
 
-pub use compensation::Compensation;
+pub use compensation::{Compensation, SignalUse};
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
 pub use procedure::SensorProcedure;

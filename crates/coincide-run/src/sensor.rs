@@ -44,6 +44,9 @@ pub struct PhysicalSpec {
     /// Where the engine's edge model comes from.
     #[serde(default = "crate::Compensation::absent")]
     pub compensation: crate::Compensation,
+    /// What the engine reads of the sensor: the bit, or the analog signal at the edges.
+    #[serde(default = "crate::SignalUse::absent")]
+    pub signal: crate::SignalUse,
 }
 
 impl PhysicalSpec {

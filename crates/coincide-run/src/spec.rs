@@ -15,7 +15,7 @@ use crate::settings::Settings;
 /// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged. Before
 /// version 3, backend `cpu` named the reference integrator (now `reference`; `cpu` is
 /// the fast method): [`RunSpec::upgrade`] reads it so.
-pub const RUN_SPEC_VERSION: u32 = 4;
+pub const RUN_SPEC_VERSION: u32 = 5;
 
 fn version_1() -> u32 {
     1
@@ -171,6 +171,10 @@ pub struct RunSpec {
     /// edge model, which did not exist: none).
     #[serde(default = "crate::Compensation::absent")]
     pub compensation: crate::Compensation,
+    /// What the engine reads of the sensor (version 5; before it, the trigger bit
+    /// alone).
+    #[serde(default = "crate::SignalUse::absent")]
+    pub signal: crate::SignalUse,
     pub settings: Settings,
 }
 
@@ -214,6 +218,7 @@ impl Default for RunSpec {
             dead_sensor: false,
             live: None,
             compensation: crate::Compensation::Model,
+            signal: crate::SignalUse::Edges,
             settings: Settings::default(),
         }
     }
@@ -265,6 +270,7 @@ impl RunSpec {
             inks: self.inks.clone(),
             artwork: self.artwork.clone(),
             compensation: self.compensation,
+            signal: self.signal,
             baseline_deg: self.baseline_deg,
             backend: self.backend,
             paper_reflectance: None,

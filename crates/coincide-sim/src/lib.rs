@@ -140,6 +140,8 @@ pub struct PhysicalSensor {
     /// The signal (V) at the last pose the trigger was run on: where a seek stopped,
     /// or the end of a path that held its state.
     last_signal_v: Option<f64>,
+    /// Where the last `first_change` found a change: the signal (V) at the pose before.
+    held_signal_v: Option<f64>,
     /// The dead-sensor fault.
     dead: bool,
 }
@@ -187,6 +189,7 @@ impl PhysicalSensor {
             table_hits: 0,
             stride: DEFAULT_STRIDE,
             last_signal_v: None,
+            held_signal_v: None,
             dead: false,
         })
     }
@@ -315,8 +318,9 @@ impl PhysicalSensor {
             for (i, f) in flux.iter().enumerate() {
                 trigger.fired = fired;
                 let v = self.sensor.noisy_signal_v(*f);
-                self.last_signal_v = Some(v);
+                let before = self.last_signal_v.replace(v);
                 if trigger.update(v) != fired {
+                    self.held_signal_v = before;
                     return Ok(Some(offset + c * CHUNK + i));
                 }
             }
@@ -337,6 +341,9 @@ impl PathSensor for PhysicalSensor {
         // sensor's millimetre-wide response does not do in a few half-steps.
         let stride = self.stride;
         let mut held = 0; // every pose before `held` keeps the state
+        // The signal at the pose before `held`: the path's start, then the last sample
+        // that held.
+        let mut before = self.last_signal_v;
         for begin in (0..path.len()).step_by(CHUNK * stride) {
             let end = (begin + CHUNK * stride).min(path.len());
             let mut picks: Vec<usize> = (begin + stride - 1..end).step_by(stride).collect();
@@ -348,12 +355,17 @@ impl PathSensor for PhysicalSensor {
             for (i, f) in picks.iter().zip(flux) {
                 if self.changes(fired, f) {
                     let at_sample = self.last_signal_v;
+                    self.last_signal_v = before;
                     let between = self.first_change_dense(fired, &path[held..*i], held)?;
                     if between.is_none() {
+                        // The change is at the sample: the pose before it held, and was
+                        // the dense search's last (or the last sample, if none between).
+                        self.held_signal_v = self.last_signal_v;
                         self.last_signal_v = at_sample;
                     }
                     return Ok(Some(between.unwrap_or(*i)));
                 }
+                before = self.last_signal_v;
                 held = i + 1;
             }
         }
@@ -372,6 +384,7 @@ impl PathSensor for PhysicalSensor {
         self.sensor.reseed(seed);
         // A new run: nothing of the last one's signal carries over.
         self.last_signal_v = None;
+        self.held_signal_v = None;
     }
 
     fn lockstep(
@@ -399,6 +412,7 @@ impl PathSensor for PhysicalSensor {
                     table_hits: 0,
                     stride: me.stride,
                     last_signal_v: None,
+                    held_signal_v: None,
                     dead: me.dead,
                 })
             })
@@ -418,12 +432,17 @@ impl PathSensor for PhysicalSensor {
             table_hits: 0,
             stride: self.stride,
             last_signal_v: None,
+            held_signal_v: None,
             dead: self.dead,
         }))
     }
 
     fn signal_v(&self) -> Option<f64> {
         self.last_signal_v
+    }
+
+    fn held_signal_v(&self) -> Option<f64> {
+        self.held_signal_v
     }
 }
 

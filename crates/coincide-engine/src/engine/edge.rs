@@ -55,6 +55,12 @@ pub struct EdgeModel {
     /// fixed, so its register means what it meant at the fix (the next step 1 relies on
     /// the elbow's).
     pub takeup_deg: f64,
+    /// The trigger's thresholds (V: on, off), where the rig reports the analog signal
+    /// with each seek's switch (the signal at the switch and at the half-step before it,
+    /// `Observation::signal_v` and `signal_held_v`): the engine then puts each switch
+    /// where the signal crossed the threshold between the two half-steps that bracket
+    /// it, instead of half a step back. `None`: the trigger bit alone.
+    pub signal_thresholds_v: Option<[f64; 2]>,
 }
 
 impl Default for EdgeModel {
@@ -78,6 +84,7 @@ impl EdgeModel {
             line_b_mm: Vec::new(),
             seek_step_half_steps: 0.0,
             takeup_deg: 0.0,
+            signal_thresholds_v: None,
         }
     }
 
@@ -88,6 +95,30 @@ impl EdgeModel {
             && self.line_b_mm.iter().all(|x| *x == 0.0)
             && self.seek_step_half_steps == 0.0
             && self.takeup_deg == 0.0
+            && self.signal_thresholds_v.is_none()
+    }
+
+    /// How many half-steps before the position a seek stopped at its switch lay: where
+    /// the signal crossed the threshold of the state it stopped at (`until`: on for
+    /// fired, off for released) between `held_v` (a half-step before) and `at_v` (at
+    /// the stop), in [0, 1]; half a step without the signal or the thresholds, or where
+    /// the two readings do not bracket the threshold (noise).
+    pub fn switch_back(&self, until_fired: bool, held_v: Option<f64>, at_v: Option<f64>) -> f64 {
+        let (Some([on, off]), Some(held), Some(at)) = (self.signal_thresholds_v, held_v, at_v)
+        else {
+            return 0.5;
+        };
+        let threshold = if until_fired { on } else { off };
+        // Fired: the signal rose through `on`; released: it fell through `off`.
+        let (rise, need) = if until_fired {
+            (at - held, threshold - held)
+        } else {
+            (held - at, held - threshold)
+        };
+        if !(rise > 0.0 && (0.0..=rise).contains(&need)) {
+            return 0.5;
+        }
+        1.0 - need / rise
     }
 
     /// W's distance short of line A at the release, with the face at `face_mm`.
@@ -143,6 +174,16 @@ impl EdgeModel {
                 h.first().copied().unwrap_or(0.0),
                 "the heights must be strictly ascending",
             ));
+        }
+        if let Some([on, off]) = self.signal_thresholds_v {
+            let ok = |v: f64| v.is_finite() && v > 0.0 && v <= 1000.0;
+            if !(ok(on) && ok(off) && off <= on) {
+                return Err(ConfigError::out_of_range(
+                    "engine.edge_model.signal_thresholds_v",
+                    if ok(on) { off } else { on },
+                    "the trigger's on and off thresholds (V): 0 < off ≤ on ≤ 1000",
+                ));
+            }
         }
         let dh = self.trigger_height_offset_mm;
         if !(dh.is_finite() && dh.abs() <= MAX_OFFSET_MM) {
@@ -220,6 +261,7 @@ mod tests {
             line_b_mm: vec![-1.0, 0.0, 1.0],
             seek_step_half_steps: 1.0,
             takeup_deg: 1.0,
+            signal_thresholds_v: None,
         }
     }
 
@@ -233,6 +275,35 @@ mod tests {
         assert_eq!(m.line_b_at(8.0), 0.0);
         assert_eq!(EdgeModel::none().line_b_at(8.0), 0.0);
         assert!(EdgeModel::none().is_zero() && !m.is_zero());
+    }
+
+    #[test]
+    fn the_switch_lies_where_the_signal_crossed_the_threshold() {
+        let m = EdgeModel {
+            signal_thresholds_v: Some([2.0, 1.5]),
+            ..table()
+        };
+        // Fired: the signal rose from 1.0 to 3.0 through 2.0, halfway: half a step back.
+        assert_eq!(m.switch_back(true, Some(1.0), Some(3.0)), 0.5);
+        // From 1.9 to 2.3: the crossing a quarter of the way, three quarters back.
+        assert!((m.switch_back(true, Some(1.9), Some(2.3)) - 0.75).abs() < 1e-12);
+        // Released: fell from 1.6 to 1.2 through 1.5 (off): a quarter of the way.
+        assert!((m.switch_back(false, Some(1.6), Some(1.2)) - 0.75).abs() < 1e-12);
+        // Readings that do not bracket the threshold (noise), a missing reading, or no
+        // thresholds: half a step, as the bit alone.
+        assert_eq!(m.switch_back(true, Some(2.1), Some(2.3)), 0.5);
+        assert_eq!(m.switch_back(false, Some(1.2), Some(1.6)), 0.5);
+        assert_eq!(m.switch_back(true, None, Some(2.3)), 0.5);
+        assert_eq!(table().switch_back(true, Some(1.0), Some(3.0)), 0.5);
+        // Thresholds that are not a trigger's are refused with the field named.
+        for t in [[1.0, 2.0], [f64::NAN, 1.0], [2.0, 0.0], [2000.0, 1.0]] {
+            let m = EdgeModel {
+                signal_thresholds_v: Some(t),
+                ..table()
+            };
+            let e = m.validate(5.0).unwrap_err().to_string();
+            assert!(e.contains("signal_thresholds_v"), "{t:?}: {e}");
+        }
     }
 
     #[test]

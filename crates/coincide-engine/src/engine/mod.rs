@@ -279,19 +279,32 @@ impl Engine {
     fn fix(&mut self, joint: Joint, ws_rad: f64) -> Result<(), EngineError> {
         let reg = match self.edge_register.take() {
             Some((j, reading)) if j == joint => reading,
-            _ => self.last()?.registers.get(joint),
-        };
-        // A stepped seek stops at the first step past the switch: on average the switch
-        // lies half a step back along the seek (the edge model says how fine a step is).
-        let step = self.config.edge_model.seek_step_half_steps;
-        let reg = match self.last_seek {
-            Some(seek) if step > 0.0 && seek.joint == joint => {
-                reg - seek.delta_rad.signum() * 0.5 * step / self.arm.half_steps_per_rad.get(joint)
-            }
-            _ => reg,
+            _ => self.at_switch(joint)?,
         };
         self.offset.set(joint, ws_rad - reg);
         Ok(())
+    }
+
+    /// The register of `joint` where the sensor switched during the last seek, if that
+    /// seek moved `joint`; else the register now. A stepped seek stops at the first step
+    /// past the switch: with the analog signal the switch lies where the signal crossed
+    /// the threshold between that step and the one before, without it half a step back
+    /// on average (the edge model says how fine a step is and gives the thresholds).
+    fn at_switch(&self, joint: Joint) -> Result<f64, EngineError> {
+        let last = self.last()?;
+        let reg = last.registers.get(joint);
+        let step = self.config.edge_model.seek_step_half_steps;
+        Ok(match self.last_seek {
+            Some(seek) if step > 0.0 && seek.joint == joint => {
+                let back = self.config.edge_model.switch_back(
+                    seek.until == Until::Fired,
+                    last.signal_held_v,
+                    last.signal_v,
+                );
+                reg - seek.delta_rad.signum() * back * step / self.arm.half_steps_per_rad.get(joint)
+            }
+            _ => reg,
+        })
     }
 
     fn found(&self, phase: Phase) -> Result<(), EngineError> {
@@ -449,7 +462,7 @@ impl Engine {
             let seek = self
                 .last_seek
                 .ok_or(EngineError::Protocol("an edge seek was never sent"))?;
-            let reading = self.last()?.registers.get(seek.joint);
+            let reading = self.at_switch(seek.joint)?;
             if samples == 1 {
                 self.edges.push(EdgeReport {
                     phase,
@@ -471,14 +484,20 @@ impl Engine {
             return Ok(EdgeStep::Done(phase));
         };
         self.found(phase)?;
-        let registers = self.last()?.registers;
+        let joint = self
+            .edge
+            .as_ref()
+            .ok_or(EngineError::Protocol("a reread outside an edge reading"))?
+            .seek
+            .joint;
+        let reading = self.at_switch(joint)?;
         let tolerance = self.config.edge_tolerance_deg.to_radians();
         let retries = self.config.edge_retries;
         let edge = self
             .edge
             .as_mut()
             .ok_or(EngineError::Protocol("a reread outside an edge reading"))?;
-        edge.readings.push(registers.get(edge.seek.joint));
+        edge.readings.push(reading);
         let count = edge.readings.len();
         if count < samples as usize {
             return self.retreat(n + 1).map(EdgeStep::Request);

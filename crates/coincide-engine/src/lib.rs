@@ -21,7 +21,7 @@ mod stepped;
 
 pub use engine::{
     Action, ConfigErrorText, EdgeModel, EdgeReport, Engine, EngineConfig, EngineError, Observation,
-    Outcome, Phase, Request, Seek, SeekOutcome, Until, SIGNAL_RISE,
+    Guard, Outcome, Phase, Request, Seek, SeekOutcome, Until, GUARD, SIGNAL_RISE,
 };
 pub use model::{from_vertical_rad, CycleState, Geometry, ModelError};
 pub use region::{RegionPoint, StartRegion};

@@ -176,6 +176,7 @@ pub fn phase_code(phase: Phase) -> (u8, u32) {
         Phase::BackElbow(c) => (13, c),
         Phase::Retreat(n) => (14, n),
         Phase::Reread(n) => (15, n),
+        Phase::ProbeUp => (16, 0),
     }
 }
 
@@ -197,6 +198,7 @@ fn phase_from(code: u8, n: u32) -> Option<Phase> {
         13 => Phase::BackElbow(n),
         14 => Phase::Retreat(n),
         15 => Phase::Reread(n),
+        16 => Phase::ProbeUp,
         _ => return None,
     })
 }

@@ -98,10 +98,10 @@ impl std::fmt::Display for RunText<'_> {
                 m.trigger_height_offset_mm,
                 m.line_a_at(h),
                 m.line_b_at(h),
-                if m.seek_step_half_steps > 0.0 {
-                    "; each seek's switch half a step back, the play taken up"
-                } else {
-                    ""
+                match (m.seek_step_half_steps > 0.0, m.signal_thresholds_v) {
+                    (true, Some(_)) => "; each seek's switch located between half-steps where the signal crossed the threshold, the play taken up",
+                    (true, None) => "; each seek's switch half a step back, the play taken up",
+                    _ => "",
                 }
             )?;
         }

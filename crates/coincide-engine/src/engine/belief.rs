@@ -213,7 +213,93 @@ impl Engine {
             self.descent_start = signal.map(|v| (v, face));
         }
         self.descents += 1;
+        // With the signal guard, at most a probe's depth at a time (by the estimate).
+        let travel = match self.guarding() {
+            true => travel.max(-self.shoulder_for_drop(pose, GUARD.descent_probe_mm)),
+            false => travel,
+        };
         self.seek(phase, Joint::Shoulder, travel, Until::Fired)
+    }
+
+    /// Whether the signal guards the descent: an uncertain start, a rig that reads the
+    /// analog signal (its thresholds given), and the face's height not yet known (the
+    /// sensor has not fired at a step 1).
+    pub(super) fn guarding(&self) -> bool {
+        self.uncertain()
+            && !self.fired_once
+            && self.config.edge_model.signal_thresholds_v.is_some()
+            && self.last.is_some_and(|o| o.signal_v.is_some())
+    }
+
+    /// The shoulder rotation (rad, > 0) that moves the face `drop_mm` vertically from
+    /// `pose` (the forearm's absolute angle held, as a pure shoulder rotation does).
+    fn shoulder_for_drop(&self, pose: &Joints, drop_mm: f64) -> f64 {
+        let a = pose.shoulder_rad;
+        let s = (a.sin() - drop_mm / self.arm.l1_mm).clamp(-1.0, 1.0);
+        (a - s.asin()).abs().max(1e-6)
+    }
+
+    /// The guard's first look: before any descent, the shoulder lifts the face
+    /// `start_probe_mm` (by the estimate) and the signal is read again. Lifting is
+    /// always safe; `None` where the guard is off or the lift would leave the limits.
+    pub(super) fn probe_up(&mut self) -> Result<Option<Action>, EngineError> {
+        if !self.guarding() {
+            return Ok(None);
+        }
+        self.guard_v = self.last()?.signal_v;
+        let pose = self.pose()?;
+        let up = self.shoulder_for_drop(&pose, -GUARD.start_probe_mm);
+        if self.check_path(Phase::ProbeUp, Joint::Shoulder, up).is_err() {
+            return Ok(None);
+        }
+        self.motion(Phase::ProbeUp, Joint::Shoulder, up).map(Some)
+    }
+
+    /// After the probe: a signal that rose as the face went up means the face is below
+    /// the height of the sensor's strongest response, whatever the surface's
+    /// reflectance: nearer the surface than any start region, and than a descent could
+    /// survive.
+    pub(super) fn check_probe_up(&mut self, phase: Phase) -> Result<(), EngineError> {
+        let (Some(v0), Some(v1)) = (self.guard_v, self.last()?.signal_v) else {
+            return Ok(());
+        };
+        self.guard_v = Some(v1);
+        if v1 > GUARD.rise_factor * v0 + GUARD.change_v {
+            return Err(EngineError::Contradiction {
+                phase,
+                why: format!(
+                    "the sensor's signal rose from {v0:.4} V to {v1:.4} V as the face went up {:.1} mm: the face is below the height of the sensor's strongest response, nearer the surface than the start region allows, and no descent from there is safe. Lift the hand into the start region; the arm is left {:.1} mm above its start",
+                    GUARD.start_probe_mm, GUARD.start_probe_mm
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// During a guarded descent: over any uniform surface the signal grows as the face
+    /// comes down to the height of the sensor's strongest response, and falls below it.
+    /// A signal that fell since the last probe means the face passed below that height,
+    /// lower than the estimate allows: the descent stops there, before the surface.
+    pub(super) fn check_signal_not_fallen(&mut self, phase: Phase) -> Result<(), EngineError> {
+        if !self.guarding() {
+            return Ok(());
+        }
+        let Some(v1) = self.last()?.signal_v else {
+            return Ok(());
+        };
+        let before = self.guard_v.replace(v1);
+        match before {
+            Some(v0) if v1 * GUARD.rise_factor + GUARD.change_v < v0 => {
+                Err(EngineError::Contradiction {
+                    phase,
+                    why: format!(
+                        "the sensor's signal fell from {v0:.4} V to {v1:.4} V as the face came down {:.1} mm: the face has passed below the height of the sensor's strongest response, lower than the start region allows (over ink, or a start below the region); the descent stopped before the surface. Lift the hand into the start region",
+                        GUARD.descent_probe_mm
+                    ),
+                })
+            }
+            _ => Ok(()),
+        }
     }
 
     /// A sensor that stays silent as the face comes down could be a high start or a dead
@@ -242,6 +328,28 @@ impl Engine {
         Ok(())
     }
 }
+
+/// The signal guard of an uncertain start's descent, where the rig reads the analog
+/// signal. The trigger bit cannot tell a start below the region over ink (never fires)
+/// from a high one; the signal's trend can, whatever the reflectance: it grows as the
+/// face comes down to the height of the sensor's strongest response and falls below
+/// it. So the descent probes: first the face goes up `start_probe_mm` (a rise means it
+/// is below that height already), then down at most `descent_probe_mm` a seek, and a
+/// fall stops it. Changes count beyond `rise_factor` and `change_v` (V).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guard {
+    pub start_probe_mm: f64,
+    pub descent_probe_mm: f64,
+    pub rise_factor: f64,
+    pub change_v: f64,
+}
+
+pub const GUARD: Guard = Guard {
+    start_probe_mm: 3.0,
+    descent_probe_mm: 1.5,
+    rise_factor: 1.02,
+    change_v: 1e-3,
+};
 
 /// The dead-sensor check of a silent descent: once the face has come down this far (mm)
 /// by the estimate, the signal must have grown by this factor and this many volts. A

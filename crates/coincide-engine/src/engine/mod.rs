@@ -25,7 +25,7 @@ mod edge;
 mod error;
 mod protocol;
 
-pub use belief::SIGNAL_RISE;
+pub use belief::{Guard, GUARD, SIGNAL_RISE};
 pub use config::EngineConfig;
 pub use edge::EdgeModel;
 pub use error::{ConfigErrorText, EngineError};
@@ -70,6 +70,12 @@ pub struct Engine {
     /// At the start of an uncertain descent: the signal (V) and the estimate's face
     /// height (mm), to tell a silent sensor from a high start.
     descent_start: Option<(f64, f64)>,
+    /// The signal guard of an uncertain start (see `belief::SignalGuard`): the last
+    /// signal read while the face's height is still unknown, until the sensor first
+    /// fires.
+    guard_v: Option<f64>,
+    /// Whether the sensor has fired at a step 1 yet (the face's height then known).
+    fired_once: bool,
     /// The forward half of a take-up still to come (the edge model's): the joint and
     /// its motion (rad).
     takeup: Option<(Joint, f64)>,
@@ -162,6 +168,8 @@ impl Engine {
             descents: 0,
             fired_face_mm: None,
             descent_start: None,
+            guard_v: None,
+            fired_once: false,
             takeup: None,
         })
     }
@@ -331,6 +339,7 @@ impl Engine {
         );
         if descent && self.uncertain() && self.last()?.seek == Some(SeekOutcome::Exhausted) {
             self.check_signal_rose(phase)?;
+            self.check_signal_not_fallen(phase)?;
             self.not_fired(phase)?;
             return self.step1(phase);
         }
@@ -349,11 +358,14 @@ impl Engine {
                 let u = self.config.start_uncertainty_deg;
                 self.spread = Joints::from_deg(u[0], u[1], u[2]);
                 self.check_start()?;
-                if self.config.precise_waist {
-                    self.step1(Phase::PreciseShoulderDown)
-                } else {
-                    self.step1(Phase::WaistShoulderDown)
+                if let Some(action) = self.probe_up()? {
+                    return Ok(action);
                 }
+                self.first_descent()
+            }
+            Phase::ProbeUp => {
+                self.check_probe_up(phase)?;
+                self.first_descent()
             }
             Phase::PreciseShoulderDown => {
                 self.after_step1(phase)?;
@@ -772,8 +784,19 @@ impl Engine {
         self.seek(phase, Joint::Shoulder, travel, Until::Fired)
     }
 
+    /// The first shoulder-down, after the start's checks (and the guard's probe).
+    fn first_descent(&mut self) -> Result<Action, EngineError> {
+        if self.config.precise_waist {
+            self.step1(Phase::PreciseShoulderDown)
+        } else {
+            self.step1(Phase::WaistShoulderDown)
+        }
+    }
+
     fn after_step1(&mut self, phase: Phase) -> Result<(), EngineError> {
         self.found(phase)?;
+        self.fired_once = true;
+        self.guard_v = None;
         let pose = self.pose()?;
         let g = self.geometry_at(&pose);
         let a = g

@@ -113,6 +113,9 @@ pub enum Phase {
     Step2(u32),
     BackShoulder(u32),
     BackElbow(u32),
+    /// The signal guard's first look, with an uncertain start: the shoulder lifts the
+    /// face a little and the signal is read again (a rise: the face is too low).
+    ProbeUp,
     /// Backing off from an edge before reading it again (the number: the reading to
     /// come, from 2), when `edge_samples` > 1.
     Retreat(u32),
@@ -137,6 +140,7 @@ impl std::fmt::Display for Phase {
             Phase::Step2(c) => write!(f, "cycle {c}, step 2: elbow until line B"),
             Phase::BackShoulder(c) => write!(f, "cycle {c}, step 3: shoulder back rotation A_r"),
             Phase::BackElbow(c) => write!(f, "cycle {c}, step 3: elbow back rotation B_r"),
+            Phase::ProbeUp => write!(f, "lifting the face a little to read the signal's trend"),
             Phase::Retreat(n) => write!(f, "backing off the edge before reading {n}"),
             Phase::Reread(n) => write!(f, "reading {n} of the edge"),
         }

@@ -278,7 +278,10 @@ fn the_signal_locates_each_switch_between_half_steps() {
     let (bx, by) = (bit.error_um.x.unwrap(), bit.error_um.y.unwrap());
     eprintln!("edges: x {ex:?}\n       y {ey:?}\nbit:   x {bx:?}\n       y {by:?}");
     assert!(ex.std <= 25.0 && ey.std <= 25.0, "edges: {ex:?} {ey:?}");
-    assert!(ex.mean.abs() <= 30.0 && ey.mean.abs() <= 30.0, "edges: {ex:?} {ey:?}");
+    assert!(
+        ex.mean.abs() <= 30.0 && ey.mean.abs() <= 30.0,
+        "edges: {ex:?} {ey:?}"
+    );
     // The bit alone scatters by the half-step (σ ≈ 85 µm in x over 10,000 runs).
     assert!(bx.std > 2.0 * ex.std, "bit {bx:?} vs edges {ex:?}");
 }

@@ -483,3 +483,53 @@ fn far_outside_starts_count_contacts_and_unreached_starts_apart() {
         .count() as u64;
     assert_eq!(positioning, not_started);
 }
+
+/// The same far-outside draws with the physical sensor: with the analog signal
+/// (`--signal edges`, the default) the descent is guarded by the signal's trend and no
+/// run touches the surface; with the trigger bit alone the same draws do (the test can
+/// fail). Issue 22's bar over 10,000 draws is in the README.
+#[test]
+fn the_signal_keeps_far_outside_starts_off_the_surface() {
+    let dir = scratch_dir("tolerance-far-signal");
+    let far = dir.join("far.toml");
+    std::fs::write(
+        &far,
+        "waist_off_line_a_deg = [0.5, 14.0]\nface_height_mm = [2.0, 65.0]\nbeyond_line_b_mm = [-5.0, 55.0]\n",
+    )
+    .unwrap();
+    let run = |signal: &str| {
+        coincide_json(&[
+            "study",
+            "tolerance",
+            "--backend",
+            "cpu",
+            "--runs",
+            "300",
+            "--seed",
+            "3",
+            "--signal",
+            signal,
+            "--true-region",
+            far.to_str().unwrap(),
+            "--format",
+            "json",
+        ])
+    };
+    let (edges, bit) = (run("edges"), run("bit"));
+    assert_eq!(edges["contacts"], 0, "{}", edges["failures"]);
+    assert!(edges["min_face_height_mm"].as_f64().unwrap() > 0.5);
+    assert!(
+        bit["contacts"].as_u64().unwrap() > 0,
+        "these draws reach the surface without the signal"
+    );
+    // The guard stops runs, with a clear message, that would otherwise have touched.
+    let guarded = edges["failures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|f| f["error"].as_str().unwrap().contains("strongest response"))
+        .count();
+    assert!(guarded > 0);
+    // It does not stop runs that succeed without it.
+    assert!(edges["succeeded"].as_u64() >= bit["succeeded"].as_u64());
+}

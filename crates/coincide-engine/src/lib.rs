@@ -20,8 +20,8 @@ mod rig;
 mod stepped;
 
 pub use engine::{
-    Action, ConfigErrorText, EdgeModel, EdgeReport, Engine, EngineConfig, EngineError, Observation,
-    Guard, Outcome, Phase, Request, Seek, SeekOutcome, Until, GUARD, SIGNAL_RISE,
+    Action, ConfigErrorText, EdgeModel, EdgeReport, Engine, EngineConfig, EngineError, Guard,
+    Observation, Outcome, Phase, Request, Seek, SeekOutcome, Until, GUARD, SIGNAL_RISE,
 };
 pub use model::{from_vertical_rad, CycleState, Geometry, ModelError};
 pub use region::{RegionPoint, StartRegion};

@@ -16,6 +16,7 @@ mod config;
 mod curve;
 mod electronics;
 mod fast;
+mod height;
 mod integrate;
 mod pose;
 mod surface;
@@ -34,6 +35,7 @@ pub use fast::{
     BoxMean, FastFlux, FastFluxError, FastFluxLayout, InkBand, InkOutline, InkTile, KernelTable,
     PreparedInk, TablesAt,
 };
+pub use height::{HeightFix, UniformResponse};
 pub use integrate::{
     brute_force_flux, flux, flux_many, flux_many_with, flux_with, footprint_mm, IntegratorSettings,
     PreparedPose,

@@ -341,8 +341,8 @@ impl PathSensor for PhysicalSensor {
         // sensor's millimetre-wide response does not do in a few half-steps.
         let stride = self.stride;
         let mut held = 0; // every pose before `held` keeps the state
-        // The signal at the pose before `held`: the path's start, then the last sample
-        // that held.
+                          // The signal at the pose before `held`: the path's start, then the last sample
+                          // that held.
         let mut before = self.last_signal_v;
         for begin in (0..path.len()).step_by(CHUNK * stride) {
             let end = (begin + CHUNK * stride).min(path.len());

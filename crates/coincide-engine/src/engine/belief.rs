@@ -249,7 +249,10 @@ impl Engine {
         self.guard_v = self.last()?.signal_v;
         let pose = self.pose()?;
         let up = self.shoulder_for_drop(&pose, -GUARD.start_probe_mm);
-        if self.check_path(Phase::ProbeUp, Joint::Shoulder, up).is_err() {
+        if self
+            .check_path(Phase::ProbeUp, Joint::Shoulder, up)
+            .is_err()
+        {
             return Ok(None);
         }
         self.motion(Phase::ProbeUp, Joint::Shoulder, up).map(Some)

@@ -161,6 +161,7 @@ fn study(c: &mut Criterion) {
             missed_step_probability: 0.0,
             seed: 4,
             settings: spec.settings,
+            true_physical: None,
         },
         runs,
     });

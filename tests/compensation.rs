@@ -210,6 +210,7 @@ fn a_studys_side_by_side_runs_are_the_studies_run_each_way() {
                 missed_step_probability: 0.002,
                 seed: 21,
                 settings: spec.settings,
+                true_physical: None,
             },
             runs: 12,
         })

@@ -17,3 +17,4 @@ mod safe_output;
 mod sensor_cli;
 mod sim;
 mod study;
+mod truth;

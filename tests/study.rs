@@ -79,6 +79,7 @@ fn small_study(runs: u32, seed: u64) -> StudySpec {
             missed_step_probability: 0.01,
             seed,
             settings: spec.settings,
+            true_physical: None,
         },
         runs,
     })

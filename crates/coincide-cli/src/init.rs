@@ -94,6 +94,8 @@ impl InitArgs {
                 (self.sim.missed_steps > 0.0, "--missed-steps"),
                 (self.sim.dead_sensor, "--dead-sensor"),
                 (self.sim.artwork.is_some(), "--artwork"),
+                (self.sim.true_sensor.is_some(), "--true-sensor"),
+                (self.sim.true_inks.is_some(), "--true-inks"),
             ] {
                 if given {
                     return Err(CliError::bad_input(format!(

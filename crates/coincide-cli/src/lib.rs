@@ -275,6 +275,22 @@ pub struct SimArgs {
         allow_negative_numbers = true
     )]
     pub baseline: f64,
+    /// The simulated sensor's true settings (TOML, as --sensor-file takes; presets in
+    /// sensors/), where the robot's sensor is not the one configured: the simulation's
+    /// sensor is built from this file, calibrated as an operator would (to fire at the
+    /// trigger height h over the true paper), while the engine, its edge model
+    /// (--compensation model) and the procedure's heights keep the configured sensor
+    /// (--sensor-file, or the reference sensor). Only the simulation knows it, and only
+    /// to score the run. Simulated rigs with the physical sensor only.
+    #[arg(long, value_name = "FILE")]
+    pub true_sensor: Option<PathBuf>,
+    /// The simulated print's true infrared reflectances (TOML as --inks takes: `name =
+    /// reflectance`, paper included, over the defaults), where they are not the
+    /// configured ones (--inks): the simulation's paper and ink, over which its sensor's
+    /// threshold is set; the engine and its model keep the configured ones. Simulated
+    /// rigs with the physical sensor only.
+    #[arg(long, value_name = "FILE")]
+    pub true_inks: Option<PathBuf>,
     /// Fault, for drills: the physical sensor sees no light (dead or unplugged); with an
     /// uncertain start the engine stops when the signal does not rise.
     #[arg(long)]
@@ -285,9 +301,13 @@ pub struct SimArgs {
     /// from the sensor model for this sensor, artwork and paper (milliseconds on the cpu
     /// backend); `none`: the ideal sensor assumed (the uncompensated procedure); or a
     /// FILE (TOML) with an `[edge_model]` table, the fields of `engine.edge_model` in
-    /// `init --format json`. With the physical sensor and a compensation other than
-    /// `none`, `study repeatability` and `study sweep` also run every draw without it and
-    /// show both.
+    /// `init --format json`, or a calibration file (`coincide calibrate` writes it:
+    /// format_version, the sensor and target it was measured for, the edge model and
+    /// the measurements), refused (exit 2) where it was measured for another sensor
+    /// (--sensor-file) or target (--target), or by a newer coincide. With the physical
+    /// sensor and a compensation other than `none`, `study repeatability` and `study
+    /// sweep` also run every draw without it, and with a FILE with `model` too, and show
+    /// them side by side.
     #[arg(long, value_name = "model|none|FILE", default_value = "model")]
     pub compensation: String,
     #[command(flatten)]
@@ -324,8 +344,27 @@ impl SimArgs {
             )?),
             None => None,
         };
-        let compensation = parse_compensation(&self.compensation, &mut settings)?;
+        let sensor_text = match &self.sensor_file {
+            Some(f) => format!("the sensor of {}", f.display()),
+            None => "the reference sensor".to_string(),
+        };
+        let compensation = parse_compensation(
+            &self.compensation,
+            &mut settings,
+            sensor_config.as_ref(),
+            &sensor_text,
+        )?;
+        let true_sensor_config = match &self.true_sensor {
+            Some(p) => Some(coincide_sensor::SensorConfig::from_toml_file(p)?),
+            None => None,
+        };
+        let true_inks = match &self.true_inks {
+            Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
+            None => None,
+        };
         Ok(RunSpec {
+            true_sensor_config,
+            true_inks,
             compensation,
             sensor: self.sensor.unwrap_or(SensorKind::Physical),
             backend: self.backend,
@@ -349,10 +388,13 @@ impl SimArgs {
 }
 
 /// `--compensation model|none|FILE`: a file's edge model goes into the engine's
-/// settings as given.
+/// settings as given, once the file is checked to be for the configured `sensor`
+/// (`None`: the reference sensor; `sensor_text` names it) and the settings' target.
 pub fn parse_compensation(
     text: &str,
     settings: &mut coincide_run::Settings,
+    sensor: Option<&coincide_sensor::SensorConfig>,
+    sensor_text: &str,
 ) -> Result<coincide_run::Compensation, Error> {
     use coincide_run::Compensation;
     Ok(match text.trim() {
@@ -363,7 +405,8 @@ pub fn parse_compensation(
         "model" => Compensation::Model,
         "none" => Compensation::None,
         path => {
-            let file = coincide_run::compensation::EdgeModelFile::read(Path::new(path))?;
+            let file = coincide_run::CalibrationFile::read(Path::new(path))?;
+            file.check_for(Path::new(path), sensor, sensor_text, &settings.target)?;
             settings.engine.edge_model = coincide_engine::EdgeModel {
                 source: format!("file {path}"),
                 ..file.edge_model

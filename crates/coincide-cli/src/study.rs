@@ -369,6 +369,7 @@ pub fn run(
 fn sim_study(a: &StudyRunArgs, spread_deg: f64) -> Result<SimStudy, CliError> {
     let spec = a.sim.spec(parse_start("--start", a.start.as_deref())?)?;
     Ok(SimStudy {
+        true_physical: spec.truth_physical(),
         physical: spec.physical(),
         sensor: spec.sensor,
         start_deg: spec.start_deg,

@@ -36,6 +36,9 @@ pub struct BuiltRig {
     /// The settings the engine runs with (the sensing floor raised to the physical
     /// sensor's).
     pub settings: Settings,
+    /// Where the simulated sensor or print is not the configured one: what differs, and
+    /// the configured sensor.
+    pub truth: Option<crate::TruthReport>,
 }
 
 impl std::fmt::Debug for BuiltRig {
@@ -62,6 +65,31 @@ pub fn check(spec: &RunSpec) -> Result<(), Error> {
             format!("{:?} deg", spec.true_start_deg),
             "every angle must be a finite number",
         ));
+    }
+    if spec.true_sensor_config.is_some() || spec.true_inks.is_some() {
+        let given = match (spec.true_sensor_config.is_some(), spec.true_inks.is_some()) {
+            (true, true) => "--true-sensor and --true-inks",
+            (true, false) => "--true-sensor",
+            _ => "--true-inks",
+        };
+        match (spec.rig, spec.sensor) {
+            (RigKind::Live, _) => {
+                return Err(Error::Conflict(format!(
+                    "{given} is for the simulated rig: a robot's sensor and print are what they are, unknown to coincide (give the emulator its own with `coincide emulate {given}`)"
+                )))
+            }
+            (RigKind::Analytic, _) => {
+                return Err(Error::Conflict(format!(
+                    "{given} needs the simulated rig with the physical sensor: the analytic rig has the report's ideal sensor only; add --rig sim"
+                )))
+            }
+            (RigKind::Sim, SensorKind::Ideal) => {
+                return Err(Error::Conflict(format!(
+                    "{given} needs the physical sensor: the ideal sensor has no optics or print to differ; leave out --sensor ideal"
+                )))
+            }
+            (RigKind::Sim, SensorKind::Physical) => {}
+        }
     }
     if spec.rig == RigKind::Live && spec.true_start_deg.is_some() {
         return Err(Error::Conflict(
@@ -135,6 +163,7 @@ pub fn build_rig(
     notes: &mut dyn Write,
 ) -> Result<BuiltRig, Error> {
     check(spec)?;
+    let mut truth = None;
     let (rig, sensor, settings): (Box<dyn Rig>, SensorReport, Settings) = match spec.rig {
         RigKind::Analytic => {
             let mut s = spec.settings.clone();
@@ -146,7 +175,8 @@ pub fn build_rig(
             (Box::new(rig), SensorReport::ideal(&s), s)
         }
         RigKind::Sim => {
-            let (rig, report, s) = stepped_rig(spec, options.verbose, notes)?;
+            let (rig, report, s, t) = stepped_rig_with_truth(spec, options.verbose, notes)?;
+            truth = t;
             (Box::new(rig), report, s)
         }
         RigKind::Live => {
@@ -195,6 +225,7 @@ pub fn build_rig(
         rig,
         sensor,
         settings,
+        truth,
     })
 }
 
@@ -315,6 +346,7 @@ pub fn execute(
         mut rig,
         sensor,
         settings: s,
+        truth: truth_report,
     } = build_rig(spec, options, notes)?;
     let start = spec.start();
     let mut engine =
@@ -417,6 +449,7 @@ pub fn execute(
         engine: s.engine.clone(),
         target: s.target.name.clone(),
         misplace_e_mm: spec.misplace_e_mm,
+        truth: truth_report,
     };
     if let Some(r) = recorder {
         r.finish(&coincide_record::RunResult {
@@ -431,11 +464,31 @@ pub fn execute(
 
 /// The stepped rig of a simulated `spec` (its rig kind aside): at the start, with the
 /// ideal or the physical sensor, the settings' sensing floor raised to the sensor's.
+/// With `--true-sensor` or `--true-inks` the rig's sensor is the true one; the engine's
+/// settings (sensing floor, edge model) are the configured sensor's.
 pub fn stepped_rig(
     spec: &RunSpec,
     verbose: bool,
     notes: &mut dyn Write,
 ) -> Result<(SteppedRig, SensorReport, Settings), Error> {
+    stepped_rig_with_truth(spec, verbose, notes).map(|(rig, report, s, _)| (rig, report, s))
+}
+
+/// A stepped rig, its sensor's description, the engine's settings, and what of the
+/// simulated sensor differs from the configured one.
+type SteppedParts = (
+    SteppedRig,
+    SensorReport,
+    Settings,
+    Option<crate::TruthReport>,
+);
+
+/// [`stepped_rig`], with what of the simulated sensor differs from the configured one.
+fn stepped_rig_with_truth(
+    spec: &RunSpec,
+    verbose: bool,
+    notes: &mut dyn Write,
+) -> Result<SteppedParts, Error> {
     let mut s = spec.settings.clone();
     let target = rig_target(spec)?;
     let start = spec.true_start();
@@ -451,20 +504,35 @@ pub fn stepped_rig(
             crate::compensation::apply(spec.compensation, None, &mut s, &target, 1.0)?;
             let report = SensorReport::ideal(&s);
             let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
-            (rig, report, s)
+            (rig, report, s, None)
         }
         SensorKind::Physical => {
-            let mut built = physical_sensor(&spec.physical(), &s, &target, verbose, notes)?;
-            s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(built.sensing_floor_mm);
+            // The configured sensor: the engine's sensing floor and edge model are its.
+            let physical = spec.physical();
+            let mut configured = physical_sensor(&physical, &s, &target, verbose, notes)?;
+            s.engine.sensing_floor_mm = s.engine.sensing_floor_mm.max(configured.sensing_floor_mm);
             // The model is of the sensor as configured, before any fault.
             crate::compensation::apply_physical(
                 spec.compensation,
-                &spec.physical(),
-                &mut built.sensor,
+                &physical,
+                &mut configured.sensor,
                 &mut s,
                 &target,
                 1.0,
             )?;
+            // The simulated sensor: the true one where it is not the configured one,
+            // calibrated as an operator would, over its own (true) paper at h.
+            let (mut built, truth) = match spec.truth_physical() {
+                None => (configured, None),
+                Some(t) => {
+                    let built = true_sensor(&t, &s, &target)?;
+                    let report = crate::TruthReport {
+                        differences: crate::truth_differences(&physical, &t),
+                        configured: configured.report,
+                    };
+                    (built, Some(report))
+                }
+            };
             built.sensor.set_dead(spec.dead_sensor);
             let rig =
                 SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)
@@ -475,7 +543,29 @@ pub fn stepped_rig(
                         },
                         pose: None,
                     })?;
-            (rig, SensorReport::Physical(Box::new(built.report)), s)
+            (
+                rig,
+                SensorReport::Physical(Box::new(built.report)),
+                s,
+                truth,
+            )
         }
+    })
+}
+
+/// The simulation's true sensor of `truth` over `target`: calibrated to fire at the
+/// engine's trigger height over the true paper (what an operator setting the threshold
+/// over the robot's own paper does); an error names the true sensor's options.
+pub(crate) fn true_sensor(
+    truth: &crate::PhysicalSpec,
+    s: &Settings,
+    target: &coincide_target::TargetDescriptor,
+) -> Result<crate::BuiltSensor, Error> {
+    physical_sensor(truth, s, target, false, &mut std::io::sink()).map_err(|e| match e {
+        Error::SensorBlind { paper_reflectance } => Error::Conflict(format!(
+            "the true sensor (--true-sensor, --true-inks) never fires over the true paper (ρ = {paper_reflectance}) at the trigger height {} mm: check the true sensor's and inks' files",
+            s.engine.trigger_height_mm
+        )),
+        other => other,
     })
 }

@@ -15,6 +15,7 @@
 //!   run that failed.
 #![warn(unreachable_pub)]
 
+pub mod calibration;
 pub mod compensation;
 mod error;
 mod execute;
@@ -28,6 +29,7 @@ mod spec;
 pub mod study;
 mod text;
 
+pub use calibration::CalibrationFile;
 pub use compensation::Compensation;
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
@@ -36,14 +38,14 @@ pub use replay::{
     replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay, ReplayDetail,
     ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
 };
-pub use report::{FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport};
+pub use report::{FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, TruthReport};
 pub use sensor::{
     open_backend, physical_sensor, raster_sha256, sha256_hex, BackendReport, BuiltSensor,
     PhysicalReport, PhysicalSpec, SensorReport, SENSING_MARGIN_MM,
 };
 pub use settings::{ConfigPaths, Settings};
 pub use spec::{
-    ArtworkFile, Backend, LiveSpec, RigKind, RunSpec, SensorKind, DEFAULT_BACKLASH_HALF_STEPS,
-    DEFAULT_START_DEG, RUN_SPEC_VERSION,
+    truth_differences, ArtworkFile, Backend, LiveSpec, RigKind, RunSpec, SensorKind,
+    DEFAULT_BACKLASH_HALF_STEPS, DEFAULT_START_DEG, RUN_SPEC_VERSION,
 };
 pub use text::RunText;

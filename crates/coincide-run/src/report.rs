@@ -102,6 +102,22 @@ pub struct RunReport {
     /// The target's name.
     pub target: String,
     pub misplace_e_mm: f64,
+    /// Where the simulation's sensor or print is not the configured one
+    /// (`--true-sensor`, `--true-inks`): what differs, and the configured sensor the
+    /// engine and its model used (`sensor` is then the simulated, true one).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub truth: Option<TruthReport>,
+}
+
+/// A simulated sensor or print that is not the configured one.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthReport {
+    /// What of the true sensor and print differs from the configuration, in words
+    /// (empty where the true files say what the configuration says).
+    pub differences: Vec<String>,
+    /// The configured sensor, as the engine and its edge model take it: calibrated to
+    /// fire at h over the configured paper, over the configured print.
+    pub configured: crate::sensor::PhysicalReport,
 }
 
 impl RunReport {

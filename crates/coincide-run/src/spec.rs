@@ -9,13 +9,16 @@ use coincide_artwork::Inks;
 use coincide_sensor::SensorConfig;
 use serde::{Deserialize, Serialize};
 
+use crate::sensor::PhysicalSpec;
 use crate::settings::Settings;
 
 /// The version of [`RunSpec`] this library writes. Version 1 is the layout before the
 /// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged. Before
 /// version 3, backend `cpu` named the reference integrator (now `reference`; `cpu` is
-/// the fast method): [`RunSpec::upgrade`] reads it so.
-pub const RUN_SPEC_VERSION: u32 = 4;
+/// the fast method): [`RunSpec::upgrade`] reads it so. Version 5 added the simulation's
+/// true sensor and inks (`true_sensor_config`, `true_inks`; absent before: the
+/// configured ones).
+pub const RUN_SPEC_VERSION: u32 = 5;
 
 fn version_1() -> u32 {
     1
@@ -162,6 +165,16 @@ pub struct RunSpec {
     /// Infrared reflectances by name, `paper` included (`None`: the defaults).
     #[serde(default)]
     pub inks: Option<Inks>,
+    /// The simulated sensor's true settings, where they are not the configured ones
+    /// (`--true-sensor`; version 5): the simulation's sensor is built from them, the
+    /// engine and its model from `sensor_config`. Only the simulation knows them.
+    #[serde(default)]
+    pub true_sensor_config: Option<SensorConfig>,
+    /// The true reflectances of the simulated print, `paper` included, where they are
+    /// not the configured ones (`--true-inks`; version 5). The simulated sensor's
+    /// thresholds are set over the true paper, as an operator sets them.
+    #[serde(default)]
+    pub true_inks: Option<Inks>,
     /// A fault of the simulated physical sensor: it sees no light.
     #[serde(default)]
     pub dead_sensor: bool,
@@ -211,6 +224,8 @@ impl Default for RunSpec {
             sensor_config: None,
             artwork: None,
             inks: None,
+            true_sensor_config: None,
+            true_inks: None,
             dead_sensor: false,
             live: None,
             compensation: crate::Compensation::Model,
@@ -256,6 +271,23 @@ impl RunSpec {
         Some(self)
     }
 
+    /// The simulation's true sensor and print, where `--true-sensor` or `--true-inks`
+    /// make them other than the configured ones: the configured physical sensor with
+    /// the true settings and reflectances in their place. `None`: the configured ones.
+    pub fn truth_physical(&self) -> Option<crate::sensor::PhysicalSpec> {
+        if self.true_sensor_config.is_none() && self.true_inks.is_none() {
+            return None;
+        }
+        let mut p = self.physical();
+        if let Some(c) = &self.true_sensor_config {
+            p.sensor_config = Some(c.clone());
+        }
+        if let Some(i) = &self.true_inks {
+            p.inks = Some(i.clone());
+        }
+        Some(p)
+    }
+
     /// The physical sensor this run's options describe.
     pub fn physical(&self) -> crate::sensor::PhysicalSpec {
         crate::sensor::PhysicalSpec {
@@ -272,6 +304,81 @@ impl RunSpec {
             tilt_deg: None,
         }
     }
+}
+
+/// The configured sensor and print beside the simulation's true ones, field by field.
+pub fn truth_differences(configured: &PhysicalSpec, truth: &PhysicalSpec) -> Vec<String> {
+    let mut d = Vec::new();
+    let default = SensorConfig::default();
+    let (c, t) = (
+        configured.sensor_config.as_ref().unwrap_or(&default),
+        truth.sensor_config.as_ref().unwrap_or(&default),
+    );
+    let pairs = [
+        ("emitter exponent", c.emitter.exponent, t.emitter.exponent),
+        (
+            "receiver exponent",
+            c.receiver.exponent,
+            t.receiver.exponent,
+        ),
+        (
+            "separation (mm)",
+            c.geometry.separation_mm,
+            t.geometry.separation_mm,
+        ),
+        (
+            "crossing distance (mm)",
+            c.geometry.crossing_distance_mm,
+            t.geometry.crossing_distance_mm,
+        ),
+    ];
+    for (name, a, b) in pairs {
+        if a != b {
+            d.push(format!("{name} {b} (configured {a})"));
+        }
+    }
+    let named = pairs.iter().any(|(_, a, b)| a != b);
+    let mut c_rest = c.clone();
+    c_rest.emitter.exponent = t.emitter.exponent;
+    c_rest.receiver.exponent = t.receiver.exponent;
+    c_rest.geometry.separation_mm = t.geometry.separation_mm;
+    c_rest.geometry.crossing_distance_mm = t.geometry.crossing_distance_mm;
+    // The calibration section is the rig's to set (over the true paper at h).
+    c_rest.calibration = t.calibration.clone();
+    if c_rest != *t {
+        d.push(if named {
+            "other optics or electronics settings too".into()
+        } else {
+            "other optics or electronics settings".into()
+        });
+    }
+    let reflectances = |p: &PhysicalSpec| -> (Option<f64>, Option<f64>) {
+        let inks = p.inks.clone().unwrap_or_default();
+        (
+            p.paper_reflectance.or_else(|| inks.get("paper").ok()),
+            p.ink_reflectance.or_else(|| inks.get(&p.ink).ok()),
+        )
+    };
+    let ((cp, ci), (tp, ti)) = (reflectances(configured), reflectances(truth));
+    let show = |v: Option<f64>| v.map_or("?".to_string(), |v| v.to_string());
+    if cp != tp {
+        d.push(format!("paper {} (configured {})", show(tp), show(cp)));
+    }
+    if ci != ti {
+        d.push(format!(
+            "ink {} {} (configured {})",
+            truth.ink,
+            show(ti),
+            show(ci)
+        ));
+    }
+    if configured.tilt_deg != truth.tilt_deg {
+        d.push(format!(
+            "tilt {:?} deg (configured {:?})",
+            truth.tilt_deg, configured.tilt_deg
+        ));
+    }
+    d
 }
 
 impl ArtworkFile {

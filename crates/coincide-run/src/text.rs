@@ -55,6 +55,26 @@ impl std::fmt::Display for RunText<'_> {
             s.arm.sensor_face(&spec.true_start()).height_mm
         )?;
         }
+        if let Some(t) = &r.truth {
+            let c = &t.configured;
+            writeln!(
+                out,
+                "truth        the simulated sensor is not the configured one (known to the simulation only): {}; the engine and its model use the configured sensor (paper ρ {}, {} ρ {}, V_on {:.4} V), the simulation's fires at h over its own paper (V_on {:.4} V)",
+                if t.differences.is_empty() {
+                    "the true files say what the configuration says".to_string()
+                } else {
+                    t.differences.join(", ")
+                },
+                c.paper_reflectance,
+                c.ink,
+                c.ink_reflectance,
+                c.v_on,
+                match &r.sensor {
+                    SensorReport::Physical(p) => p.v_on,
+                    _ => f64::NAN,
+                }
+            )?;
+        }
         for (i, y) in r.cycle_wrist_heights_mm.iter().enumerate() {
             let e = fixed
                 .as_ref()

@@ -185,6 +185,9 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
         if p.sensor_config.is_some() || p.inks.is_some() {
             notes.push("the study's sensor settings or inks file (--sensor-file, --inks) are not repeated: add them".into());
         }
+        if sim.true_physical.is_some() {
+            notes.push("the study's true sensor or inks (--true-sensor, --true-inks) are not repeated: add them".into());
+        }
     }
     opt(&mut o, "--backlash", sim.backlash_half_steps.to_string());
     if sim.missed_step_probability > 0.0 {
@@ -279,6 +282,30 @@ fn command(
                 &mut opt,
                 "--sensor-file",
                 format!("with optics.tilt_deg = [{v}, 0]"),
+            ),
+            SweepParam::TruePaper => file(&mut opt, "--true-inks", format!("with paper = {v}")),
+            SweepParam::TrueInk => {
+                file(&mut opt, "--true-inks", format!("with carbon-black = {v}"))
+            }
+            SweepParam::TrueEmitterExponent => file(
+                &mut opt,
+                "--true-sensor",
+                format!("with emitter.exponent = {v}"),
+            ),
+            SweepParam::TrueReceiverExponent => file(
+                &mut opt,
+                "--true-sensor",
+                format!("with receiver.exponent = {v}"),
+            ),
+            SweepParam::TrueSeparation => file(
+                &mut opt,
+                "--true-sensor",
+                format!("with geometry.separation_mm = {v}"),
+            ),
+            SweepParam::TrueCrossingDistance => file(
+                &mut opt,
+                "--true-sensor",
+                format!("with geometry.crossing_distance_mm = {v}"),
             ),
         };
     }
@@ -459,6 +486,7 @@ mod tests {
             backlash_half_steps: 1,
             missed_step_probability: 0.0,
             seed: 1,
+            true_physical: None,
         };
         StudyRuns {
             spec: StudySpec::Repeatability(RepeatabilitySpec { sim, runs: 1 }),
@@ -476,6 +504,7 @@ mod tests {
                 lowest_face_mm: Some(3.0),
                 result: RunResult::failed("it stopped"),
                 uncompensated: None,
+                model_only: None,
             }],
         }
     }

@@ -34,6 +34,11 @@ pub struct SimStudy {
     pub missed_step_probability: f64,
     /// The study's seed: run i draws from (seed, i) alone.
     pub seed: u64,
+    /// The simulation's true sensor and print, where they are not `physical`
+    /// (`--true-sensor`, `--true-inks`, or a sweep of a `true-*` parameter): the
+    /// simulated sensor is built from it, the engine and its model from `physical`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_physical: Option<PhysicalSpec>,
 }
 
 impl SimStudy {
@@ -52,6 +57,11 @@ impl SimStudy {
             }
         }
         check_probability("--missed-steps", self.missed_step_probability)?;
+        if self.true_physical.is_some() && self.sensor == crate::SensorKind::Ideal {
+            return Err(Error::Conflict(
+                "--true-sensor and --true-inks need the physical sensor: the ideal sensor has no optics or print to differ; leave out --sensor ideal".into(),
+            ));
+        }
         if self.start_deg.iter().any(|v| !v.is_finite()) {
             return Err(Error::out_of_range(
                 "--start",
@@ -124,6 +134,9 @@ pub(crate) struct Runner {
     /// The settings without edge compensation, where the study runs every draw both
     /// ways (side by side).
     plain: Option<Settings>,
+    /// The settings with the configured sensor's model (`--compensation model`), where
+    /// the study's compensation is a file and every draw is run with the model too.
+    model_only: Option<Settings>,
     pub(crate) report: SensorReport,
 }
 
@@ -225,6 +238,7 @@ impl Runner {
                         sensor: Some(s),
                         settings: self.settings.clone(),
                         plain: self.plain.clone(),
+                        model_only: self.model_only.clone(),
                         report: self.report.clone(),
                     })
                     .collect()
@@ -246,23 +260,29 @@ impl Runner {
             sensor,
             settings: self.settings.clone(),
             plain: self.plain.clone(),
+            model_only: self.model_only.clone(),
             report: self.report.clone(),
         })
     }
 
     /// The sensor of `sim` for `settings` (a sweep's value changes them) and `physical`,
-    /// the engine's edge model as `physical.compensation` says; with `compare`, every
-    /// draw is run without compensation too (where there is one to compare).
+    /// the engine's edge model as `physical.compensation` says; the simulated sensor
+    /// `truth`'s where it is given (the engine's settings stay `physical`'s). With
+    /// `compare`, every draw is run without compensation too (where there is one to
+    /// compare), and where the compensation is a file, with the configured sensor's
+    /// model too.
     pub(crate) fn new(
         sim: &SimStudy,
         settings: Settings,
         physical: &PhysicalSpec,
+        truth: Option<&PhysicalSpec>,
         compare: bool,
         verbose: bool,
         notes: &mut dyn std::io::Write,
     ) -> Result<Self, Error> {
         let mut settings = settings;
         let mut plain = None;
+        let mut model_only = None;
         let (sensor, report): (Box<dyn PathSensor>, SensorReport) = match sim.sensor {
             crate::SensorKind::Ideal => {
                 let printed = settings.target.clone();
@@ -291,6 +311,18 @@ impl Runner {
                     s.engine.edge_model = coincide_engine::EdgeModel::none();
                     plain = Some(s);
                 }
+                if compare && physical.compensation == crate::Compensation::Given {
+                    let mut s = settings.clone();
+                    crate::compensation::apply_physical(
+                        crate::Compensation::Model,
+                        physical,
+                        &mut b.sensor,
+                        &mut s,
+                        &printed,
+                        1.0,
+                    )?;
+                    model_only = Some(s);
+                }
                 crate::compensation::apply_physical(
                     physical.compensation,
                     physical,
@@ -299,9 +331,15 @@ impl Runner {
                     &printed,
                     1.0,
                 )?;
+                // The simulated sensor: the true one where there is one (calibrated over
+                // its own paper at h), the configured one otherwise.
+                let simulated = match truth {
+                    Some(t) => crate::execute::true_sensor(t, &settings, &printed)?,
+                    None => b,
+                };
                 (
-                    Box::new(b.sensor),
-                    SensorReport::Physical(Box::new(b.report)),
+                    Box::new(simulated.sensor),
+                    SensorReport::Physical(Box::new(simulated.report)),
                 )
             }
         };
@@ -309,12 +347,13 @@ impl Runner {
             sensor: Some(sensor),
             settings,
             plain,
+            model_only,
             report,
         })
     }
 
     /// Runs the initialization of `draw` (see [`Runner::run_with`]), and again without
-    /// compensation where this runner compares.
+    /// compensation, and with the model's, where this runner compares.
     pub(crate) fn run(
         &mut self,
         sim: &SimStudy,
@@ -324,9 +363,13 @@ impl Runner {
     ) -> RunRow {
         let settings = self.settings.clone();
         let plain = self.plain.clone();
+        let model_only = self.model_only.clone();
         let mut row = self.run_with(&settings, sim, index, draw.clone(), estimate);
         if let Some(p) = plain {
-            row.uncompensated = Some(self.run_with(&p, sim, index, draw, estimate).result);
+            row.uncompensated = Some(self.run_with(&p, sim, index, draw.clone(), estimate).result);
+        }
+        if let Some(m) = model_only {
+            row.model_only = Some(self.run_with(&m, sim, index, draw, estimate).result);
         }
         row
     }
@@ -459,5 +502,6 @@ fn row(
         lowest_face_mm,
         result: result.unwrap_or_else(|failed| failed),
         uncompensated: None,
+        model_only: None,
     }
 }

@@ -195,6 +195,11 @@ pub struct RunRow {
     /// (the physical sensor with a compensation other than `none`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncompensated: Option<RunResult>,
+    /// The same draw run again with the configured sensor's model (`--compensation
+    /// model`), where the study's compensation is a file (a calibration): the three
+    /// side by side. Absent in shard files written before it existed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_only: Option<RunResult>,
 }
 
 impl RunResult {
@@ -295,6 +300,9 @@ impl RunRow {
         if let Some(u) = &self.uncompensated {
             u.check().map_err(|e| format!("uncompensated: {e}"))?;
         }
+        if let Some(m) = &self.model_only {
+            m.check().map_err(|e| format!("model_only: {e}"))?;
+        }
         let angles = self.draw.start_deg.iter().chain(&self.draw.travel_deg);
         if let Some(a) = angles
             .copied()
@@ -372,7 +380,7 @@ impl std::fmt::Display for Failure {
 /// Every run as a CSV table: inputs, status, results, error message.
 pub fn runs_csv(rows: &[RunRow]) -> String {
     let mut c = String::from(
-        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,lowest_face_mm,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,contact,error,uncompensated_status,uncompensated_error_x_um,uncompensated_error_y_um\n",
+        "run,value,seed,start_waist_deg,start_shoulder_deg,start_elbow_deg,travel_waist_deg,travel_shoulder_deg,travel_elbow_deg,lowest_face_mm,status,error_x_um,error_y_um,waist_half_steps,shoulder_half_steps,elbow_half_steps,contact,error,uncompensated_status,uncompensated_error_x_um,uncompensated_error_y_um,model_only_status,model_only_error_x_um,model_only_error_y_um\n",
     );
     for r in rows {
         let d = &r.draw;
@@ -389,13 +397,14 @@ pub fn runs_csv(rows: &[RunRow]) -> String {
             d.travel_deg[2],
             r.lowest_face_mm.map_or(String::new(), |h| h.to_string())
         );
-        let tail = match &r.uncompensated {
+        let side = |v: &Option<RunResult>| match v {
             None => ",,".to_string(),
             Some(u) => match u.error_um() {
                 Some([x, y]) => format!("ok,{x},{y}"),
                 None => "failed,,".to_string(),
             },
         };
+        let tail = format!("{},{}", side(&r.uncompensated), side(&r.model_only));
         match &r.result {
             RunResult::Ok {
                 error_x_um,

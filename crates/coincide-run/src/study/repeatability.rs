@@ -45,6 +45,7 @@ impl RepeatabilitySpec {
             sim,
             sim.settings.clone(),
             &sim.physical,
+            sim.true_physical.as_ref(),
             true,
             verbose,
             notes,
@@ -90,6 +91,10 @@ pub struct RepeatabilitySummary {
     /// The same draws without edge compensation, where the study compared.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub uncompensated: Option<Side>,
+    /// The same draws with the configured sensor's model (`--compensation model`),
+    /// where the study's compensation was a file (a calibration).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_only: Option<Side>,
     /// Compute time, all shards together (s).
     pub wall_time_s: f64,
     pub config: RepeatabilitySpec,
@@ -162,6 +167,7 @@ pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
     };
     let side = Side::of(runs.rows.iter().map(|r| &r.result));
     let compared = runs.rows.iter().all(|r| r.uncompensated.is_some()) && !runs.rows.is_empty();
+    let model_compared = runs.rows.iter().all(|r| r.model_only.is_some()) && !runs.rows.is_empty();
     Ok(RepeatabilitySummary {
         runs: runs.rows.len(),
         succeeded: side.succeeded,
@@ -171,6 +177,8 @@ pub fn summarize(runs: &StudyRuns) -> Result<RepeatabilitySummary, Error> {
         joint_error_half_steps: side.joint_error_half_steps,
         uncompensated: compared
             .then(|| Side::of(runs.rows.iter().filter_map(|r| r.uncompensated.as_ref()))),
+        model_only: model_compared
+            .then(|| Side::of(runs.rows.iter().filter_map(|r| r.model_only.as_ref()))),
         wall_time_s: runs.wall_time_s,
         config: spec.clone(),
         sensor: runs.sensor.clone(),
@@ -188,6 +196,14 @@ impl std::fmt::Display for RepeatabilitySummary {
         c.spread_deg, c.start_deg[0], c.start_deg[1], c.start_deg[2], c.travel_deg, c.seed,
         s.wall_time_s, c.physical.compensation.name()
     );
+            if let Some(t) = &c.true_physical {
+                let d = crate::truth_differences(&c.physical, t);
+                let note = format!(
+                    "\n(the simulated sensor is not the configured one: {}; the engine and its model use the configured one)\n\nfinal wrist",
+                    if d.is_empty() { "the true files say what the configuration says".to_string() } else { d.join(", ") }
+                );
+                text = text.replacen("\n\nfinal wrist", &note, 1);
+            }
             let side = Side {
                 succeeded: s.succeeded,
                 failed: s.failed,
@@ -195,6 +211,13 @@ impl std::fmt::Display for RepeatabilitySummary {
                 joint_error_half_steps: s.joint_error_half_steps,
             };
             text.push_str(&side.text());
+            if let Some(m) = &s.model_only {
+                text.push_str(&format!(
+                    "\nthe same draws with compensation model (the configured sensor's model, not the file's calibration; {} failed):\n",
+                    m.failed
+                ));
+                text.push_str(&m.text());
+            }
             if let Some(u) = &s.uncompensated {
                 text.push_str(&format!(
                     "\nthe same draws without compensation (the report's ideal sensor assumed; {} failed):\n",

@@ -30,6 +30,26 @@ pub enum SweepParam {
     Tilt,
     /// The start elbow angle B_1 (deg; 270 = forearm vertical).
     StartElbow,
+    /// The simulation only: the true paper's reflectance (the simulated sensor's
+    /// threshold set over it at h, as an operator sets it); the engine and its model
+    /// keep the configured paper.
+    TruePaper,
+    /// The simulation only: the true ink's reflectance; the engine and its model keep
+    /// the configured ink.
+    TrueInk,
+    /// The simulation only: the true emitter's exponent m (I ∝ cos^m θ); the engine and
+    /// its model keep the configured sensor.
+    TrueEmitterExponent,
+    /// The simulation only: the true receiver's exponent (acceptance ∝ cos^k θ); the
+    /// engine and its model keep the configured sensor.
+    TrueReceiverExponent,
+    /// The simulation only: the true emitter–receiver separation (mm); the engine and
+    /// its model keep the configured sensor.
+    TrueSeparation,
+    /// The simulation only: the true distance in front of the face where the emitter's
+    /// and receiver's axes cross (mm); the engine and its model keep the configured
+    /// sensor.
+    TrueCrossingDistance,
 }
 
 impl SweepParam {
@@ -43,7 +63,27 @@ impl SweepParam {
             SweepParam::Ink => "ink reflectance",
             SweepParam::Tilt => "sensor tilt about the baseline (deg)",
             SweepParam::StartElbow => "start elbow angle B_1 (deg)",
+            SweepParam::TruePaper => "true paper reflectance (simulation only)",
+            SweepParam::TrueInk => "true ink reflectance (simulation only)",
+            SweepParam::TrueEmitterExponent => "true emitter exponent (simulation only)",
+            SweepParam::TrueReceiverExponent => "true receiver exponent (simulation only)",
+            SweepParam::TrueSeparation => "true separation (mm, simulation only)",
+            SweepParam::TrueCrossingDistance => "true crossing distance (mm, simulation only)",
         }
+    }
+
+    /// Whether it changes only the simulation's true sensor or print, nothing the
+    /// engine sees.
+    pub fn is_truth(self) -> bool {
+        matches!(
+            self,
+            SweepParam::TruePaper
+                | SweepParam::TrueInk
+                | SweepParam::TrueEmitterExponent
+                | SweepParam::TrueReceiverExponent
+                | SweepParam::TrueSeparation
+                | SweepParam::TrueCrossingDistance
+        )
     }
 }
 
@@ -59,10 +99,12 @@ pub struct SweepSpec {
     pub runs_per_value: u32,
 }
 
-/// A value's settings, sensor and nominal start.
+/// A value's settings, sensor, true sensor and nominal start.
 struct Point {
     settings: Settings,
     physical: PhysicalSpec,
+    /// The simulation's true sensor and print, where they are not `physical`.
+    truth: Option<PhysicalSpec>,
     start: coincide_arm::Joints,
 }
 
@@ -83,6 +125,12 @@ impl SweepSpec {
             ));
         }
         self.sim.validate()?;
+        if self.param.is_truth() && self.sim.sensor == crate::SensorKind::Ideal {
+            return Err(Error::Conflict(format!(
+                "--param {}: it changes the simulated physical sensor or print, and the ideal sensor has neither; leave out --sensor ideal",
+                self.param.label()
+            )));
+        }
         // A sweep whose every value is refused would "succeed" with nothing measured.
         let refused: Vec<String> = self
             .values
@@ -108,19 +156,78 @@ impl SweepSpec {
     fn point(&self, v: f64) -> Result<Point, String> {
         let mut settings = self.sim.settings.clone();
         let mut physical = self.sim.physical.clone();
+        let mut truth = self.sim.true_physical.clone();
         let mut start = self.sim.start();
+        // A parameter of the print or the package changes the world: the configured
+        // sensor and the true one alike. A true-* parameter changes only the simulated
+        // sensor (a copy of the configured one where no true one is given).
+        let mut world = |f: &dyn Fn(&mut PhysicalSpec)| {
+            f(&mut physical);
+            if let Some(t) = truth.as_mut() {
+                f(t);
+            }
+        };
         match self.param {
             SweepParam::BackRotation => settings.engine.back_rotation_elbow_deg = v,
             SweepParam::K => settings.target.line_b.k_mm = v,
             SweepParam::TriggerHeight => settings.engine.trigger_height_mm = v,
-            SweepParam::Background => physical.paper_reflectance = Some(v),
-            SweepParam::Ink => physical.ink_reflectance = Some(v),
-            SweepParam::Tilt => physical.tilt_deg = Some([v, 0.0]),
+            SweepParam::Background => world(&|p| p.paper_reflectance = Some(v)),
+            SweepParam::Ink => world(&|p| p.ink_reflectance = Some(v)),
+            SweepParam::Tilt => world(&|p| p.tilt_deg = Some([v, 0.0])),
             SweepParam::StartElbow => start.elbow_rad = v.to_radians(),
+            param => {
+                let mut t = truth.take().unwrap_or_else(|| self.sim.physical.clone());
+                let mut c = t.sensor_config.clone().unwrap_or_default();
+                match param {
+                    SweepParam::TruePaper => {
+                        let mut inks = t.inks.clone().unwrap_or_default();
+                        inks.0.insert("paper".into(), v);
+                        t.inks = Some(inks);
+                        t.paper_reflectance = None;
+                    }
+                    SweepParam::TrueInk => t.ink_reflectance = Some(v),
+                    SweepParam::TrueEmitterExponent => c.emitter.exponent = v,
+                    SweepParam::TrueReceiverExponent => c.receiver.exponent = v,
+                    SweepParam::TrueSeparation => c.geometry.separation_mm = v,
+                    _ => c.geometry.crossing_distance_mm = v,
+                }
+                if !matches!(param, SweepParam::TruePaper | SweepParam::TrueInk) {
+                    t.sensor_config = Some(c);
+                }
+                truth = Some(t);
+            }
         }
+        let explicit = |p: &PhysicalSpec| {
+            p.sensor_config.as_ref().is_some_and(|c| {
+                c.geometry.emitter_position_mm.is_some()
+                    || c.geometry.receiver_position_mm.is_some()
+                    || c.geometry.emitter_axis.is_some()
+                    || c.geometry.receiver_axis.is_some()
+            })
+        };
         let reflectance = match self.param {
             SweepParam::Background => coincide_artwork::check_reflectance("paper reflectance", v),
             SweepParam::Ink => coincide_artwork::check_reflectance("ink reflectance", v),
+            SweepParam::TruePaper => {
+                coincide_artwork::check_reflectance("true paper reflectance", v)
+            }
+            SweepParam::TrueInk => coincide_artwork::check_reflectance("true ink reflectance", v),
+            SweepParam::TrueSeparation | SweepParam::TrueCrossingDistance
+                if truth.as_ref().is_some_and(explicit) =>
+            {
+                Err(coincide_arm::ConfigError::out_of_range(
+                    self.param.label(),
+                    v,
+                    "the true sensor places its emitter and receiver explicitly (geometry.*_position_mm or *_axis), which the separation and crossing distance do not move: sweep a sensor without them",
+                ))
+            }
+            SweepParam::TrueEmitterExponent
+            | SweepParam::TrueReceiverExponent
+            | SweepParam::TrueSeparation
+            | SweepParam::TrueCrossingDistance => truth
+                .as_ref()
+                .and_then(|t| t.sensor_config.as_ref())
+                .map_or(Ok(()), |c| c.validate()),
             _ if !v.is_finite() => Err(coincide_arm::ConfigError::out_of_range(
                 self.param.label(),
                 v,
@@ -136,6 +243,7 @@ impl SweepSpec {
         Ok(Point {
             settings,
             physical,
+            truth,
             start,
         })
     }
@@ -173,6 +281,7 @@ impl SweepSpec {
                     &self.sim,
                     p.settings,
                     &p.physical,
+                    p.truth.as_ref(),
                     true,
                     verbose && first,
                     notes,
@@ -200,6 +309,7 @@ impl SweepSpec {
                             value: None,
                             lowest_face_mm: None,
                             uncompensated: None,
+                            model_only: None,
                             result: RunResult::failed(&why),
                         }
                     })
@@ -257,6 +367,10 @@ pub struct SweepPoint {
     /// The same draws without edge compensation, where the sweep compared.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub uncompensated: Option<super::repeatability::Side>,
+    /// The same draws with the configured sensor's model (`--compensation model`),
+    /// where the sweep's compensation was a file (a calibration).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_only: Option<super::repeatability::Side>,
     /// The ideal model's error at this value (the analytic rig), where it finishes.
     pub model_error_um: Option<ModelError>,
 }
@@ -297,6 +411,13 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
                             rows.iter().filter_map(|r| r.uncompensated.as_ref()),
                         )
                     }),
+                model_only: (!rows.is_empty() && rows.iter().all(|r| r.model_only.is_some())).then(
+                    || {
+                        super::repeatability::Side::of(
+                            rows.iter().filter_map(|r| r.model_only.as_ref()),
+                        )
+                    },
+                ),
                 model_error_um: spec
                     .point(*v)
                     .ok()
@@ -318,16 +439,46 @@ impl std::fmt::Display for SweepSummary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let s = self;
         let compared = s.points.iter().any(|p| p.uncompensated.is_some());
+        let model_compared = s.points.iter().any(|p| p.model_only.is_some());
         let text = {
             let c = &s.config;
             let mut text = format!(
-        "study sweep of {}: {} runs a value ({} sensor, backlash {}, compensation {}), beside the ideal model (analytic rig){}\n\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{}\n",
+        "study sweep of {}: {} runs a value ({} sensor, backlash {}, compensation {}), beside the ideal model (analytic rig){}{}\n",
         s.param, c.runs_per_value, c.sim.sensor.name(), c.sim.backlash_half_steps,
         c.sim.physical.compensation.name(),
+        if model_compared { ", the same draws with compensation model (the configured sensor's model)" } else { "" },
         if compared { " and the same draws without compensation" } else { "" },
-        "value", "runs", "failed", "x error (µm) mean ± sd", "y error (µm) mean ± sd", "model x (µm)", "model y (µm)",
-        if compared { format!("  {:>22}  {:>22}", "x without (µm)", "y without (µm)") } else { String::new() }
     );
+            if c.param.is_truth() || c.sim.true_physical.is_some() {
+                text.push_str(&format!(
+                    "(the value changes {}the simulated sensor or print; the engine and its model use the configured sensor{})\n",
+                    if c.param.is_truth() { "only " } else { "" },
+                    c.sim.true_physical.as_ref().map_or(String::new(), |t| {
+                        let d = crate::truth_differences(&c.sim.physical, t);
+                        if d.is_empty() { String::new() } else { format!("; the simulation's besides: {}", d.join(", ")) }
+                    })
+                ));
+            }
+            text.push_str(&format!(
+                "\n{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{}{}\n",
+                "value",
+                "runs",
+                "failed",
+                "x error (µm) mean ± sd",
+                "y error (µm) mean ± sd",
+                "model x (µm)",
+                "model y (µm)",
+                if model_compared {
+                    format!("  {:>22}  {:>22}", "x model-only (µm)", "y model-only (µm)")
+                } else {
+                    String::new()
+                },
+                if compared {
+                    format!("  {:>22}  {:>22}", "x without (µm)", "y without (µm)")
+                } else {
+                    String::new()
+                }
+            ));
             for p in &s.points {
                 let ms = |v: &Option<Summary>| {
                     v.map_or("—".into(), |v| {
@@ -339,11 +490,15 @@ impl std::fmt::Display for SweepSummary {
                         .as_ref()
                         .map_or("—".into(), |m| format!("{:+.4}", f(m)))
                 };
-                let without = p.uncompensated.as_ref().map_or(String::new(), |u| {
-                    format!("  {:>22}  {:>22}", ms(&u.error_um.x), ms(&u.error_um.y))
-                });
+                let side = |v: &Option<super::repeatability::Side>, shown: bool| match v {
+                    Some(u) => format!("  {:>22}  {:>22}", ms(&u.error_um.x), ms(&u.error_um.y)),
+                    None if shown => format!("  {:>22}  {:>22}", "—", "—"),
+                    None => String::new(),
+                };
+                let model_only = side(&p.model_only, model_compared);
+                let without = side(&p.uncompensated, compared);
                 text.push_str(&format!(
-                    "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{without}\n",
+                    "{:>12}  {:>5}  {:>6}  {:>22}  {:>22}  {:>12}  {:>12}{model_only}{without}\n",
                     p.value,
                     p.runs,
                     p.failed,
@@ -368,6 +523,7 @@ impl SweepSummary {
         let s = self;
         let sensor = s.config.sim.sensor.name();
         let compared = s.points.iter().any(|p| p.uncompensated.is_some());
+        let model_compared = s.points.iter().any(|p| p.model_only.is_some());
         let figure = |id, axis: usize| {
             let pick = |v: &Option<Summary>| v.map(|v| v.mean);
             let name = ["x", "y"][axis];
@@ -386,6 +542,20 @@ impl SweepSummary {
                             .points
                             .iter()
                             .map(|p| (p.value, pick([&p.error_um.x, &p.error_um.y][axis])))
+                            .collect(),
+                    }),
+                    model_compared.then(|| Series {
+                        name: "the same draws with compensation model, mean".into(),
+                        points: s
+                            .points
+                            .iter()
+                            .map(|p| {
+                                let u = p.model_only.as_ref();
+                                (
+                                    p.value,
+                                    u.and_then(|u| pick([&u.error_um.x, &u.error_um.y][axis])),
+                                )
+                            })
                             .collect(),
                     }),
                     compared.then(|| Series {

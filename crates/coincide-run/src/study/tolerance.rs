@@ -163,7 +163,15 @@ impl ToleranceSpec {
         // uncertain by its half-widths.
         let mut settings = sim.settings.clone();
         settings.engine.start_uncertainty_deg = half;
-        let mut runner = Runner::new(sim, settings, &sim.physical, false, verbose, notes)?;
+        let mut runner = Runner::new(
+            sim,
+            settings,
+            &sim.physical,
+            sim.true_physical.as_ref(),
+            false,
+            verbose,
+            notes,
+        )?;
         let nominal = sim.start();
         let estimate = Joints::from_deg(centre[0], centre[1], centre[2]);
         let indices = shard.indices(self.total_runs());
@@ -185,6 +193,7 @@ impl ToleranceSpec {
                     value: None,
                     lowest_face_mm: None,
                             uncompensated: None,
+                            model_only: None,
                     result: super::RunResult::failed(
                         "no pose of the region here (out of reach, or the forearm beyond the region's angle from vertical)",
                     ),

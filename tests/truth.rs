@@ -473,3 +473,33 @@ fn a_true_sweep_at_the_configured_value_changes_nothing() {
         "{help}"
     );
 }
+
+/// A run with a true sensor and inks records its specification (version 5) with both:
+/// replayed, the engine makes the same requests; simulated again, the true sensor gives
+/// the same final wrist (`replay --rig sim`), which a run without it would not.
+#[test]
+fn a_recorded_run_with_a_true_sensor_replays_and_resimulates() {
+    let dir = scratch_dir("truth-record");
+    let other = write(&dir, "other.toml", OTHER_PACKAGE);
+    let inks = write(&dir, "inks.toml", "paper = 0.8\n");
+    let rec = dir.join("run.h5");
+    let rec = rec.to_str().unwrap();
+    let run = init_json(&[
+        "--true-sensor",
+        &other,
+        "--true-inks",
+        &inks,
+        "--record",
+        rec,
+    ]);
+    assert_eq!(run["sensor"]["paper_reflectance"], 0.8);
+    let recording = coincide_record::Recording::open(std::path::Path::new(rec)).unwrap();
+    let spec: Value = json(&recording.header.run_json);
+    assert_eq!(spec["spec_version"], coincide_run::RUN_SPEC_VERSION);
+    assert_eq!(spec["true_sensor_config"]["emitter"]["exponent"], 14.0);
+    assert_eq!(spec["true_inks"]["paper"], 0.8);
+    for args in [vec!["replay", rec], vec!["replay", rec, "--rig", "sim"]] {
+        let (code, out, err) = coincide(&args);
+        assert_eq!(code, 0, "{args:?}: {out}{err}");
+    }
+}

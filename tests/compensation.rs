@@ -210,6 +210,7 @@ fn a_studys_side_by_side_runs_are_the_studies_run_each_way() {
                 missed_step_probability: 0.002,
                 seed: 21,
                 settings: spec.settings,
+                true_physical: None,
             },
             runs: 12,
         })
@@ -263,6 +264,7 @@ fn the_signal_locates_each_switch_between_half_steps() {
                 backlash_half_steps: 2,
                 missed_step_probability: 0.0,
                 seed: 5,
+                true_physical: None,
                 settings: spec.settings,
             },
             runs: 80,

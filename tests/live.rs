@@ -189,7 +189,17 @@ fn the_sensor_board_port_and_the_rendered_sensor_on_the_emulator() {
     assert_eq!(live["engine"]["edge_model"], sim["engine"]["edge_model"]);
     assert_eq!(live["engine"]["edge_model"]["source"], "model");
     assert_eq!(live["registers"], sim["registers"]);
-    assert_eq!(live["fixed_point"], sim["fixed_point"]);
+    // The board reports the signal to 1 µV (6 decimals), which the engine interpolates
+    // each switch from: the fixed point agrees to far below a half-step (0.05°).
+    let (l, s) = (&live["fixed_point"], &sim["fixed_point"]);
+    for joint in ["waist_deg", "shoulder_deg", "elbow_deg"] {
+        let d = l["pose"][joint].as_f64().unwrap() - s["pose"][joint].as_f64().unwrap();
+        assert!(d.abs() < 1e-5, "{joint}: {l} vs {s}");
+    }
+    for axis in ["x", "y"] {
+        let d = l["wrist_mm"][axis].as_f64().unwrap() - s["wrist_mm"][axis].as_f64().unwrap();
+        assert!(d.abs() < 1e-4, "{axis}: {l} vs {s}");
+    }
 }
 
 /// The stepped rig with the physical sensor as `init --rig sim --backend gpu` makes it.

@@ -162,6 +162,97 @@ pub struct ArmConfig {
     pub l3_mm: f64,
     pub half_steps_per_rad: HalfStepsPerRad,
     pub limits: JointLimits,
+    /// The wrist roll and the sensor package's mount on it.
+    pub wrist: WristConfig,
+}
+
+/// The wrist roll: it turns the sensor package about the hand's vertical axis (through W;
+/// the pitch stays held at vertical). On the TeachMover it is motors 4 and 5 as a
+/// differential (`coincide-live`); the engine's three-joint procedure never rolls.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WristConfig {
+    /// Where the package's centre sits off the roll axis (mm), in the package frame at
+    /// roll 0: x along the arm's plane away from the waist axis, y across it,
+    /// counter-clockwise seen from above. What the engine believes (0, 0 by default);
+    /// the simulation's true offset is its own option (`--mount-offset`). At most
+    /// [`MAX_MOUNT_OFFSET_MM`] from the axis.
+    #[serde(deserialize_with = "crate::exact::array")]
+    pub mount_offset_mm: [f64; 2],
+    /// Roll half-steps per degree (4.27, the TeachMover's wrist motors' 1536 half-steps
+    /// a turn; unconfirmed: one source gives 241 per radian).
+    pub roll_half_steps_per_deg: f64,
+    /// The roll's range `[min, max]` (deg) from its register zero, which must lie inside.
+    #[serde(deserialize_with = "crate::exact::array")]
+    pub roll_limits_deg: [f64; 2],
+}
+
+/// The farthest the sensor package's centre may sit from the roll axis (mm): a mount
+/// error of a few millimetres, not another tool.
+pub const MAX_MOUNT_OFFSET_MM: f64 = 5.0;
+
+impl Default for WristConfig {
+    fn default() -> Self {
+        Self {
+            mount_offset_mm: [0.0, 0.0],
+            roll_half_steps_per_deg: 4.27,
+            roll_limits_deg: [-360.0, 360.0],
+        }
+    }
+}
+
+impl WristConfig {
+    /// Roll half-steps per radian.
+    pub fn roll_half_steps_per_rad(&self) -> f64 {
+        self.roll_half_steps_per_deg.to_degrees()
+    }
+
+    /// A roll (rad) to the nearest half-step count (saturating; NaN to 0).
+    pub fn roll_to_half_steps(&self, roll_rad: f64) -> i64 {
+        (roll_rad * self.roll_half_steps_per_rad()).round() as i64
+    }
+
+    /// A roll half-step count to its angle (rad).
+    pub fn roll_half_steps_to_rad(&self, steps: i64) -> f64 {
+        steps as f64 / self.roll_half_steps_per_rad()
+    }
+
+    /// Checks every value; the error names the parameter, its value and the valid range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let [dx, dy] = self.mount_offset_mm;
+        if !(dx.is_finite() && dy.is_finite() && dx.hypot(dy) <= MAX_MOUNT_OFFSET_MM) {
+            return Err(ConfigError::OutOfRange {
+                parameter: "arm.wrist.mount_offset_mm".into(),
+                value: format!("[{dx}, {dy}]"),
+                valid: format!(
+                    "must be two finite lengths (mm) within {MAX_MOUNT_OFFSET_MM} mm of the roll axis"
+                ),
+            });
+        }
+        let s = self.roll_half_steps_per_deg;
+        if !(s.is_finite() && (0.5..=1000.0).contains(&s)) {
+            return Err(ConfigError::out_of_range(
+                "arm.wrist.roll_half_steps_per_deg",
+                s,
+                "must lie in [0.5, 1000] half-steps per degree (the TeachMover's wrist has 4.27)",
+            ));
+        }
+        let [lo, hi] = self.roll_limits_deg;
+        if !(lo.is_finite()
+            && hi.is_finite()
+            && lo <= 0.0
+            && hi >= 0.0
+            && lo < hi
+            && hi - lo <= 720.0)
+        {
+            return Err(ConfigError::OutOfRange {
+                parameter: "arm.wrist.roll_limits_deg".into(),
+                value: format!("[{lo}, {hi}]"),
+                valid: "must be finite [min, max] in degrees with min <= 0 <= max, min < max and max - min <= 720".into(),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl Default for ArmConfig {
@@ -196,6 +287,7 @@ impl ArmConfig {
                 shoulder_deg: [-35.0, 144.0],
                 elbow_relative_deg: [-149.0, 0.0],
             },
+            wrist: WristConfig::default(),
         }
     }
 
@@ -261,6 +353,6 @@ impl ArmConfig {
                 });
             }
         }
-        Ok(())
+        self.wrist.validate()
     }
 }

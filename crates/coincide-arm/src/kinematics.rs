@@ -23,7 +23,68 @@ pub struct LimitError {
     pub note: &'static str,
 }
 
+/// A roll outside the wrist's range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the wrist roll at {value_deg:.3}° is outside its range [{min_deg}°, {max_deg}°] (arm.wrist.roll_limits_deg)")]
+pub struct RollLimitError {
+    pub value_deg: f64,
+    pub min_deg: f64,
+    pub max_deg: f64,
+}
+
+/// Where the sensor package is: the centre of its face in world coordinates (mm) and
+/// the azimuth of its baseline (rad, counter-clockwise seen from above from the world
+/// x axis; at roll 0 the arm's plane's azimuth, the waist angle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PackagePose {
+    pub centre_mm: [f64; 3],
+    pub baseline_rad: f64,
+}
+
 impl ArmConfig {
+    /// The sensor package at pose `j` with the wrist rolled by `roll_rad` (from the
+    /// package's orientation along the arm's plane) and the package's centre
+    /// `mount_offset_mm` off the roll axis in the package frame at roll 0 (x along the
+    /// arm's plane away from the waist, y across it). The roll axis is the hand's
+    /// vertical through W, so the centre is the face below W plus the offset turned by
+    /// the waist and the roll: a roll of 180° moves it by −2 × the offset (turned by the
+    /// waist), and the baseline turns with the roll.
+    pub fn package_pose(
+        &self,
+        j: &Joints,
+        roll_rad: f64,
+        mount_offset_mm: [f64; 2],
+    ) -> PackagePose {
+        let [x, y, z] = self.sensor_world(j);
+        let baseline_rad = j.waist_rad + roll_rad;
+        let [dx, dy] = mount_offset_mm;
+        let centre_mm = if dx == 0.0 && dy == 0.0 {
+            [x, y, z]
+        } else {
+            let (s, c) = baseline_rad.sin_cos();
+            [x + c * dx - s * dy, y + s * dx + c * dy, z]
+        };
+        PackagePose {
+            centre_mm,
+            baseline_rad,
+        }
+    }
+
+    /// Checks a roll (rad, from the register zero) against `wrist.roll_limits_deg`.
+    pub fn check_roll_limits(&self, roll_rad: f64) -> Result<(), RollLimitError> {
+        let [min_deg, max_deg] = self.wrist.roll_limits_deg;
+        let value_deg = roll_rad.to_degrees();
+        if (min_deg..=max_deg).contains(&value_deg) {
+            Ok(())
+        } else {
+            Err(RollLimitError {
+                value_deg,
+                min_deg,
+                max_deg,
+            })
+        }
+    }
+
     /// The wrist point W in the arm's plane.
     pub fn wrist(&self, j: &Joints) -> PlanePoint {
         PlanePoint {
@@ -213,7 +274,8 @@ mod tests {
         assert!((lowest_sin(0.1, 0.2) - 0.1f64.sin()).abs() < 1e-15);
         assert!((lowest_sin(5.0, 5.5) - 5.0f64.sin()).abs() < 1e-15);
     }
-    use std::f64::consts::{FRAC_PI_2, PI};
+    use crate::WristConfig;
+    use std::f64::consts::FRAC_PI_2;
 
     fn arm() -> ArmConfig {
         ArmConfig::teachmover()
@@ -340,6 +402,131 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("arm.h_mm = -3"));
+    }
+
+    /// The package centre by the closed form: the face below W plus the offset turned by
+    /// waist + roll, written out in components (independent of `package_pose`'s code).
+    fn centre_by_hand(a: &ArmConfig, j: &Joints, roll: f64, [dx, dy]: [f64; 2]) -> [f64; 3] {
+        let w = a.wrist(j);
+        let t = j.waist_rad + roll;
+        [
+            w.radial_mm * j.waist_rad.cos() + dx * t.cos() - dy * t.sin(),
+            w.radial_mm * j.waist_rad.sin() + dx * t.sin() + dy * t.cos(),
+            w.height_mm - a.l3_mm,
+        ]
+    }
+
+    #[test]
+    fn the_roll_turns_the_baseline_and_swings_the_offset_centre() {
+        let a = arm();
+        let j = Joints::from_deg(-5.0, 34.0, 268.0);
+        // No offset, no roll: the face centre below W, the baseline along the plane.
+        let p0 = a.package_pose(&j, 0.0, [0.0, 0.0]);
+        assert_eq!(p0.centre_mm, a.sensor_world(&j));
+        assert_eq!(p0.baseline_rad, j.waist_rad);
+        // Without an offset the roll turns the baseline only.
+        let p = a.package_pose(&j, 1.0, [0.0, 0.0]);
+        assert_eq!(p.centre_mm, a.sensor_world(&j));
+        assert!((p.baseline_rad - (j.waist_rad + 1.0)).abs() < 1e-15);
+        let off = [1.5, -0.8];
+        let at0 = a.package_pose(&j, 0.0, off);
+        let at180 = a.package_pose(&j, PI, off);
+        // Roll 0: the offset in the arm's plane frame (x radial, y across).
+        let face = a.sensor_world(&j);
+        let (s, c) = j.waist_rad.sin_cos();
+        let want0 = [
+            face[0] + c * off[0] - s * off[1],
+            face[1] + s * off[0] + c * off[1],
+        ];
+        assert!((at0.centre_mm[0] - want0[0]).abs() < 1e-12);
+        assert!((at0.centre_mm[1] - want0[1]).abs() < 1e-12);
+        // Roll 180°: the centre moves by −2 × the offset (in the world, turned by the
+        // waist), the baseline by π, the height not at all.
+        for k in 0..2 {
+            let moved = at180.centre_mm[k] - at0.centre_mm[k];
+            assert!(
+                (moved + 2.0 * (want0[k] - face[k])).abs() < 1e-12,
+                "{k}: {moved}"
+            );
+        }
+        assert_eq!(at180.centre_mm[2], at0.centre_mm[2]);
+        assert!((at180.baseline_rad - at0.baseline_rad - PI).abs() < 1e-15);
+        // Any roll: the centre on a circle of radius |offset| about the face below W,
+        // as the closed form says.
+        for roll_deg in [-270.0, -90.0, 30.0, 123.0, 359.0] {
+            let r = f64::to_radians(roll_deg);
+            let p = a.package_pose(&j, r, off);
+            let want = centre_by_hand(&a, &j, r, off);
+            for k in 0..3 {
+                assert!((p.centre_mm[k] - want[k]).abs() < 1e-12, "{roll_deg}°");
+            }
+            let radius = (p.centre_mm[0] - face[0]).hypot(p.centre_mm[1] - face[1]);
+            assert!((radius - off[0].hypot(off[1])).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn the_roll_has_its_resolution_and_its_limits() {
+        let a = arm();
+        // 4.27 half-steps per degree: 1537 a turn (the sources' 1536, rounded).
+        assert_eq!(a.wrist.roll_to_half_steps(TAU), 1537);
+        assert_eq!(a.wrist.roll_to_half_steps(-(10f64.to_radians())), -43);
+        let back = a.wrist.roll_half_steps_to_rad(427);
+        assert!((back - 100f64.to_radians()).abs() < 1e-12);
+        assert!(a.check_roll_limits(359f64.to_radians()).is_ok());
+        let e = a.check_roll_limits(361f64.to_radians()).unwrap_err();
+        assert!(e.to_string().contains("[-360°, 360°]"), "{e}");
+    }
+
+    #[test]
+    fn the_wrist_settings_are_validated_by_name() {
+        for (wrist, name) in [
+            (
+                WristConfig {
+                    mount_offset_mm: [4.0, 4.0],
+                    ..WristConfig::default()
+                },
+                "arm.wrist.mount_offset_mm",
+            ),
+            (
+                WristConfig {
+                    mount_offset_mm: [f64::NAN, 0.0],
+                    ..WristConfig::default()
+                },
+                "arm.wrist.mount_offset_mm",
+            ),
+            (
+                WristConfig {
+                    roll_half_steps_per_deg: 0.0,
+                    ..WristConfig::default()
+                },
+                "arm.wrist.roll_half_steps_per_deg",
+            ),
+            (
+                WristConfig {
+                    roll_limits_deg: [10.0, 90.0],
+                    ..WristConfig::default()
+                },
+                "arm.wrist.roll_limits_deg",
+            ),
+        ] {
+            let a = ArmConfig { wrist, ..arm() };
+            let e = a.validate().unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+        let ok = ArmConfig {
+            wrist: WristConfig {
+                mount_offset_mm: [3.0, -2.0],
+                ..WristConfig::default()
+            },
+            ..arm()
+        };
+        assert!(ok.validate().is_ok());
+        // In a file: a table of its own, partial, the array's length checked.
+        let a: ArmConfig = toml::from_str("[wrist]\nmount_offset_mm = [0.5, -0.25]").unwrap();
+        assert_eq!(a.wrist.mount_offset_mm, [0.5, -0.25]);
+        assert_eq!(a.wrist.roll_half_steps_per_deg, 4.27);
+        assert!(toml::from_str::<ArmConfig>("[wrist]\nmount_offset_mm = [0.5, -0.25, 1]").is_err());
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! The arm model: a waist, a shoulder and an elbow, with the wrist held vertical.
+//! The arm model: a waist, a shoulder and an elbow, with the wrist held vertical, and the
+//! wrist's roll, which turns the sensor package about the hand's vertical axis.
 //!
 //! Conventions (those of the Yang & Siegel report, `shared/paper/`):
 //!
@@ -26,14 +27,15 @@ mod text;
 
 pub use config::{
     check_positive, display_number, load_validated, to_toml_string, ArmConfig, ConfigError,
-    HalfStepsPerRad, JointLimits, HALF_STEPS_PER_RAD_RANGE, MAX_LENGTH_MM, MAX_SETTINGS_BYTES,
+    HalfStepsPerRad, JointLimits, WristConfig, HALF_STEPS_PER_RAD_RANGE, MAX_LENGTH_MM,
+    MAX_MOUNT_OFFSET_MM, MAX_SETTINGS_BYTES,
 };
 pub use files::{
     check_input_file, file_kind, open_input_file, open_lock_file, process_ending, read_input_file,
     remove_temp_files, TempPath,
 };
 pub use joints::{HalfSteps, Joint, Joints};
-pub use kinematics::{lowest_sin, LimitError, PlanePoint};
+pub use kinematics::{lowest_sin, LimitError, PackagePose, PlanePoint, RollLimitError};
 pub use text::{check_text, escape_bytes, escape_controls, escape_text, is_unsafe_char};
 
 /// Wraps an angle into (-π, π].

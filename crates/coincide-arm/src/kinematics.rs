@@ -457,8 +457,8 @@ mod tests {
             let r = f64::to_radians(roll_deg);
             let p = a.package_pose(&j, r, off);
             let want = centre_by_hand(&a, &j, r, off);
-            for k in 0..3 {
-                assert!((p.centre_mm[k] - want[k]).abs() < 1e-12, "{roll_deg}°");
+            for (got, want) in p.centre_mm.iter().zip(want) {
+                assert!((got - want).abs() < 1e-12, "{roll_deg}°");
             }
             let radius = (p.centre_mm[0] - face[0]).hypot(p.centre_mm[1] - face[1]);
             assert!((radius - off[0].hypot(off[1])).abs() < 1e-12);

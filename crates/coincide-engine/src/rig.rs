@@ -15,6 +15,15 @@ pub enum RigError {
     Collision { height_mm: f64, request: String },
     #[error("the arm reached a joint stop: {0}")]
     Limit(coincide_arm::LimitError),
+    /// A roll past the wrist's range (the stepped rig stops at the last half-step inside).
+    #[error("refusing {request}: {source}")]
+    RollLimit {
+        request: String,
+        source: coincide_arm::RollLimitError,
+    },
+    /// A roll asked of a rig that has none (a recording, say); nothing moved.
+    #[error("invalid request: {request}: {rig} has no wrist roll")]
+    NoRoll { request: String, rig: String },
     /// A rotation that is not a finite number; nothing moved.
     #[error("invalid request: {request}: the rotation must be a finite number of degrees")]
     NotFinite { request: String },
@@ -56,6 +65,11 @@ pub trait Rig {
         None
     }
 
+    /// The true wrist roll (rad), where the rig knows it (a simulation with a roll).
+    fn truth_roll(&self) -> Option<f64> {
+        None
+    }
+
     /// What the rig counted, where it counts (a simulation).
     fn stats(&self) -> Option<RigStats> {
         None
@@ -88,6 +102,8 @@ pub struct Event {
     pub observation: Observation,
     /// The rig's true pose after the request, where it knows it.
     pub truth: Option<Joints>,
+    /// The rig's true wrist roll after the request (rad), where it knows it.
+    pub truth_roll_rad: Option<f64>,
     /// The sensor's analog signal after the request (V), where the rig has one.
     pub signal_v: Option<f64>,
 }
@@ -126,6 +142,7 @@ pub fn run<R: Rig + ?Sized>(
                     request,
                     observation: obs,
                     truth: rig.truth(),
+                    truth_roll_rad: rig.truth_roll(),
                     signal_v: rig.signal_v(),
                 });
                 index += 1;
@@ -183,6 +200,11 @@ pub struct AnalyticRig {
     sensor: IdealSensor,
     pose: Joints,
     register_zero: Joints,
+    /// The wrist roll (rad; its register zero is the start's 0).
+    roll_rad: f64,
+    /// Where the sensor package's centre truly sits off the roll axis (mm, the package
+    /// frame at roll 0): the point the ideal sensor senses.
+    mount_offset_mm: [f64; 2],
     /// The trigger output (it has a state: the hysteresis).
     fired: bool,
 }
@@ -204,10 +226,25 @@ impl AnalyticRig {
             sensor,
             pose: start,
             register_zero: start,
+            roll_rad: 0.0,
+            mount_offset_mm: [0.0, 0.0],
             fired: false,
         };
         rig.fired = rig.next_state(false, &start);
         rig
+    }
+
+    /// The same rig with the sensor package's centre truly `mount_offset_mm` off the
+    /// roll axis (the simulation's truth; the engine's arm settings hold its belief).
+    pub fn with_mount_offset(mut self, mount_offset_mm: [f64; 2]) -> Self {
+        self.mount_offset_mm = mount_offset_mm;
+        self.fired = self.next_state(false, &self.pose);
+        self
+    }
+
+    /// The true wrist roll (rad).
+    pub fn truth_roll_rad(&self) -> f64 {
+        self.roll_rad
     }
 
     /// The true pose (work-space angles).
@@ -217,8 +254,15 @@ impl AnalyticRig {
 
     /// The trigger output at `pose` for a sensor that was `fired` just before.
     pub fn next_state(&self, fired: bool, pose: &Joints) -> bool {
-        self.sensor
-            .next_state(fired, self.arm.sensor_world(pose), &self.target)
+        self.next_state_rolled(fired, pose, self.roll_rad)
+    }
+
+    fn next_state_rolled(&self, fired: bool, pose: &Joints, roll_rad: f64) -> bool {
+        let face = self
+            .arm
+            .package_pose(pose, roll_rad, self.mount_offset_mm)
+            .centre_mm;
+        self.sensor.next_state(fired, face, &self.target)
     }
 
     fn observe(&self, seek: Option<SeekOutcome>) -> Observation {
@@ -226,7 +270,7 @@ impl AnalyticRig {
             signal_v: None,
             registers: self.pose - self.register_zero,
             signal_held_v: None,
-            roll_rad: None,
+            roll_rad: Some(self.roll_rad),
             fired: self.fired,
             seek,
         }
@@ -320,6 +364,30 @@ impl Rig for AnalyticRig {
                 self.pose = start.moved(*joint, *delta_rad);
                 Ok(self.observe(None))
             }
+            Request::Roll { delta_rad } => {
+                if !delta_rad.is_finite() {
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
+                }
+                let end = self.roll_rad + delta_rad;
+                self.arm
+                    .check_roll_limits(end)
+                    .map_err(|source| RigError::RollLimit {
+                        request: request.to_string(),
+                        source,
+                    })?;
+                // The face keeps its height; with a mount offset its centre swings on a
+                // circle, so the trigger is followed along the roll.
+                let (start, pose) = (self.roll_rad, self.pose);
+                let n = Self::samples(*delta_rad);
+                for i in 1..=n {
+                    let r = start + delta_rad * (i as f64 / n as f64);
+                    self.fired = self.next_state_rolled(self.fired, &pose, r);
+                }
+                self.roll_rad = end;
+                Ok(self.observe(None))
+            }
             Request::Seek(s) => {
                 if !s.delta_rad.is_finite() {
                     return Err(RigError::NotFinite {
@@ -333,5 +401,9 @@ impl Rig for AnalyticRig {
 
     fn truth(&self) -> Option<Joints> {
         Some(self.pose)
+    }
+
+    fn truth_roll(&self) -> Option<f64> {
+        Some(self.roll_rad)
     }
 }

@@ -16,6 +16,8 @@ use crate::rig::{IdealSensor, Rig, RigError};
 pub struct Actuators {
     /// Play between motor and joint, per joint (waist, shoulder, elbow), half-steps.
     pub backlash_half_steps: [i64; 3],
+    /// Play between the wrist's motors and the roll (roll half-steps).
+    pub roll_backlash_half_steps: i64,
     /// Probability that a commanded half-step does not move the motor (the register
     /// counts it anyway: a stepper slipping without notice).
     pub missed_step_probability: f64,
@@ -26,6 +28,7 @@ impl Default for Actuators {
     fn default() -> Self {
         Self {
             backlash_half_steps: [0; 3],
+            roll_backlash_half_steps: 0,
             missed_step_probability: 0.0,
             seed: 1,
         }
@@ -40,12 +43,27 @@ fn index(joint: Joint) -> usize {
     }
 }
 
-/// Where the sensor face is after a half-step: the face centre in world coordinates
-/// (mm) and the azimuth of the arm's plane (rad), which carries the sensor's baseline.
+/// Where the sensor face is after a half-step: the centre of the package's face in
+/// world coordinates (mm; with the wrist's mount offset, see
+/// [`ArmConfig::package_pose`]), the azimuth of the arm's plane (rad), and the azimuth
+/// of the package's baseline (rad): the plane's turned by the wrist roll.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FacePose {
     pub world_mm: [f64; 3],
     pub azimuth_rad: f64,
+    pub baseline_rad: f64,
+}
+
+impl FacePose {
+    /// A face at `world_mm` with the wrist at roll 0: the baseline along the arm's plane
+    /// at `azimuth_rad`.
+    pub fn unrolled(world_mm: [f64; 3], azimuth_rad: f64) -> Self {
+        Self {
+            world_mm,
+            azimuth_rad,
+            baseline_rad: azimuth_rad,
+        }
+    }
 }
 
 /// The sensor as a stepped rig sees it: the trigger output along a path of face poses,
@@ -146,8 +164,18 @@ struct Step {
     registers: HalfSteps,
     motor: HalfSteps,
     joint: HalfSteps,
+    roll: Roll,
     rng: ChaCha8Rng,
     face: FacePose,
+}
+
+/// The wrist roll in half-steps: its register, its motors (the differential's roll),
+/// and the roll itself, which follows the motors through the play.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct Roll {
+    register: i64,
+    motor: i64,
+    joint: i64,
 }
 
 /// A simulated arm that moves in half-steps. Registers count commanded half-steps from
@@ -165,6 +193,10 @@ pub struct SteppedRig {
     registers: HalfSteps,
     motor: HalfSteps,
     joint: HalfSteps,
+    roll: Roll,
+    /// Where the sensor package's centre truly sits off the roll axis (mm, the package
+    /// frame at roll 0): the simulation's truth ([`with_mount_offset`](Self::with_mount_offset)).
+    mount_offset_mm: [f64; 2],
     fired: bool,
     rng: ChaCha8Rng,
     /// Half-steps commanded so far (all joints).
@@ -198,7 +230,7 @@ impl SteppedRig {
         actuators: Actuators,
         start: Joints,
     ) -> Result<Self, RigError> {
-        let face = face_pose(&arm, &start);
+        let face = face_pose(&arm, &start, 0.0, [0.0, 0.0]);
         let fired = sensor.final_state(false, &[face])?;
         Ok(Self {
             rng: ChaCha8Rng::seed_from_u64(actuators.seed),
@@ -209,15 +241,44 @@ impl SteppedRig {
             registers: HalfSteps::default(),
             motor: HalfSteps::default(),
             joint: HalfSteps::default(),
+            roll: Roll::default(),
+            mount_offset_mm: [0.0, 0.0],
             fired,
             half_steps_moved: 0,
             seeks: 0,
         })
     }
 
+    /// The same rig with the sensor package's centre truly `mount_offset_mm` off the
+    /// roll axis (mm, in the package frame at roll 0): a simulation option, the truth
+    /// the engine does not know (its arm settings hold its belief). Call it before the
+    /// first request: the sensor's state at the start is evaluated again.
+    pub fn with_mount_offset(mut self, mount_offset_mm: [f64; 2]) -> Result<Self, RigError> {
+        self.mount_offset_mm = mount_offset_mm;
+        let face = self.face_at(&self.joint, self.roll.joint);
+        self.fired = self.sensor.final_state(false, &[face])?;
+        Ok(self)
+    }
+
     /// The true pose: the start plus the joints' half-steps.
     pub fn truth_pose(&self) -> Joints {
         self.start + self.arm.from_half_steps(&self.joint)
+    }
+
+    /// The true wrist roll (rad): its half-steps from the start's roll 0.
+    pub fn truth_roll_rad(&self) -> f64 {
+        self.arm.wrist.roll_half_steps_to_rad(self.roll.joint)
+    }
+
+    /// The face at joint half-steps `joints` and roll half-steps `roll`.
+    fn face_at(&self, joints: &HalfSteps, roll: i64) -> FacePose {
+        let pose = self.start + self.arm.from_half_steps(joints);
+        face_pose(
+            &self.arm,
+            &pose,
+            self.arm.wrist.roll_half_steps_to_rad(roll),
+            self.mount_offset_mm,
+        )
     }
 
     /// Ends the rig and hands its sensor back (a study reuses it: its artwork and tables
@@ -235,7 +296,7 @@ impl SteppedRig {
         Observation {
             signal_v: self.sensor.signal_v(),
             signal_held_v: None,
-            roll_rad: None,
+            roll_rad: Some(self.arm.wrist.roll_half_steps_to_rad(self.roll.register)),
             registers: self.arm.from_half_steps(&self.registers),
             fired: self.fired,
             seek,
@@ -270,7 +331,12 @@ impl SteppedRig {
             if let Err(e) = self.arm.check_limits(&pose) {
                 return (steps, Some(RigError::Limit(e)));
             }
-            let face = face_pose(&self.arm, &pose);
+            let face = face_pose(
+                &self.arm,
+                &pose,
+                self.arm.wrist.roll_half_steps_to_rad(self.roll.joint),
+                self.mount_offset_mm,
+            );
             if face.world_mm[2] < 0.0 {
                 return (
                     steps,
@@ -284,8 +350,46 @@ impl SteppedRig {
                 registers,
                 motor,
                 joint: joints,
+                roll: self.roll,
                 rng: rng.clone(),
                 face,
+            });
+        }
+        (steps, None)
+    }
+
+    /// Plans `n` roll half-steps in direction `dir` (±1): the roll follows its motors
+    /// through its own play (`roll_backlash_half_steps`), each half-step may be missed,
+    /// and the first past `wrist.roll_limits_deg` refuses the rest.
+    fn plan_roll(&self, dir: i64, n: i64, request: &Request) -> (Vec<Step>, Option<RigError>) {
+        let b = self.actuators.roll_backlash_half_steps.max(0);
+        let p = self.actuators.missed_step_probability;
+        let (mut roll, mut rng) = (self.roll, self.rng.clone());
+        let mut steps = Vec::with_capacity(n.unsigned_abs() as usize);
+        for _ in 0..n {
+            roll.register += dir;
+            let missed = p > 0.0 && rng.random::<f64>() < p;
+            if !missed {
+                roll.motor += dir;
+                roll.joint = roll.joint.clamp(roll.motor - b, roll.motor);
+            }
+            let rad = self.arm.wrist.roll_half_steps_to_rad(roll.joint);
+            if let Err(source) = self.arm.check_roll_limits(rad) {
+                return (
+                    steps,
+                    Some(RigError::RollLimit {
+                        request: request.to_string(),
+                        source,
+                    }),
+                );
+            }
+            steps.push(Step {
+                registers: self.registers,
+                motor: self.motor,
+                joint: self.joint,
+                roll,
+                rng: rng.clone(),
+                face: self.face_at(&self.joint, roll.joint),
             });
         }
         (steps, None)
@@ -296,6 +400,7 @@ impl SteppedRig {
         self.registers = step.registers;
         self.motor = step.motor;
         self.joint = step.joint;
+        self.roll = step.roll;
         self.rng = step.rng.clone();
         self.half_steps_moved += taken as u64;
     }
@@ -330,10 +435,12 @@ impl SteppedRig {
     }
 }
 
-fn face_pose(arm: &ArmConfig, pose: &Joints) -> FacePose {
+fn face_pose(arm: &ArmConfig, pose: &Joints, roll_rad: f64, mount_offset_mm: [f64; 2]) -> FacePose {
+    let p = arm.package_pose(pose, roll_rad, mount_offset_mm);
     FacePose {
-        world_mm: arm.sensor_world(pose),
+        world_mm: p.centre_mm,
         azimuth_rad: pose.waist_rad,
+        baseline_rad: p.baseline_rad,
     }
 }
 
@@ -344,6 +451,18 @@ impl Rig for SteppedRig {
             Request::Move { joint, delta_rad } => {
                 let n = self.half_steps(*joint, *delta_rad, request)?;
                 let (steps, error) = self.plan(*joint, n.signum(), n.abs(), request);
+                let faces: Vec<FacePose> = steps.iter().map(|s| s.face).collect();
+                self.fired = self.sensor.final_state(self.fired, &faces)?;
+                self.finish_path(&steps, error, None)
+            }
+            Request::Roll { delta_rad } => {
+                if !delta_rad.is_finite() {
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
+                }
+                let n = self.arm.wrist.roll_to_half_steps(*delta_rad);
+                let (steps, error) = self.plan_roll(n.signum(), n.abs(), request);
                 let faces: Vec<FacePose> = steps.iter().map(|s| s.face).collect();
                 self.fired = self.sensor.final_state(self.fired, &faces)?;
                 self.finish_path(&steps, error, None)
@@ -378,6 +497,10 @@ impl Rig for SteppedRig {
 
     fn truth(&self) -> Option<Joints> {
         Some(self.truth_pose())
+    }
+
+    fn truth_roll(&self) -> Option<f64> {
+        Some(self.truth_roll_rad())
     }
 
     fn stats(&self) -> Option<crate::RigStats> {

@@ -430,3 +430,156 @@ fn the_half_step_correction_centres_the_reported_pose_on_the_truth() {
         assert!(*m < 0.45, "joint {i}: mean |error| {m} half-steps");
     }
 }
+
+/// A sensor that never fires and keeps every pose it was asked about.
+#[derive(Debug, Default)]
+struct Witness {
+    poses: std::sync::Arc<std::sync::Mutex<Vec<coincide_engine::FacePose>>>,
+}
+
+impl coincide_engine::PathSensor for Witness {
+    fn first_change(
+        &mut self,
+        _fired: bool,
+        path: &[coincide_engine::FacePose],
+    ) -> Result<Option<usize>, RigError> {
+        self.poses.lock().unwrap().extend_from_slice(path);
+        Ok(None)
+    }
+
+    fn evaluations(&self) -> u64 {
+        0
+    }
+
+    fn lockstep(
+        self: Box<Self>,
+        _clients: usize,
+    ) -> Result<Vec<Box<dyn coincide_engine::PathSensor>>, Box<dyn coincide_engine::PathSensor>>
+    {
+        Err(self)
+    }
+}
+
+fn roll(rig: &mut dyn Rig, half_steps: i64) -> Observation {
+    let arm = ArmConfig::teachmover();
+    rig.execute(&Request::Roll {
+        delta_rad: arm.wrist.roll_half_steps_to_rad(half_steps),
+    })
+    .unwrap()
+}
+
+#[test]
+fn the_stepped_roll_follows_its_motors_through_the_play() {
+    let arm = ArmConfig::teachmover();
+    let start = Joints::from_deg(-5.0, 34.0, 268.0);
+    let mut rig = SteppedRig::new(
+        arm.clone(),
+        TargetDescriptor::teachmover_t(),
+        IdealSensor::new(8.0),
+        Actuators {
+            roll_backlash_half_steps: 3,
+            ..Actuators::default()
+        },
+        start,
+    );
+    let steps = |rad: f64| rad * arm.wrist.roll_half_steps_per_rad();
+    // The play operator by hand (b = 3, the roll within [motor − 3, motor]): commanded
+    // +10, −10, −10, +10 leave the roll at 7, 0, −10, −3 half-steps; the register counts
+    // what was commanded: 10, 0, −10, 0.
+    for (command, register, truth) in [(10, 10, 7), (-10, 0, 0), (-10, -10, -10), (10, 0, -3)] {
+        let o = roll(&mut rig, command);
+        let got = steps(o.roll_rad.unwrap());
+        assert!((got - f64::from(register)).abs() < 1e-9, "register {got}");
+        let t = steps(rig.truth_roll_rad());
+        assert!(
+            (t - f64::from(truth)).abs() < 1e-9,
+            "truth {t}, want {truth}"
+        );
+        // The joints neither move nor count.
+        assert_eq!(o.registers, Joints::default());
+        assert_eq!(rig.truth_pose(), start);
+    }
+    // Past the limit (±360°): refused at the last half-step inside, named.
+    let e = rig
+        .execute(&Request::Roll {
+            delta_rad: 400f64.to_radians(),
+        })
+        .unwrap_err();
+    assert!(matches!(e, RigError::RollLimit { .. }), "{e}");
+    assert!(e.to_string().contains("arm.wrist.roll_limits_deg"), "{e}");
+    assert!(rig.truth_roll_rad().to_degrees() <= 360.0);
+    assert!(rig.truth_roll_rad().to_degrees() > 359.0);
+}
+
+#[test]
+fn the_stepped_roll_swings_an_offset_package_and_turns_its_baseline() {
+    let arm = ArmConfig::teachmover();
+    let start = Joints::from_deg(-5.0, 34.0, 268.0);
+    let witness = Witness::default();
+    let poses = witness.poses.clone();
+    let offset = [1.2, -0.7];
+    let mut rig =
+        SteppedRig::with_sensor(arm.clone(), Box::new(witness), Actuators::default(), start)
+            .unwrap()
+            .with_mount_offset(offset)
+            .unwrap();
+    // 180° is 768.6 half-steps: 769 of them.
+    let o = roll(&mut rig, 769);
+    let roll_rad = 769.0 / 4.27f64.to_degrees();
+    assert!((o.roll_rad.unwrap() - roll_rad).abs() < 1e-12);
+    let path = poses.lock().unwrap().clone();
+    // The start's pose without the offset, again with it, then one pose per half-step.
+    assert_eq!(path.len(), 2 + 769);
+    assert_eq!(path[0].world_mm, arm.sensor_world(&start));
+    let face = arm.sensor_world(&start);
+    let at = |p: &coincide_engine::FacePose, roll: f64| {
+        // Closed form: the face below W plus the offset turned by waist + roll.
+        let t = start.waist_rad + roll;
+        let want = [
+            face[0] + offset[0] * t.cos() - offset[1] * t.sin(),
+            face[1] + offset[0] * t.sin() + offset[1] * t.cos(),
+        ];
+        assert!((p.world_mm[0] - want[0]).abs() < 1e-9, "{p:?} {want:?}");
+        assert!((p.world_mm[1] - want[1]).abs() < 1e-9, "{p:?} {want:?}");
+        assert_eq!(p.world_mm[2], face[2]);
+        assert!((p.baseline_rad - t).abs() < 1e-12);
+        assert_eq!(p.azimuth_rad, start.waist_rad);
+    };
+    at(&path[1], 0.0);
+    at(&path[2], 1.0 / 4.27f64.to_degrees());
+    let last = path.last().unwrap();
+    at(last, roll_rad);
+    // Near 180°: the centre has moved by about −2 × the offset.
+    let first = path[1];
+    let (s, c) = start.waist_rad.sin_cos();
+    let world_offset = [c * offset[0] - s * offset[1], s * offset[0] + c * offset[1]];
+    for (k, o) in world_offset.iter().enumerate() {
+        let moved = last.world_mm[k] - first.world_mm[k];
+        assert!((moved + 2.0 * o).abs() < 0.01, "{moved}");
+    }
+}
+
+#[test]
+fn the_analytic_rig_rolls_continuously_and_refuses_past_its_range() {
+    let arm = ArmConfig::teachmover();
+    let start = Joints::from_deg(-5.0, 34.0, 268.0);
+    let mut rig = coincide_engine::AnalyticRig::new(
+        arm,
+        TargetDescriptor::teachmover_t(),
+        IdealSensor::new(8.0),
+        start,
+    );
+    let o = rig.execute(&Request::Roll { delta_rad: 0.3 }).unwrap();
+    assert_eq!(o.roll_rad, Some(0.3));
+    assert_eq!(rig.truth_roll(), Some(0.3));
+    assert_eq!(o.registers, Joints::default());
+    let e = rig.execute(&Request::Roll { delta_rad: 7.0 }).unwrap_err();
+    assert!(matches!(e, RigError::RollLimit { .. }), "{e}");
+    assert_eq!(rig.truth_roll(), Some(0.3), "nothing moved");
+    let e = rig
+        .execute(&Request::Roll {
+            delta_rad: f64::NAN,
+        })
+        .unwrap_err();
+    assert!(matches!(e, RigError::NotFinite { .. }), "{e}");
+}

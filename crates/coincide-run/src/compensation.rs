@@ -114,9 +114,8 @@ pub fn model_edge_model(
     // The cycles' waist, and line B along that arm plane.
     let waist = azimuth - side * delta;
     let k = printed.line_b.k_mm / delta.cos();
-    let at = |r: f64, theta: f64, face: f64| FacePose {
-        world_mm: [r * theta.cos(), r * theta.sin(), face],
-        azimuth_rad: theta,
+    let at = |r: f64, theta: f64, face: f64| {
+        FacePose::unrolled([r * theta.cos(), r * theta.sin(), face], theta)
     };
 
     // Step 1: straight down over paper beyond line B.
@@ -164,10 +163,7 @@ pub fn model_edge_model(
             let per_mm = 1.0 / (arm.l2_mm * b.sin().abs().max(0.05));
             let pose = |s: f64| {
                 let j = Joints::new(waist, a, b + s * per_mm);
-                FacePose {
-                    world_mm: arm.sensor_world(&j),
-                    azimuth_rad: waist,
-                }
+                FacePose::unrolled(arm.sensor_world(&j), waist)
             };
             found = switch_point(sensor, true, &pose, SPAN_MM, -SPAN_MM)?.map(|s| {
                 let w = arm.wrist(&Joints::new(waist, a, b + s * per_mm));

@@ -442,6 +442,7 @@ pub fn stepped_rig(
     let b = i64::from(spec.backlash_half_steps);
     let actuators = Actuators {
         backlash_half_steps: [b, b, b],
+        roll_backlash_half_steps: b,
         missed_step_probability: spec.missed_steps,
         seed: spec.seed,
     };

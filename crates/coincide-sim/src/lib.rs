@@ -216,7 +216,7 @@ impl PhysicalSensor {
             .map(|p| SensorPose {
                 xy_mm: [p.world_mm[0], p.world_mm[1]],
                 height_mm: p.world_mm[2],
-                baseline_rad: p.azimuth_rad + self.baseline_offset_rad,
+                baseline_rad: p.baseline_rad + self.baseline_offset_rad,
             })
             .collect();
         let mut out = vec![0.0; poses.len()];

@@ -14,6 +14,11 @@ pub enum Request {
     /// Move as in `Move`, stopping at the first position where the sensor is in the
     /// state `until`, or at the end of the travel.
     Seek(Seek),
+    /// A roll of the wrist by `delta_rad` (counter-clockwise seen from above), the
+    /// joints and the pitch held: it turns the sensor package about the hand's vertical
+    /// axis. The initialization never sends one; a calibration does. A rig without a
+    /// roll refuses it ([`RigError::NoRoll`](crate::RigError::NoRoll)).
+    Roll { delta_rad: f64 },
 }
 
 impl std::fmt::Display for Request {
@@ -22,6 +27,9 @@ impl std::fmt::Display for Request {
             Request::Read => write!(f, "read"),
             Request::Move { joint, delta_rad } => {
                 write!(f, "move {joint} by {:+.4}°", delta_rad.to_degrees())
+            }
+            Request::Roll { delta_rad } => {
+                write!(f, "roll the wrist by {:+.4}°", delta_rad.to_degrees())
             }
             Request::Seek(s) => write!(
                 f,

@@ -362,6 +362,7 @@ impl Runner {
         let b = i64::from(sim.backlash_half_steps);
         let actuators = Actuators {
             backlash_half_steps: [b, b, b],
+            roll_backlash_half_steps: b,
             missed_step_probability: sim.missed_step_probability,
             seed: draw.seed,
         };

@@ -26,6 +26,16 @@ pub struct LiveConfig {
     /// the decode of the surviving driver is waist +, shoulder − (a positive count lowers
     /// the upper arm), elbow − (a positive count turns the forearm clockwise).
     pub motor_sign: [i8; 3],
+    /// The wrist roll's sign on the differential (1 or −1): the driver reads the roll as
+    /// `roll_sign · (m5 − m4) / 2` half-steps of motors 4 and 5 and rolls by r
+    /// half-steps by sending `−roll_sign · r` to motor 4 and `roll_sign · r` to motor 5,
+    /// so the pitch `(m4 + m5) / 2` is held. Unconfirmed: the surviving drivers disagree
+    /// (one writes m4 = pitch − roll, m5 = pitch + roll, the default; another the
+    /// opposite).
+    pub roll_sign: i8,
+    /// Roll half-steps per degree of wrist roll (4.27: 1536 half-steps a turn of each
+    /// wrist motor; unconfirmed: one source gives 241 per radian, 4.21 per degree).
+    pub roll_half_steps_per_deg: f64,
     /// The `@READ` input bit the sensor's trigger is wired to (0 = the lowest).
     pub sensor_bit: u8,
     /// Whether the bit reads 1 when the sensor is fired.
@@ -96,6 +106,8 @@ impl Default for LiveConfig {
             speed: 200,
             half_steps_per_s: 150.0,
             motor_sign: [1, -1, -1],
+            roll_sign: 1,
+            roll_half_steps_per_deg: 4.27,
             sensor_bit: 0,
             sensor_active_high: true,
             seek_step_half_steps: 1,
@@ -122,7 +134,7 @@ impl LiveConfig {
 
     /// Checks every value, naming the one out of range.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let ranges: [(&str, f64, f64, f64); 15] = [
+        let ranges: [(&str, f64, f64, f64); 16] = [
             ("live.baud", f64::from(self.baud), 110.0, 115_200.0),
             (
                 "live.reply_timeout_ms",
@@ -139,6 +151,12 @@ impl LiveConfig {
                 100_000.0,
             ),
             ("live.sensor_bit", f64::from(self.sensor_bit), 0.0, 7.0),
+            (
+                "live.roll_half_steps_per_deg",
+                self.roll_half_steps_per_deg,
+                0.5,
+                1000.0,
+            ),
             (
                 "live.seek_step_half_steps",
                 f64::from(self.seek_step_half_steps),
@@ -212,6 +230,13 @@ impl LiveConfig {
                 ));
             }
         }
+        if self.roll_sign.abs() != 1 {
+            return Err(ConfigError::out_of_range(
+                "live.roll_sign",
+                f64::from(self.roll_sign),
+                "must be 1 or -1",
+            ));
+        }
         if let Some(off) = self.board_v_off {
             let on = self.board_v_on.unwrap_or(self.board_signal_max_v);
             if !(off.is_finite() && off >= self.board_signal_min_v && off <= on) {
@@ -240,6 +265,11 @@ impl LiveConfig {
     pub fn board_thresholds(&self) -> Option<(f64, f64)> {
         self.board_v_on
             .map(|on| (on, self.board_v_off.unwrap_or(on)))
+    }
+
+    /// Roll half-steps per radian.
+    pub fn roll_half_steps_per_rad(&self) -> f64 {
+        self.roll_half_steps_per_deg.to_degrees()
     }
 
     /// The time a reply may take after a motion of `half_steps` (the largest count).
@@ -282,6 +312,40 @@ mod tests {
             let e = config.validate().unwrap_err().to_string();
             assert!(e.contains(name), "{e}");
         }
+    }
+
+    #[test]
+    fn the_roll_sign_and_scale_are_validated_by_name() {
+        let d = LiveConfig::default();
+        assert_eq!((d.roll_sign, d.roll_half_steps_per_deg), (1, 4.27));
+        for (config, name) in [
+            (
+                LiveConfig {
+                    roll_sign: 0,
+                    ..d.clone()
+                },
+                "live.roll_sign",
+            ),
+            (
+                LiveConfig {
+                    roll_half_steps_per_deg: f64::NAN,
+                    ..d.clone()
+                },
+                "live.roll_half_steps_per_deg",
+            ),
+            (
+                LiveConfig {
+                    roll_half_steps_per_deg: 0.0,
+                    ..d.clone()
+                },
+                "live.roll_half_steps_per_deg",
+            ),
+        ] {
+            let e = config.validate().unwrap_err().to_string();
+            assert!(e.contains(name), "{e}");
+        }
+        let other = LiveConfig { roll_sign: -1, ..d };
+        assert!(other.validate().is_ok());
     }
 
     #[test]

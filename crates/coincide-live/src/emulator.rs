@@ -30,6 +30,14 @@ pub enum Hostile {
     /// Every reply wrapped in escape sequences (ESC `]0;…` BEL, colour codes): garbled
     /// lines that must reach the user's terminal escaped.
     EscapeSequences,
+    /// The wrist's motors 4 and 5 are stuck: a `@STEP` is acknowledged and the other
+    /// motors move, but motors 4 and 5 neither move nor count (a roll that does not
+    /// follow its command).
+    WristStuck,
+    /// Every `@STEP` that turns motor 4 or 5 is made, but both their registers count
+    /// one half-step more, the same way: a pitch (m4 + m5)/2 that creeps while only the
+    /// roll is commanded, each motor within a slack of one half-step of its command.
+    PitchCreeps,
 }
 
 /// A sensor board that lies, from its answer `hostile_board_after + 1` on (the hostile
@@ -220,6 +228,8 @@ pub struct EmulatorReport {
     pub steps_after_board_lie: u64,
     /// The arm's true pose at the end (work-space angles).
     pub truth: Joints,
+    /// The arm's true wrist roll at the end (rad).
+    pub truth_roll_rad: f64,
     /// The motor registers at the end.
     pub counts: [i64; 6],
     pub why: String,
@@ -232,6 +242,10 @@ pub struct Emulator {
     config: LiveConfig,
     rig: SteppedRig,
     counts: [i64; 6],
+    /// The half-steps motors 4 and 5 made (missed steps apart), and the roll the rig
+    /// was given from them: roll = `roll_sign` · (m5 − m4) / 2, to the half-step.
+    wrist_made: [i64; 2],
+    rig_roll: i64,
     fired: bool,
     /// A motion the arm could not survive stops it: every later `@STEP` is refused.
     crashed: Option<String>,
@@ -267,6 +281,8 @@ impl Emulator {
             config,
             rig,
             counts: [0; 6],
+            wrist_made: [0, 0],
+            rig_roll: 0,
             fired,
             crashed: None,
             rng: ChaCha8Rng::seed_from_u64(faults.seed),
@@ -330,6 +346,45 @@ impl Emulator {
             ("@STEP", Some(Hostile::StuckRegisters)) => {
                 self.lied();
                 Some("0\r".into())
+            }
+            ("@STEP", Some(Hostile::WristStuck)) => {
+                let wrist = |v: &[i64]| {
+                    v.get(4).is_some_and(|c| *c != 0) || v.get(5).is_some_and(|c| *c != 0)
+                };
+                let v: Vec<i64> = args
+                    .split(',')
+                    .filter_map(|x| x.trim().parse::<i64>().ok())
+                    .collect();
+                if !wrist(&v) {
+                    return Some(self.step(args));
+                }
+                self.lied();
+                let held: Vec<String> = v
+                    .iter()
+                    .enumerate()
+                    .map(|(i, c)| {
+                        if i == 4 || i == 5 {
+                            "0".into()
+                        } else {
+                            c.to_string()
+                        }
+                    })
+                    .collect();
+                Some(self.step(&held.join(",")))
+            }
+            ("@STEP", Some(Hostile::PitchCreeps)) => {
+                let reply = self.step(args);
+                let v: Vec<i64> = args
+                    .split(',')
+                    .filter_map(|x| x.trim().parse::<i64>().ok())
+                    .collect();
+                let wrist = v.get(4).is_some_and(|c| *c != 0) || v.get(5).is_some_and(|c| *c != 0);
+                if reply == "0\r" && wrist {
+                    self.lied();
+                    self.counts[3] = self.counts[3].saturating_add(1);
+                    self.counts[4] = self.counts[4].saturating_add(1);
+                }
+                Some(reply)
             }
             ("@STEP", Some(Hostile::DoubledRegisters)) => {
                 let reply = self.step(args);
@@ -423,8 +478,36 @@ impl Emulator {
                 }
             }
         }
+        // The wrist: motors 4 and 5 as a differential. The roll follows
+        // `roll_sign` · (m5 − m4) / 2 of what they made; a common motion would pitch the
+        // hand, which the simulated arm holds vertical (the registers count it).
+        let (n4, n5) = (v[4], v[5]);
+        if n4 != 0 || n5 != 0 {
+            let (m4, m5) = (self.made(n4), self.made(n5));
+            self.wrist_made[0] += m4;
+            self.wrist_made[1] += m5;
+            let roll =
+                i64::from(self.config.roll_sign) * (self.wrist_made[1] - self.wrist_made[0]) / 2;
+            let delta = roll - self.rig_roll;
+            if delta != 0 {
+                let delta_rad = self.arm.wrist.roll_half_steps_to_rad(delta);
+                match self.rig.execute(&Request::Roll { delta_rad }) {
+                    Ok(o) => self.fired = o.fired,
+                    Err(e) => {
+                        self.crashed = Some(e.to_string());
+                        return "2\r".into();
+                    }
+                }
+                self.rig_roll = roll;
+            }
+        }
         self.step_registers(args);
         "0\r".into()
+    }
+
+    /// The arm's true wrist roll (rad).
+    pub fn truth_roll(&self) -> f64 {
+        self.rig.truth_roll().unwrap_or_default()
     }
 
     /// The reply bytes with the byte faults applied.
@@ -553,6 +636,7 @@ impl Emulator {
             first_board_lie_at: self.first_board_lie_at,
             steps_after_board_lie: self.steps_after_board_lie,
             truth: self.truth(),
+            truth_roll_rad: self.truth_roll(),
             counts: self.counts,
             why: why.into(),
         }

@@ -19,7 +19,8 @@ pub enum Readout {
 }
 
 /// The engine's rig on a TeachMover. Moves and seeks are sent as `@STEP`s of the joint's
-/// motor (with the gripper compensation on the elbow); a seek steps
+/// motor (with the gripper compensation on the elbow); a roll as motors 4 and 5 turned
+/// opposite ways (`roll_sign`, `roll_half_steps_per_deg`), the pitch held; a seek steps
 /// `seek_step_half_steps` at a time, reading the sensor after each, always in the
 /// direction the engine asked. Before each motion the rig checks it itself, against the
 /// joint limits and `hard_floor_mm`, from the operator's start estimate and the
@@ -34,6 +35,8 @@ pub struct LiveRig {
     start: Joints,
     base: [i64; 6],
     counts: [i64; 6],
+    /// Roll half-steps commanded since connection.
+    roll_commanded: i64,
     fired: bool,
     signal_v: Option<f64>,
     halted: Option<String>,
@@ -79,6 +82,7 @@ impl LiveRig {
             start,
             base: reading.counts,
             counts: reading.counts,
+            roll_commanded: 0,
             fired: false,
             signal_v: None,
             halted: None,
@@ -102,18 +106,83 @@ impl LiveRig {
         j
     }
 
+    /// The wrist's roll and pitch from motors 4 and 5 since connection, in half-steps
+    /// (halves where m5 − m4 or m4 + m5 is odd): roll = `roll_sign` · Δ(m5 − m4) / 2,
+    /// pitch = Δ(m4 + m5) / 2.
+    pub fn wrist_half_steps(&self) -> (f64, f64) {
+        let d = |m: usize| (self.counts[m] - self.base[m]) as f64;
+        let sign = f64::from(self.config.roll_sign);
+        (sign * (d(4) - d(3)) / 2.0, (d(3) + d(4)) / 2.0)
+    }
+
+    /// The roll register (rad, from the roll at connection).
+    pub fn roll_rad(&self) -> f64 {
+        self.wrist_half_steps().0 / self.config.roll_half_steps_per_rad()
+    }
+
     /// Where the arm was left, for messages.
     pub fn whereabouts(&self) -> String {
         let e = self.start + self.registers();
         format!(
-            "the registers read waist {}, shoulder {}, elbow {} (motor counts); by the start estimate the arm is at waist {:.3}°, shoulder {:.3}°, elbow {:.3}°",
+            "the registers read waist {}, shoulder {}, elbow {}, wrist {} and {} (motor counts); by the start estimate the arm is at waist {:.3}°, shoulder {:.3}°, elbow {:.3}°, roll {:.3}°",
             self.counts[0],
             self.counts[1],
             self.counts[2],
+            self.counts[3],
+            self.counts[4],
             e.waist_rad.to_degrees(),
             e.shoulder_rad.to_degrees(),
-            e.elbow_rad.to_degrees()
+            e.elbow_rad.to_degrees(),
+            self.roll_rad().to_degrees()
         )
+    }
+
+    /// What a register disagreement on motors 4 and 5 means for the wrist: the pitch
+    /// moved, or the roll did not follow its command (`None` where both agree).
+    fn wrist_reading(&self, expected: &[i64; 6], read: &[i64; 6]) -> Option<String> {
+        if expected[3..5] == read[3..5] {
+            return None;
+        }
+        let sign = self.config.roll_sign as i64;
+        let pitch = |c: &[i64; 6]| c[3] + c[4] - self.base[3] - self.base[4];
+        let roll = |c: &[i64; 6]| sign * (c[4] - c[3] - self.base[4] + self.base[3]);
+        Some(format!(
+            "the wrist's motors 4 and 5 read {} and {}, the steps commanded put them at {} and {}: the pitch (m4 + m5)/2 is {} half-steps from its value at connection (never commanded), the roll {} half-steps where {} were commanded",
+            read[3],
+            read[4],
+            expected[3],
+            expected[4],
+            pitch(read) as f64 / 2.0,
+            roll(read) as f64 / 2.0,
+            roll(expected) as f64 / 2.0
+        ))
+    }
+
+    /// The wrist's registers against the driver's own commands: the pitch
+    /// (m4 + m5)/2 must not move (the driver never commands it) and the roll must follow
+    /// the roll commanded, each within `register_slack_half_steps`. The per-motor check
+    /// of the protocol allows each motor its slack; this one holds the sum and the
+    /// difference to it too (two motors creeping the same way are a pitch that moved).
+    fn check_wrist(&mut self) -> Result<(), RigError> {
+        let slack = f64::from(self.config.register_slack_half_steps);
+        let (roll, pitch) = self.wrist_half_steps();
+        let commanded = self.roll_commanded as f64;
+        let why = if (2.0 * pitch).abs() > slack {
+            Some(format!("the pitch (m4 + m5)/2 moved {pitch:+} half-steps"))
+        } else if (2.0 * (roll - commanded)).abs() > slack {
+            Some(format!(
+                "the roll reads {roll:+} half-steps where {commanded:+} were commanded"
+            ))
+        } else {
+            None
+        };
+        match why {
+            None => Ok(()),
+            Some(why) => Err(self.halt(format!(
+                "the TeachMover cannot be trusted: the wrist's motors 4 and 5 read {} and {} (from {} and {} at connection): {why}, beyond `register_slack_half_steps` ({slack}): the wrist did not move as commanded",
+                self.counts[3], self.counts[4], self.base[3], self.base[4]
+            ))),
+        }
     }
 
     fn sense(&mut self, reading: &Reading) -> Result<bool, LinkError> {
@@ -194,7 +263,15 @@ impl LiveRig {
     fn link(&mut self, e: LinkError) -> RigError {
         match e {
             LinkError::Stopped { .. } => self.halt(e.to_string()),
-            LinkError::Impossible { .. } | LinkError::Disagree { .. } => {
+            LinkError::Disagree {
+                ref expected,
+                ref read,
+                ..
+            } => match self.wrist_reading(expected, read) {
+                Some(wrist) => self.halt(format!("the TeachMover cannot be trusted: {e}; {wrist}")),
+                None => self.halt(format!("the TeachMover cannot be trusted: {e}")),
+            },
+            LinkError::Impossible { .. } => {
                 self.halt(format!("the TeachMover cannot be trusted: {e}"))
             }
             LinkError::BoardImpossible { .. } | LinkError::Violation { .. } => {
@@ -252,14 +329,30 @@ impl LiveRig {
 
     /// One `@STEP` of `half_steps` of `joint`, then a read of the registers and sensor.
     fn step(&mut self, joint: Joint, half_steps: i64) -> Result<(), RigError> {
-        if self.stop.load(Ordering::SeqCst) {
-            return Err(self.halt("stopped by the operator (Ctrl-C) before the next motion".into()));
-        }
         let m = motor(joint);
         let mut counts = [0i64; 6];
         counts[m] = i64::from(self.config.motor_sign[m]) * half_steps;
         if joint == Joint::Elbow && self.config.gripper_follows_elbow {
             counts[5] = counts[2];
+        }
+        self.send_step(counts, half_steps)
+    }
+
+    /// One `@STEP` rolling the wrist by `half_steps` (motors 4 and 5 opposite ways),
+    /// then a read, and the wrist's registers checked against the roll commanded.
+    fn roll_step(&mut self, half_steps: i64) -> Result<(), RigError> {
+        let sign = i64::from(self.config.roll_sign);
+        let mut counts = [0i64; 6];
+        counts[3] = -sign * half_steps;
+        counts[4] = sign * half_steps;
+        self.roll_commanded += half_steps;
+        self.send_step(counts, half_steps)
+    }
+
+    /// `@STEP` of `counts`, then a read; the wrist's registers checked after it.
+    fn send_step(&mut self, counts: [i64; 6], half_steps: i64) -> Result<(), RigError> {
+        if self.stop.load(Ordering::SeqCst) {
+            return Err(self.halt("stopped by the operator (Ctrl-C) before the next motion".into()));
         }
         if let Err(e) = self.check_board_quiet() {
             return Err(self.link(e));
@@ -270,6 +363,7 @@ impl LiveRig {
         }
         self.stats.half_steps_moved += half_steps.unsigned_abs();
         self.read()?;
+        self.check_wrist()?;
         let lowered_mm = before_mm - self.face_mm();
         if let Err(e) = self.check_descent(lowered_mm) {
             return Err(self.link(e));
@@ -297,7 +391,7 @@ impl LiveRig {
         Observation {
             signal_v: self.signal_v,
             signal_held_v: None,
-            roll_rad: None,
+            roll_rad: Some(self.roll_rad()),
             registers: self.registers(),
             fired: self.fired,
             seek,
@@ -323,6 +417,26 @@ impl Rig for LiveRig {
         match *request {
             Request::Read => {
                 self.read()?;
+                self.check_wrist()?;
+                Ok(self.observe(None))
+            }
+            Request::Roll { delta_rad } => {
+                if !delta_rad.is_finite() {
+                    return Err(RigError::NotFinite {
+                        request: request.to_string(),
+                    });
+                }
+                let n = (delta_rad * self.config.roll_half_steps_per_rad()).round() as i64;
+                let end = (self.roll_commanded + n) as f64 / self.config.roll_half_steps_per_rad();
+                self.arm
+                    .check_roll_limits(end)
+                    .map_err(|source| RigError::RollLimit {
+                        request: request.to_string(),
+                        source,
+                    })?;
+                if n != 0 {
+                    self.roll_step(n)?;
+                }
                 Ok(self.observe(None))
             }
             Request::Move { joint, delta_rad } => {

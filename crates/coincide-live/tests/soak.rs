@@ -89,6 +89,7 @@ fn draw(seed: u64) -> (Faults, Actuators, bool) {
     let b = rng.random_range(0..=3);
     let actuators = Actuators {
         backlash_half_steps: [b, b, b],
+        roll_backlash_half_steps: b,
         missed_step_probability: 0.0,
         seed,
     };

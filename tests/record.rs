@@ -268,10 +268,15 @@ fn h5py_reads_what_coincide_writes_and_coincide_replays_what_h5py_writes() {
     let j = json(&out);
     // h5py reads it without coincide: the schema's attributes, the rows, the result.
     let script = r#"
-import json, sys
+import hashlib, json, sys
 import h5py
+import numpy as np
 f = h5py.File(sys.argv[1], "r")
 ev = f["events"][:]
+packed = np.dtype([(n, ev.dtype.fields[n][0].newbyteorder("<")) for n in ev.dtype.names])
+canon = np.zeros(len(ev), dtype=packed)
+for n in ev.dtype.names:
+    canon[n] = ev[n]
 print(json.dumps({
     "schema": f.attrs["schema"].decode(), "version": int(f.attrs["schema_version"]),
     "libver": list(f.libver), "fletcher32": f["events"].fletcher32,
@@ -281,6 +286,10 @@ print(json.dumps({
     "last_half_steps": [int(ev[-1][k]) for k in
         ("reg_waist_half_steps", "reg_shoulder_half_steps", "reg_elbow_half_steps")],
     "seeks": int((ev["request"] == 2).sum()),
+    "roll": [float(ev[-1]["reg_roll_rad"]), float(ev[-1]["true_roll_rad"])],
+    "held_all_nan": bool(all(x != x for x in ev["signal_held_v"])),
+    "sha256_by_numpy": hashlib.sha256(canon.tobytes()).hexdigest(),
+    "sha256": f["events"].attrs["sha256"].decode(),
     "engine": json.loads(f["config"].attrs["engine_json"]),
     "summary": json.loads(f["result"].attrs["summary_json"]),
 }))
@@ -293,8 +302,14 @@ print(json.dumps({
     let p = json(&String::from_utf8_lossy(&o.stdout));
     assert_eq!(
         (p["schema"].as_str(), p["version"].as_u64()),
-        (Some("coincide-recording"), Some(2))
+        (Some("coincide-recording"), Some(3))
     );
+    // Version 3: the stepped rig's roll register and true roll (0: it never rolled), the
+    // held signal NaN (the ideal sensor), and the rows' SHA-256 reproduced by NumPy from
+    // the packed fields in order, as the schema says.
+    assert_eq!(p["roll"], serde_json::json!([0.0, 0.0]));
+    assert_eq!(p["held_all_nan"], true);
+    assert_eq!(p["sha256_by_numpy"], p["sha256"]);
     assert_eq!(p["fletcher32"], true);
     assert_eq!(p["complete"], 1);
     assert_eq!(p["rows"], j["requests"]);
@@ -306,7 +321,7 @@ print(json.dumps({
     );
     assert_eq!(p["engine"], j["engine"]);
     assert_eq!(p["summary"]["error_um"], j["error_um"]);
-    assert_eq!(p["fields"].as_array().unwrap().len(), 21);
+    assert_eq!(p["fields"].as_array().unwrap().len(), 24);
     assert_eq!(p["compression"], "gzip");
 
     // h5py writes a recording from the schema (the committed fixture's script), and

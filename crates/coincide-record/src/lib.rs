@@ -29,14 +29,16 @@ use std::path::{Path, PathBuf};
 
 pub use read::{check_bytes, check_file, Recording, MAX_FILE_BYTES, MAX_ROWS, MAX_TEXT_BYTES};
 pub use replay::{replay, Divergence, ReplayEnd, ReplayReport};
-pub use row::{events_sha256, phase_code, EventRow, MAX_SIGNAL_V, PHASE_CODES};
+pub use row::{events_sha256, events_sha256_v2, phase_code, EventRow, MAX_SIGNAL_V, PHASE_CODES};
 pub use write::{Recorder, RecordingLock};
 
 /// The root attribute `schema` of every recording.
 pub const SCHEMA: &str = "coincide-recording";
-/// The layout version this crate writes, and the newest it reads. Version 1 (texts as
-/// variable-length strings, no checksums) is still read.
-pub const SCHEMA_VERSION: u32 = 2;
+/// The layout version this crate writes, and the newest it reads: 3, whose rows carry the
+/// wrist roll (register and truth) and a found seek's `signal_held_v`. Versions 2 (the
+/// rows without those three fields) and 1 (texts as variable-length strings, no
+/// checksums) are still read, the missing fields NaN.
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// The rigs a recording may name (`/config` attribute `rig`).
 pub const RIGS: [&str; 3] = ["analytic", "sim", "live"];

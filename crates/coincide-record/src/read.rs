@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use hdf5::types::{FixedAscii, FixedUnicode, TypeDescriptor, VarLenAscii, VarLenUnicode};
 use hdf5::File;
 
-use crate::row::{events_sha256, EventRow, FIELDS};
+use crate::row::{events_sha256, events_sha256_v2, EventRow, EventRowV2, FIELDS, V2_FIELDS};
 use crate::{
     sha256_hex, Header, RecordError, ReplayReport, RunResult, RIGS, SCHEMA, SCHEMA_VERSION, SENSORS,
 };
@@ -15,8 +15,8 @@ use crate::{
 pub const MAX_FILE_BYTES: u64 = 64 << 20;
 /// The most rows `/events` may hold: one per request, a few hundred in a run.
 pub const MAX_ROWS: usize = 100_000;
-/// The largest row of `/events` a reader accepts (bytes): the schema's 21 fields take
-/// 141 packed, a few more aligned; room is left for a writer's extra fields.
+/// The largest row of `/events` a reader accepts (bytes): the schema's 24 fields take
+/// 165 packed, a few more aligned; room is left for a writer's extra fields.
 const MAX_ROW_BYTES: usize = 1024;
 /// The longest text attribute (bytes).
 pub const MAX_TEXT_BYTES: usize = 256 << 10;
@@ -172,8 +172,20 @@ fn is_sha256_hex(s: &str) -> bool {
     s.len() == 64 && s.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f'))
 }
 
-/// The events, with the dataset's type, shape and storage checked before they are read.
-fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow>, RecordError> {
+/// The events, with the dataset's type, shape and storage checked before they are read:
+/// the fields of `version` (a row of version 1 or 2 has the first 21, its roll and
+/// held signal read as NaN).
+fn read_events(
+    file: &File,
+    path: &Path,
+    file_bytes: u64,
+    version: i64,
+) -> Result<Vec<EventRow>, RecordError> {
+    let fields = if version >= 3 {
+        &FIELDS[..]
+    } else {
+        &FIELDS[..V2_FIELDS]
+    };
     let bad = |why: String| RecordError::malformed(path, format!("dataset '/events' {why}"));
     let ds = file
         .dataset("events")
@@ -185,7 +197,7 @@ fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow
     let TypeDescriptor::Compound(compound) = ty else {
         return Err(bad(format!("is of type {ty}, not the schema's compound")));
     };
-    for (name, want) in &FIELDS {
+    for (name, want) in fields {
         match compound.fields.iter().find(|f| f.name == *name) {
             None => return Err(bad(format!("has no field '{name}'"))),
             Some(f) if f.ty != *want => {
@@ -211,7 +223,7 @@ fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow
                 f.name, f.offset, compound.size
             )));
         }
-        if FIELDS.iter().any(|(n, _)| *n == f.name) {
+        if fields.iter().any(|(n, _)| *n == f.name) {
             spans.push((f.offset, f.offset + f.ty.size(), &f.name));
         }
     }
@@ -245,8 +257,14 @@ fn read_events(file: &File, path: &Path, file_bytes: u64) -> Result<Vec<EventRow
             }
         }
     }
-    ds.read_raw::<EventRow>()
-        .map_err(|e| bad(format!("does not read: {e}")))
+    if version >= 3 {
+        ds.read_raw::<EventRow>()
+            .map_err(|e| bad(format!("does not read: {e}")))
+    } else {
+        ds.read_raw::<EventRowV2>()
+            .map(|rows| rows.into_iter().map(EventRow::from).collect())
+            .map_err(|e| bad(format!("does not read: {e}")))
+    }
 }
 
 impl Recording {
@@ -375,7 +393,7 @@ impl Recording {
             artwork_sha256: read_text(&config, "artwork_sha256", path)?,
         };
         check_header(&header, path)?;
-        let events = read_events(file, path, file_bytes)?;
+        let events = read_events(file, path, file_bytes, schema_version)?;
         let mut last_time = 0.0;
         for (i, row) in events.iter().enumerate() {
             let at = |why: String| m(format!("/events row {i}: {why}"));
@@ -399,7 +417,11 @@ impl Recording {
                 .dataset("events")
                 .map_err(|_| m("missing dataset '/events'".into()))?;
             let stored = read_text(&ds, "sha256", path)?;
-            let actual = events_sha256(&events);
+            let actual = if schema_version >= 3 {
+                events_sha256(&events)
+            } else {
+                events_sha256_v2(&events)
+            };
             if stored != actual {
                 return Err(m(format!(
                     "the rows of '/events' do not match their checksum (attribute 'sha256' {stored}, the rows give {actual}): the recording was changed or damaged"

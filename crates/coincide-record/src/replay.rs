@@ -59,6 +59,9 @@ fn same(a: &Request, b: &Request, tolerance_rad: f64) -> bool {
                 delta_rad: db,
             },
         ) => ja == jb && (da - db).abs() <= tolerance_rad,
+        (Request::Roll { delta_rad: da }, Request::Roll { delta_rad: db }) => {
+            (da - db).abs() <= tolerance_rad
+        }
         (Request::Seek(a), Request::Seek(b)) => {
             a.joint == b.joint
                 && a.until == b.until
@@ -110,7 +113,7 @@ pub(crate) fn follows(
         return Ok(());
     };
     let (moved, by) = match *request {
-        Request::Read => (None, 0.0),
+        Request::Read | Request::Roll { .. } => (None, 0.0),
         Request::Move { joint, delta_rad } => (Some(joint), delta_rad),
         Request::Seek(seek) => (
             Some(seek.joint),
@@ -134,6 +137,25 @@ pub(crate) fn follows(
                 j.name()
             ));
         }
+    }
+    // The roll register: a roll turns it by its rotation within a roll half-step;
+    // nothing else turns it. (A rig without a roll records none.)
+    if let (Some(now), Some(before)) = (obs.roll_rad, prev.roll_rad) {
+        let change = now - before;
+        let (want, slack) = match *request {
+            Request::Roll { delta_rad } => {
+                (delta_rad, 1.0 / arm.wrist.roll_half_steps_per_rad() + 1e-9)
+            }
+            _ => (0.0, 1e-12 + 1e-15 * before.abs()),
+        };
+        let off = (change - want).abs();
+        if off.is_nan() || off > slack {
+            return Err(format!(
+                "the roll register moved {change:+.9} rad, but the request turns it {want:+.9} rad: the recorded registers do not follow from the request"
+            ));
+        }
+    } else if matches!(request, Request::Roll { .. }) {
+        return Err("a roll's row and the one before need the roll register (reg_roll_rad)".into());
     }
     match *request {
         Request::Read if obs.fired != prev.fired => {

@@ -18,11 +18,12 @@ pub struct EventRow {
     /// The phase's cycle (`lift`, `step1`, `step2`, `back_*`) or reading (`retreat`,
     /// `reread`); 0 for the others.
     pub cycle: u32,
-    /// 0 read, 1 move, 2 seek.
+    /// 0 read, 1 move, 2 seek, 3 roll (version 3).
     pub request: u8,
-    /// 0 waist, 1 shoulder, 2 elbow; 255 for a read.
+    /// 0 waist, 1 shoulder, 2 elbow; 255 for a read or a roll.
     pub joint: u8,
-    /// The move's rotation or the seek's signed travel bound (rad); 0 for a read.
+    /// The move's rotation, the seek's signed travel bound or the roll (rad); 0 for a
+    /// read.
     pub delta_rad: f64,
     /// The seek's wanted state: 1 fired, 2 released; 0 otherwise.
     pub until: u8,
@@ -47,7 +48,76 @@ pub struct EventRow {
     pub true_waist_rad: f64,
     pub true_shoulder_rad: f64,
     pub true_elbow_rad: f64,
+    /// Version 3: the wrist roll's register after the request (rad, from the rig's
+    /// register zero); NaN where the rig has no roll (and in rows of older versions).
+    pub reg_roll_rad: f64,
+    /// Version 3: the rig's true wrist roll (rad); NaN where unknown.
+    pub true_roll_rad: f64,
+    /// Version 3: for a found seek, the signal (V) at the half-step before the switch
+    /// (`Observation::signal_held_v`, fed back by a replay); NaN otherwise.
+    pub signal_held_v: f64,
 }
+
+/// A row of a version 1 or 2 recording: the first 21 fields of [`EventRow`].
+#[derive(hdf5::H5Type, Debug, Clone, Copy, PartialEq)]
+#[repr(C)]
+pub(crate) struct EventRowV2 {
+    index: u32,
+    time_s: f64,
+    phase: u8,
+    cycle: u32,
+    request: u8,
+    joint: u8,
+    delta_rad: f64,
+    until: u8,
+    reg_waist_rad: f64,
+    reg_shoulder_rad: f64,
+    reg_elbow_rad: f64,
+    reg_waist_half_steps: i64,
+    reg_shoulder_half_steps: i64,
+    reg_elbow_half_steps: i64,
+    fired: u8,
+    seek_outcome: u8,
+    seek_travel_rad: f64,
+    signal_v: f64,
+    true_waist_rad: f64,
+    true_shoulder_rad: f64,
+    true_elbow_rad: f64,
+}
+
+impl From<EventRowV2> for EventRow {
+    fn from(r: EventRowV2) -> Self {
+        Self {
+            index: r.index,
+            time_s: r.time_s,
+            phase: r.phase,
+            cycle: r.cycle,
+            request: r.request,
+            joint: r.joint,
+            delta_rad: r.delta_rad,
+            until: r.until,
+            reg_waist_rad: r.reg_waist_rad,
+            reg_shoulder_rad: r.reg_shoulder_rad,
+            reg_elbow_rad: r.reg_elbow_rad,
+            reg_waist_half_steps: r.reg_waist_half_steps,
+            reg_shoulder_half_steps: r.reg_shoulder_half_steps,
+            reg_elbow_half_steps: r.reg_elbow_half_steps,
+            fired: r.fired,
+            seek_outcome: r.seek_outcome,
+            seek_travel_rad: r.seek_travel_rad,
+            signal_v: r.signal_v,
+            true_waist_rad: r.true_waist_rad,
+            true_shoulder_rad: r.true_shoulder_rad,
+            true_elbow_rad: r.true_elbow_rad,
+            reg_roll_rad: f64::NAN,
+            true_roll_rad: f64::NAN,
+            signal_held_v: f64::NAN,
+        }
+    }
+}
+
+/// The fields of a version 1 or 2 row: the first 21 of [`FIELDS`].
+pub(crate) const V2_FIELDS: usize = 21;
 
 /// The largest cycle or reading number a row may carry.
 const MAX_CYCLE: u32 = 1_000_000;
@@ -59,12 +129,23 @@ const MAX_REGISTER_RAD: f64 = 1000.0;
 /// volts; anything beyond a kilovolt is not a measurement but a damaged or made-up file.
 pub const MAX_SIGNAL_V: f64 = 1e3;
 
-/// SHA-256 (hex) of rows in the schema's canonical byte form: each row's 21 fields in
-/// the schema's order, little-endian, packed (the `/events` attribute `sha256` of a
-/// version-2 recording). In NumPy: `np.asarray(rows, dtype=np.dtype(FIELDS)).tobytes()`
-/// with the fields little-endian and in order.
+/// SHA-256 (hex) of rows in the schema's canonical byte form: each row's 24 fields in
+/// the schema's order, little-endian, packed (165 bytes a row: the `/events` attribute
+/// `sha256` of a version-3 recording). In NumPy:
+/// `np.asarray(rows, dtype=np.dtype(FIELDS)).tobytes()` with the fields little-endian
+/// and in order.
 pub fn events_sha256(rows: &[EventRow]) -> String {
-    let mut bytes = Vec::with_capacity(rows.len() * 141);
+    canonical_sha256(rows, FIELDS.len())
+}
+
+/// The same over each row's first 21 fields (141 bytes a row): the `sha256` of a
+/// version-2 recording.
+pub fn events_sha256_v2(rows: &[EventRow]) -> String {
+    canonical_sha256(rows, V2_FIELDS)
+}
+
+fn canonical_sha256(rows: &[EventRow], fields: usize) -> String {
+    let mut bytes = Vec::with_capacity(rows.len() * 165);
     for r in rows {
         bytes.extend_from_slice(&r.index.to_le_bytes());
         bytes.extend_from_slice(&r.time_s.to_le_bytes());
@@ -95,12 +176,17 @@ pub fn events_sha256(rows: &[EventRow]) -> String {
         ] {
             bytes.extend_from_slice(&x.to_le_bytes());
         }
+        if fields > V2_FIELDS {
+            for x in [r.reg_roll_rad, r.true_roll_rad, r.signal_held_v] {
+                bytes.extend_from_slice(&x.to_le_bytes());
+            }
+        }
     }
     crate::sha256_hex(&bytes)
 }
 
 /// The fields of `/events` with their types, in the schema's order.
-pub(crate) const FIELDS: [(&str, hdf5::types::TypeDescriptor); 21] = {
+pub(crate) const FIELDS: [(&str, hdf5::types::TypeDescriptor); 24] = {
     use hdf5::types::{FloatSize::U8 as F8, IntSize, TypeDescriptor as T};
     [
         ("index", T::Unsigned(IntSize::U4)),
@@ -124,6 +210,9 @@ pub(crate) const FIELDS: [(&str, hdf5::types::TypeDescriptor); 21] = {
         ("true_waist_rad", T::Float(F8)),
         ("true_shoulder_rad", T::Float(F8)),
         ("true_elbow_rad", T::Float(F8)),
+        ("reg_roll_rad", T::Float(F8)),
+        ("true_roll_rad", T::Float(F8)),
+        ("signal_held_v", T::Float(F8)),
     ]
 };
 
@@ -220,6 +309,7 @@ impl EventRow {
         let (request, joint, delta_rad, until) = match ev.request {
             Request::Read => (0, 255, 0.0, 0),
             Request::Move { joint, delta_rad } => (1, joint_code(joint), delta_rad, 0),
+            Request::Roll { delta_rad } => (3, 255, delta_rad, 0),
             Request::Seek(s) => (
                 2,
                 joint_code(s.joint),
@@ -262,6 +352,9 @@ impl EventRow {
             true_waist_rad: truth.waist_rad,
             true_shoulder_rad: truth.shoulder_rad,
             true_elbow_rad: truth.elbow_rad,
+            reg_roll_rad: o.roll_rad.unwrap_or(f64::NAN),
+            true_roll_rad: ev.truth_roll_rad.unwrap_or(f64::NAN),
+            signal_held_v: o.signal_held_v.unwrap_or(f64::NAN),
         }
     }
 
@@ -300,6 +393,12 @@ impl EventRow {
             }
             Request::Move { .. } if self.until != 0 => {
                 return Err(format!("until = {}: only a seek has one (0)", self.until))
+            }
+            Request::Roll { .. } if self.joint != 255 || self.until != 0 => {
+                return Err(format!(
+                    "a roll has joint = 255 and until = 0, not {}, {}",
+                    self.joint, self.until
+                ))
             }
             _ => {}
         }
@@ -356,6 +455,25 @@ impl EventRow {
                 "the true pose {truth:?}: three finite angles, or three NaN"
             ));
         }
+        for (name, r) in [
+            ("reg_roll_rad", self.reg_roll_rad),
+            ("true_roll_rad", self.true_roll_rad),
+        ] {
+            if !(r.is_nan() || (r.is_finite() && r.abs() <= MAX_REGISTER_RAD)) {
+                return Err(format!(
+                    "{name} = {r}: a finite angle within ±{MAX_REGISTER_RAD} rad, or NaN"
+                ));
+            }
+        }
+        if self.request == 3 && self.reg_roll_rad.is_nan() {
+            return Err("a roll's row needs the roll register (reg_roll_rad)".into());
+        }
+        let h = self.signal_held_v;
+        if !(h.is_nan() || (h.is_finite() && h.abs() <= MAX_SIGNAL_V && self.seek_outcome == 1)) {
+            return Err(format!(
+                "signal_held_v = {h}: a voltage within ±{MAX_SIGNAL_V} V on a found seek's row, NaN otherwise"
+            ));
+        }
         Ok(())
     }
 
@@ -403,8 +521,11 @@ impl EventRow {
                     }
                 },
             })),
+            3 => Ok(Request::Roll {
+                delta_rad: self.delta_rad,
+            }),
             r => Err(format!(
-                "request = {r}: not a request code (0 read, 1 move, 2 seek)"
+                "request = {r}: not a request code (0 read, 1 move, 2 seek, 3 roll)"
             )),
         }
     }
@@ -443,9 +564,14 @@ impl EventRow {
             fired,
             seek,
             signal_v: self.signal_v.is_finite().then_some(self.signal_v),
-            signal_held_v: None,
-            roll_rad: None,
+            signal_held_v: self.signal_held_v.is_finite().then_some(self.signal_held_v),
+            roll_rad: self.reg_roll_rad.is_finite().then_some(self.reg_roll_rad),
         })
+    }
+
+    /// The true wrist roll (rad), where the row has one.
+    pub fn truth_roll(&self) -> Option<f64> {
+        self.true_roll_rad.is_finite().then_some(self.true_roll_rad)
     }
 
     /// The true pose, where the row has one.

@@ -294,7 +294,7 @@ impl Recorder {
         put_text(
             &events,
             "codes",
-            "request: 0 read, 1 move, 2 seek; joint: 0 waist, 1 shoulder, 2 elbow, 255 none; \
+            "request: 0 read, 1 move, 2 seek, 3 roll; joint: 0 waist, 1 shoulder, 2 elbow, 255 none; \
              until: 0 none, 1 fired, 2 released; seek_outcome: 0 none, 1 found, 2 exhausted",
         )?;
         put_text(&events, "sha256", &row::events_sha256(&self.rows))?;

@@ -243,3 +243,248 @@ fn a_second_writer_is_refused_while_the_first_holds_the_path() {
     Recorder::create(&path, &header(), &ArmConfig::teachmover()).unwrap();
     assert!(path.exists());
 }
+
+/// Records a stepped run whose wrist rolls at the end (the roll's own play, a true mount
+/// offset) and whose found seeks carry a held signal; the events as recorded.
+fn record_v3(path: &Path, with_roll: bool) -> Vec<Event> {
+    let arm = ArmConfig::teachmover();
+    let start = Joints::from_deg(-8.0, 38.0, 280.0);
+    let mut rig = SteppedRig::new(
+        arm.clone(),
+        TargetDescriptor::teachmover_t(),
+        IdealSensor::new(8.0),
+        Actuators {
+            backlash_half_steps: [2, 2, 2],
+            roll_backlash_half_steps: 3,
+            ..Default::default()
+        },
+        start,
+    )
+    .with_mount_offset([0.8, -0.4])
+    .unwrap();
+    let mut recorder = Recorder::create(path, &header(), &arm).unwrap();
+    let mut events: Vec<Event> = Vec::new();
+    let keep = |e: &Event, recorder: &mut Recorder, events: &mut Vec<Event>| {
+        let mut e = e.clone();
+        if matches!(
+            e.observation.seek,
+            Some(coincide_engine::SeekOutcome::Found { .. })
+        ) {
+            // A held signal of its own on every found seek (the ideal sensor has none).
+            e.observation.signal_held_v = Some(0.25 + 1e-3 * f64::from(e.index));
+        }
+        recorder.record(&e).unwrap();
+        events.push(e);
+    };
+    let outcome = run(&mut engine(), &mut rig, |e| {
+        keep(e, &mut recorder, &mut events)
+    })
+    .unwrap();
+    if with_roll {
+        for (k, deg) in [30.0f64, -30.0].into_iter().enumerate() {
+            let request = Request::Roll {
+                delta_rad: deg.to_radians(),
+            };
+            let observation = coincide_engine::Rig::execute(&mut rig, &request).unwrap();
+            let e = Event {
+                index: events.len() as u32,
+                phase: events.last().unwrap().phase,
+                request,
+                observation,
+                truth: coincide_engine::Rig::truth(&rig),
+                truth_roll_rad: coincide_engine::Rig::truth_roll(&rig),
+                signal_v: None,
+            };
+            assert_eq!(e.index as usize, events.len(), "{k}");
+            keep(&e, &mut recorder, &mut events);
+        }
+    }
+    recorder
+        .finish(&RunResult {
+            status: "ok".into(),
+            error: String::new(),
+            outcome_json: serde_json::to_string(&outcome).unwrap(),
+            summary_json: "{}".into(),
+        })
+        .unwrap();
+    events
+}
+
+#[test]
+fn a_version_3_recording_carries_the_roll_and_the_held_signal_and_replays() {
+    let path = scratch("v3.h5");
+    let events = record_v3(&path, true);
+    let r = Recording::open(&path).unwrap();
+    assert_eq!(r.schema_version, 3);
+    assert_eq!(r.events.len(), events.len());
+    for (row, ev) in r.events.iter().zip(&events) {
+        assert_eq!(row.request().unwrap(), ev.request);
+        // The observation as the rig gave it: roll register and held signal included.
+        assert_eq!(row.observation().unwrap(), ev.observation);
+        assert_eq!(row.truth(), ev.truth);
+        assert_eq!(row.truth_roll(), ev.truth_roll_rad);
+    }
+    let held = r
+        .events
+        .iter()
+        .filter(|e| !e.signal_held_v.is_nan())
+        .count();
+    assert!(held > 5, "{held} found seeks");
+    // The two rolls: 128 half-steps out and back; the play of 3 leaves the true roll 3
+    // half-steps behind the register on the way out and at 0 on the way back.
+    let per_rad = ArmConfig::teachmover().wrist.roll_half_steps_per_rad();
+    let n = r.events.len();
+    let (out, back) = (&r.events[n - 2], &r.events[n - 1]);
+    assert_eq!(out.request, 3);
+    assert!((out.reg_roll_rad * per_rad - 128.0).abs() < 1e-9);
+    assert!((out.true_roll_rad * per_rad - 125.0).abs() < 1e-9);
+    assert!((back.reg_roll_rad * per_rad).abs() < 1e-9);
+    assert!((back.true_roll_rad * per_rad).abs() < 1e-9);
+    // The checksum covers the new fields: a roll register changed in the file is refused.
+    {
+        let f = hdf5::File::open_rw(&path).unwrap();
+        let ds = f.dataset("events").unwrap();
+        let mut rows = ds.read_raw::<EventRow>().unwrap();
+        rows[n - 1].reg_roll_rad += 1e-6;
+        ds.write_raw(&rows).unwrap();
+    }
+    let e = Recording::open(&path).unwrap_err();
+    assert!(e.to_string().contains("do not match their checksum"), "{e}");
+
+    // The run without the rolls replays, its held signals fed back to the engine.
+    let path = scratch("v3-run.h5");
+    let events = record_v3(&path, false);
+    let r = Recording::open(&path).unwrap();
+    let report = replay(&mut engine(), &r.events, &ArmConfig::teachmover(), 0.0);
+    assert_eq!(report.matched, events.len());
+    assert!(matches!(report.end, ReplayEnd::Finished(_)), "{report:?}");
+}
+
+#[test]
+fn a_roll_row_and_a_held_signal_are_checked_in_the_row() {
+    let path = scratch("v3-rows.h5");
+    record_v3(&path, true);
+    let rows = Recording::open(&path).unwrap().events;
+    let n = rows.len();
+    // A roll without its register, or a held signal on a row that is not a found seek,
+    // is refused by the row's own checks.
+    let mut r = rows[n - 1];
+    r.reg_roll_rad = f64::NAN;
+    assert!(r.check().unwrap_err().contains("reg_roll_rad"));
+    let mut r = rows[0];
+    r.signal_held_v = 1.0;
+    assert!(r.check().unwrap_err().contains("signal_held_v"));
+    let mut r = rows[n - 1];
+    r.joint = 1;
+    assert!(r.check().unwrap_err().contains("a roll has joint = 255"));
+}
+
+/// A field of a version 1 or 2 row (the schema's first 21), for writing one.
+#[derive(hdf5::H5Type, Clone, Copy)]
+#[repr(C)]
+struct RowV2 {
+    index: u32,
+    time_s: f64,
+    phase: u8,
+    cycle: u32,
+    request: u8,
+    joint: u8,
+    delta_rad: f64,
+    until: u8,
+    reg_waist_rad: f64,
+    reg_shoulder_rad: f64,
+    reg_elbow_rad: f64,
+    reg_waist_half_steps: i64,
+    reg_shoulder_half_steps: i64,
+    reg_elbow_half_steps: i64,
+    fired: u8,
+    seek_outcome: u8,
+    seek_travel_rad: f64,
+    signal_v: f64,
+    true_waist_rad: f64,
+    true_shoulder_rad: f64,
+    true_elbow_rad: f64,
+}
+
+/// Rewrites a recording as version 2: its rows without the roll and the held signal,
+/// its checksum over the first 21 fields.
+fn as_version_2(path: &Path) {
+    let f = hdf5::File::open_rw(path).unwrap();
+    let rows = f.dataset("events").unwrap().read_raw::<EventRow>().unwrap();
+    let old: Vec<RowV2> = rows
+        .iter()
+        .map(|r| RowV2 {
+            index: r.index,
+            time_s: r.time_s,
+            phase: r.phase,
+            cycle: r.cycle,
+            request: r.request,
+            joint: r.joint,
+            delta_rad: r.delta_rad,
+            until: r.until,
+            reg_waist_rad: r.reg_waist_rad,
+            reg_shoulder_rad: r.reg_shoulder_rad,
+            reg_elbow_rad: r.reg_elbow_rad,
+            reg_waist_half_steps: r.reg_waist_half_steps,
+            reg_shoulder_half_steps: r.reg_shoulder_half_steps,
+            reg_elbow_half_steps: r.reg_elbow_half_steps,
+            fired: r.fired,
+            seek_outcome: r.seek_outcome,
+            seek_travel_rad: r.seek_travel_rad,
+            signal_v: r.signal_v,
+            true_waist_rad: r.true_waist_rad,
+            true_shoulder_rad: r.true_shoulder_rad,
+            true_elbow_rad: r.true_elbow_rad,
+        })
+        .collect();
+    f.unlink("events").unwrap();
+    let ds = f
+        .new_dataset::<RowV2>()
+        .shape(old.len())
+        .create("events")
+        .unwrap();
+    ds.write_raw(&old).unwrap();
+    let sha: hdf5::types::VarLenUnicode = coincide_record::events_sha256_v2(&rows).parse().unwrap();
+    ds.new_attr::<hdf5::types::VarLenUnicode>()
+        .create("sha256")
+        .unwrap()
+        .write_scalar(&sha)
+        .unwrap();
+    f.attr("schema_version")
+        .unwrap()
+        .write_scalar(&2u32)
+        .unwrap();
+}
+
+#[test]
+fn a_version_2_recording_still_reads_and_replays() {
+    let path = scratch("v2.h5");
+    let events = record(&path);
+    as_version_2(&path);
+    let r = Recording::open(&path).unwrap();
+    assert_eq!(r.schema_version, 2);
+    for (row, ev) in r.events.iter().zip(&events) {
+        assert!(row.reg_roll_rad.is_nan() && row.true_roll_rad.is_nan());
+        assert!(row.signal_held_v.is_nan());
+        let o = row.observation().unwrap();
+        assert_eq!(o.registers, ev.observation.registers);
+        assert_eq!(
+            (o.fired, o.seek),
+            (ev.observation.fired, ev.observation.seek)
+        );
+        assert_eq!(o.roll_rad, None);
+    }
+    let report = replay(&mut engine(), &r.events, &ArmConfig::teachmover(), 0.0);
+    assert_eq!(report.matched, events.len());
+    assert!(matches!(report.end, ReplayEnd::Finished(_)), "{report:?}");
+    // Its checksum is the version-2 one: a changed row is refused.
+    {
+        let f = hdf5::File::open_rw(&path).unwrap();
+        let ds = f.dataset("events").unwrap();
+        let mut rows = ds.read_raw::<RowV2>().unwrap();
+        rows[2].time_s += 1e-3;
+        ds.write_raw(&rows).unwrap();
+    }
+    let e = Recording::open(&path).unwrap_err();
+    assert!(e.to_string().contains("do not match their checksum"), "{e}");
+}

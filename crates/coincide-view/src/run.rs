@@ -759,6 +759,7 @@ impl RunView {
                 .collect();
             let (kind, joint, until) = match request {
                 Request::Read => ("read", None, None),
+                Request::Roll { .. } => ("roll", None, None),
                 Request::Move { joint, .. } => ("move", Some(joint_name(joint)), None),
                 Request::Seek(s) => (
                     "seek",

@@ -333,11 +333,60 @@ fn simulation_options_and_live_settings_go_with_their_rig() {
         ["--backlash", "2"],
         ["--sensor", "ideal"],
         ["--missed-steps", "0.1"],
+        ["--mount-offset", "0.5,0"],
     ] {
         let mut args = vec!["init", "--rig", "live", "--port", "/dev/null"];
         args.extend(extra);
         bad_input(&args, &format!("{} is for a simulated rig", extra[0]));
     }
+}
+
+#[test]
+fn a_mount_offset_is_two_lengths_of_a_few_millimetres() {
+    for (value, says) in [
+        ("9,0", "a mount offset is at most 5 mm"),
+        ("3.6,3.6", "5.091 mm off the roll axis"),
+        ("1", "two numbers, X and Y"),
+        ("1,2,3", "two numbers, X and Y"),
+        ("nan,0", "finite numbers"),
+        ("1e400,0", "finite numbers"),
+        ("x,y", "finite numbers"),
+    ] {
+        for command in ["init", "emulate"] {
+            let args = [
+                command,
+                "--rig",
+                "sim",
+                "--sensor",
+                "ideal",
+                "--mount-offset",
+                value,
+            ];
+            let args: Vec<&str> = if command == "emulate" {
+                args.iter()
+                    .copied()
+                    .filter(|a| *a != "--rig" && *a != "sim")
+                    .collect()
+            } else {
+                args.to_vec()
+            };
+            let err = bad_input(&args, says);
+            assert!(err.contains("--mount-offset"), "{err}");
+        }
+    }
+    bad_input(
+        &[
+            "study",
+            "repeatability",
+            "--runs",
+            "1",
+            "--sensor",
+            "ideal",
+            "--mount-offset",
+            "1,0",
+        ],
+        "a study does not take it",
+    );
 }
 
 #[test]

@@ -94,6 +94,7 @@ impl InitArgs {
                 (self.sim.missed_steps > 0.0, "--missed-steps"),
                 (self.sim.dead_sensor, "--dead-sensor"),
                 (self.sim.artwork.is_some(), "--artwork"),
+                (self.sim.mount_offset.is_some(), "--mount-offset"),
             ] {
                 if given {
                     return Err(CliError::bad_input(format!(

@@ -279,6 +279,12 @@ pub struct SimArgs {
     /// uncertain start the engine stops when the signal does not rise.
     #[arg(long)]
     pub dead_sensor: bool,
+    /// Simulation truth: the sensor package's centre sits this far off the wrist's roll
+    /// axis (mm, X along the arm's plane away from the waist, Y across it, at roll 0;
+    /// within 5 mm of the axis). The engine is not told (it believes the arm file's
+    /// wrist.mount_offset_mm, 0,0); only a roll of the wrist shows it.
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    pub mount_offset: Option<String>,
     /// Edge compensation: where the physical sensor switches relative to the report's
     /// ideal sensor (its trigger height over this paper, its release before line A and
     /// line B), applied by the engine at each fix and in the final pose. `model`: computed
@@ -342,10 +348,43 @@ impl SimArgs {
             artwork,
             inks,
             dead_sensor: self.dead_sensor,
+            true_mount_offset_mm: self
+                .mount_offset
+                .as_deref()
+                .map(parse_mount_offset)
+                .transpose()?,
             settings,
             ..RunSpec::default()
         })
     }
+}
+
+/// `--mount-offset X,Y` (mm): two finite numbers within
+/// [`coincide_arm::MAX_MOUNT_OFFSET_MM`] of the roll axis.
+pub fn parse_mount_offset(text: &str) -> Result<[f64; 2], Error> {
+    let bad = |why: &str| {
+        Error::out_of_range(
+            "--mount-offset",
+            coincide_arm::escape_text(text),
+            format!("{why}; give X,Y in mm, e.g. --mount-offset 0.5,-0.25"),
+        )
+    };
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let [x, y] = parts[..] else {
+        return Err(bad("two numbers, X and Y, separated by a comma"));
+    };
+    let num = |v: &str| v.parse::<f64>().ok().filter(|n| n.is_finite());
+    let (Some(x), Some(y)) = (num(x), num(y)) else {
+        return Err(bad("X and Y must be finite numbers (mm)"));
+    };
+    let max = coincide_arm::MAX_MOUNT_OFFSET_MM;
+    if x.hypot(y) > max {
+        return Err(bad(&format!(
+            "{:.3} mm off the roll axis; a mount offset is at most {max} mm",
+            x.hypot(y)
+        )));
+    }
+    Ok([x, y])
 }
 
 /// `--compensation model|none|FILE`: a file's edge model goes into the engine's

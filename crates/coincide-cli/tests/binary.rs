@@ -405,3 +405,53 @@ fn sigterm_during_merge_leaves_no_partial_file() {
     assert!(partial().is_empty(), "left {:?}", partial());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `init --rig sim --sensor ideal --format json` with `extra`, parsed.
+fn init_json(extra: &[&str]) -> serde_json::Value {
+    let mut args = vec![
+        "init", "--rig", "sim", "--sensor", "ideal", "--format", "json",
+    ];
+    args.extend(extra);
+    let o = coincide(&args);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_true_mount_offset_moves_the_sensed_point_and_the_engine_does_not_know() {
+    let plain = init_json(&[]);
+    let x = |j: &serde_json::Value| j["error_um"]["x"].as_f64().unwrap();
+    let waist = |j: &serde_json::Value| j["final_pose"]["waist_deg"].as_f64().unwrap();
+    // Along the arm's plane: the sensor, 0.5 mm farther out than the engine believes,
+    // reaches line B with W 0.5 mm short of it, so the true wrist lies 0.5 mm inside the
+    // reported one, to within an elbow half-step of hand motion (0.27 mm).
+    for (offset, shift_um) in [("0.5,0", -500.0), ("-0.5,0", 500.0), ("1,0", -1000.0)] {
+        let moved = init_json(&["--mount-offset", offset]);
+        let d = x(&moved) - x(&plain);
+        assert!((d - shift_um).abs() < 270.0, "{offset}: Δx {d} µm");
+    }
+    // Across it (counter-clockwise): line A is reached 0.5 mm early, so the waist ends
+    // 0.5 mm / R clockwise (R about the wrist's radius: line A is sought a little
+    // farther out), within 1.5 waist half-steps (0.076°): each run's fix is quantized to
+    // the half-step, so their difference is within one, and R is approximate.
+    let r = plain["wrist_mm"]["x"].as_f64().unwrap();
+    for (offset, sign) in [("0,0.5", -1.0), ("0,-0.5", 1.0)] {
+        let moved = init_json(&["--mount-offset", offset]);
+        let d = waist(&moved) - waist(&plain);
+        let want = sign * (0.5 / r).to_degrees();
+        assert!(
+            (d - want).abs() < 0.076,
+            "{offset}: Δwaist {d}° (want {want}°)"
+        );
+        assert_eq!(
+            x(&moved),
+            x(&plain),
+            "{offset}: the radial fix does not move"
+        );
+    }
+}

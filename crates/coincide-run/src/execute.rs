@@ -63,6 +63,24 @@ pub fn check(spec: &RunSpec) -> Result<(), Error> {
             "every angle must be a finite number",
         ));
     }
+    if let Some([dx, dy]) = spec.true_mount_offset_mm {
+        if !(dx.is_finite() && dy.is_finite() && dx.hypot(dy) <= coincide_arm::MAX_MOUNT_OFFSET_MM)
+        {
+            return Err(Error::out_of_range(
+                "--mount-offset",
+                format!("[{dx}, {dy}] mm"),
+                format!(
+                    "two finite lengths (mm) within {} mm of the roll axis",
+                    coincide_arm::MAX_MOUNT_OFFSET_MM
+                ),
+            ));
+        }
+        if spec.rig == RigKind::Live {
+            return Err(Error::Conflict(
+                "--mount-offset is for a simulated rig: a robot's true mount offset is unknown (give the emulator its own with `coincide emulate --mount-offset`)".into(),
+            ));
+        }
+    }
     if spec.rig == RigKind::Live && spec.true_start_deg.is_some() {
         return Err(Error::Conflict(
             "--true-start is for a simulated rig: a robot's true start is unknown (give the emulator its own with `coincide emulate --true-start`)".into(),
@@ -142,7 +160,8 @@ pub fn build_rig(
             // Continuous seeks, no play, the ideal sensor: the model is all zero.
             crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
-            let rig = AnalyticRig::new(s.arm.clone(), target, ideal, spec.true_start());
+            let rig = AnalyticRig::new(s.arm.clone(), target, ideal, spec.true_start())
+                .with_mount_offset(spec.true_mount_offset());
             (Box::new(rig), SensorReport::ideal(&s), s)
         }
         RigKind::Sim => {
@@ -244,7 +263,7 @@ fn live_rig(
                 }
             ),
         },
-        live: live.config.clone(),
+        live: Box::new(live.config.clone()),
     };
     let mut rig = LiveRig::connect(
         s.arm.clone(),
@@ -429,6 +448,17 @@ pub fn execute(
     Ok(report)
 }
 
+/// A rig's failure before the first request (the sensor at the start pose).
+fn start_error(e: coincide_engine::RigError) -> Error {
+    Error::Run {
+        source: coincide_engine::RunError::Rig {
+            phase: Phase::ReadStart,
+            source: e,
+        },
+        pose: None,
+    }
+}
+
 /// The stepped rig of a simulated `spec` (its rig kind aside): at the start, with the
 /// ideal or the physical sensor, the settings' sensing floor raised to the sensor's.
 pub fn stepped_rig(
@@ -451,7 +481,9 @@ pub fn stepped_rig(
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
             crate::compensation::apply(spec.compensation, None, &mut s, &target, 1.0)?;
             let report = SensorReport::ideal(&s);
-            let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
+            let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start)
+                .with_mount_offset(spec.true_mount_offset())
+                .map_err(start_error)?;
             (rig, report, s)
         }
         SensorKind::Physical => {
@@ -469,13 +501,8 @@ pub fn stepped_rig(
             built.sensor.set_dead(spec.dead_sensor);
             let rig =
                 SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)
-                    .map_err(|e| Error::Run {
-                        source: coincide_engine::RunError::Rig {
-                            phase: Phase::ReadStart,
-                            source: e,
-                        },
-                        pose: None,
-                    })?;
+                    .and_then(|r| r.with_mount_offset(spec.true_mount_offset()))
+                    .map_err(start_error)?;
             (rig, SensorReport::Physical(Box::new(built.report)), s)
         }
     })

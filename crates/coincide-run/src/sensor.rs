@@ -100,7 +100,7 @@ pub enum SensorReport {
         sensor_port: Option<String>,
         /// How the trigger is read, in words.
         readout: String,
-        live: coincide_live::LiveConfig,
+        live: Box<coincide_live::LiveConfig>,
     },
 }
 

@@ -14,8 +14,9 @@ use crate::settings::Settings;
 /// The version of [`RunSpec`] this library writes. Version 1 is the layout before the
 /// field `spec_version` existed (no `artwork`, no `inks`); it reads unchanged. Before
 /// version 3, backend `cpu` named the reference integrator (now `reference`; `cpu` is
-/// the fast method): [`RunSpec::upgrade`] reads it so.
-pub const RUN_SPEC_VERSION: u32 = 4;
+/// the fast method): [`RunSpec::upgrade`] reads it so. Version 5 adds
+/// `true_mount_offset_mm` (absent before: the package centred on the roll axis).
+pub const RUN_SPEC_VERSION: u32 = 5;
 
 fn version_1() -> u32 {
     1
@@ -140,6 +141,11 @@ pub struct RunSpec {
     /// operator). Only the simulation knows it, and only to score the run.
     #[serde(default)]
     pub true_start_deg: Option<[f64; 3]>,
+    /// Where a simulated sensor package's centre really sits off the wrist's roll axis
+    /// (mm, the package frame at roll 0: along the arm's plane, across it); `None`: on
+    /// the axis. The engine believes the arm settings' `wrist.mount_offset_mm`. Version 5.
+    #[serde(default)]
+    pub true_mount_offset_mm: Option<[f64; 2]>,
     /// The rig's target has line A this far from the waist axis beyond the descriptor's
     /// e (mm); the engine assumes the descriptor.
     pub misplace_e_mm: f64,
@@ -201,6 +207,7 @@ impl Default for RunSpec {
             backend: Backend::Auto,
             start_deg: DEFAULT_START_DEG,
             true_start_deg: None,
+            true_mount_offset_mm: None,
             misplace_e_mm: 0.0,
             backlash_half_steps: DEFAULT_BACKLASH_HALF_STEPS,
             missed_steps: 0.0,
@@ -234,6 +241,11 @@ impl RunSpec {
     pub fn start(&self) -> Joints {
         let s = self.start_deg;
         Joints::from_deg(s[0], s[1], s[2])
+    }
+
+    /// Where a simulated sensor package truly sits off the roll axis (mm).
+    pub fn true_mount_offset(&self) -> [f64; 2] {
+        self.true_mount_offset_mm.unwrap_or([0.0, 0.0])
     }
 
     /// Where a simulated rig starts: the true start, or the estimate.

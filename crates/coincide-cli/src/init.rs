@@ -96,6 +96,7 @@ impl InitArgs {
                 (self.sim.artwork.is_some(), "--artwork"),
                 (self.sim.true_sensor.is_some(), "--true-sensor"),
                 (self.sim.true_inks.is_some(), "--true-inks"),
+                (self.sim.mount_offset.is_some(), "--mount-offset"),
             ] {
                 if given {
                     return Err(CliError::bad_input(format!(

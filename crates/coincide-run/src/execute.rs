@@ -91,6 +91,24 @@ pub fn check(spec: &RunSpec) -> Result<(), Error> {
             (RigKind::Sim, SensorKind::Physical) => {}
         }
     }
+    if let Some([dx, dy]) = spec.true_mount_offset_mm {
+        if !(dx.is_finite() && dy.is_finite() && dx.hypot(dy) <= coincide_arm::MAX_MOUNT_OFFSET_MM)
+        {
+            return Err(Error::out_of_range(
+                "--mount-offset",
+                format!("[{dx}, {dy}] mm"),
+                format!(
+                    "two finite lengths (mm) within {} mm of the roll axis",
+                    coincide_arm::MAX_MOUNT_OFFSET_MM
+                ),
+            ));
+        }
+        if spec.rig == RigKind::Live {
+            return Err(Error::Conflict(
+                "--mount-offset is for a simulated rig: a robot's true mount offset is unknown (give the emulator its own with `coincide emulate --mount-offset`)".into(),
+            ));
+        }
+    }
     if spec.rig == RigKind::Live && spec.true_start_deg.is_some() {
         return Err(Error::Conflict(
             "--true-start is for a simulated rig: a robot's true start is unknown (give the emulator its own with `coincide emulate --true-start`)".into(),
@@ -171,7 +189,8 @@ pub fn build_rig(
             // Continuous seeks, no play, the ideal sensor: the model is all zero.
             crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
-            let rig = AnalyticRig::new(s.arm.clone(), target, ideal, spec.true_start());
+            let rig = AnalyticRig::new(s.arm.clone(), target, ideal, spec.true_start())
+                .with_mount_offset(spec.true_mount_offset());
             (Box::new(rig), SensorReport::ideal(&s), s)
         }
         RigKind::Sim => {
@@ -280,7 +299,7 @@ fn live_rig(
                 }
             ),
         },
-        live: live.config.clone(),
+        live: Box::new(live.config.clone()),
     };
     let mut rig = LiveRig::connect(
         s.arm.clone(),
@@ -467,6 +486,17 @@ pub fn execute(
     Ok(report)
 }
 
+/// A rig's failure before the first request (the sensor at the start pose).
+fn start_error(e: coincide_engine::RigError) -> Error {
+    Error::Run {
+        source: coincide_engine::RunError::Rig {
+            phase: Phase::ReadStart,
+            source: e,
+        },
+        pose: None,
+    }
+}
+
 /// The stepped rig of a simulated `spec` (its rig kind aside): at the start, with the
 /// ideal or the physical sensor, the settings' sensing floor raised to the sensor's.
 /// With `--true-sensor` or `--true-inks` the rig's sensor is the true one; the engine's
@@ -500,6 +530,7 @@ fn stepped_rig_with_truth(
     let b = i64::from(spec.backlash_half_steps);
     let actuators = Actuators {
         backlash_half_steps: [b, b, b],
+        roll_backlash_half_steps: b,
         missed_step_probability: spec.missed_steps,
         seed: spec.seed,
     };
@@ -508,7 +539,9 @@ fn stepped_rig_with_truth(
             let ideal = IdealSensor::new(s.engine.trigger_height_mm);
             crate::compensation::apply(spec.compensation, None, &mut s, &target, 1.0)?;
             let report = SensorReport::ideal(&s);
-            let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start);
+            let rig = SteppedRig::new(s.arm.clone(), target, ideal, actuators, start)
+                .with_mount_offset(spec.true_mount_offset())
+                .map_err(start_error)?;
             (rig, report, s, None)
         }
         SensorKind::Physical => {
@@ -539,15 +572,13 @@ fn stepped_rig_with_truth(
                 }
             };
             built.sensor.set_dead(spec.dead_sensor);
+            // The engine reads the rig's own trigger: the thresholds set on it.
+            let t = built.sensor.sensor();
+            crate::compensation::use_signal(&mut s, spec.signal, Some((t.v_on(), t.v_off())));
             let rig =
                 SteppedRig::with_sensor(s.arm.clone(), Box::new(built.sensor), actuators, start)
-                    .map_err(|e| Error::Run {
-                        source: coincide_engine::RunError::Rig {
-                            phase: Phase::ReadStart,
-                            source: e,
-                        },
-                        pose: None,
-                    })?;
+                    .and_then(|r| r.with_mount_offset(spec.true_mount_offset()))
+                    .map_err(start_error)?;
             (
                 rig,
                 SensorReport::Physical(Box::new(built.report)),

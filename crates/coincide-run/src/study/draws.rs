@@ -337,6 +337,15 @@ impl Runner {
                     Some(t) => crate::execute::true_sensor(t, &settings, &printed)?,
                     None => b,
                 };
+                // The engine reads the rig's own trigger: the thresholds set on it.
+                let t = simulated.sensor.sensor();
+                let thresholds = Some((t.v_on(), t.v_off()));
+                for s in [Some(&mut settings), model_only.as_mut()]
+                    .into_iter()
+                    .flatten()
+                {
+                    crate::compensation::use_signal(s, physical.signal, thresholds);
+                }
                 (
                     Box::new(simulated.sensor),
                     SensorReport::Physical(Box::new(simulated.report)),
@@ -405,6 +414,7 @@ impl Runner {
         let b = i64::from(sim.backlash_half_steps);
         let actuators = Actuators {
             backlash_half_steps: [b, b, b],
+            roll_backlash_half_steps: b,
             missed_step_probability: sim.missed_step_probability,
             seed: draw.seed,
         };

@@ -30,6 +30,23 @@ fn init_json(extra: &[&str]) -> Value {
     coincide_json(&args)
 }
 
+/// The engine's settings less the trigger's thresholds, which are the rig's own
+/// electronics (the operator set them on the robot's sensor; the engine reads its switches
+/// through them: `--signal edges`), checked to be the simulated sensor's.
+fn engine_told(run: &Value) -> Value {
+    let mut engine = run["engine"].clone();
+    let thresholds = engine["edge_model"]["signal_thresholds_v"].take();
+    assert_eq!(
+        thresholds[0], run["sensor"]["v_on"],
+        "the rig's own threshold"
+    );
+    assert_eq!(
+        thresholds[1], run["sensor"]["v_off"],
+        "the rig's own threshold"
+    );
+    engine
+}
+
 fn error_x(v: &Value) -> f64 {
     v["error_um"]["x"].as_f64().unwrap()
 }
@@ -46,7 +63,7 @@ fn a_true_sensor_moves_the_error_and_the_engine_keeps_the_configured_one() {
     let truth = init_json(&["--true-sensor", &other]);
     let configured = init_json(&["--sensor-file", &other]);
     // The engine is told the configured sensor only.
-    assert_eq!(truth["engine"], matched["engine"]);
+    assert_eq!(engine_told(&truth), engine_told(&matched));
     assert_ne!(
         configured["engine"]["edge_model"],
         matched["engine"]["edge_model"]
@@ -109,7 +126,7 @@ fn true_inks_are_the_simulations_and_its_threshold_is_set_over_its_paper() {
     let inks = write(&dir, "inks.toml", "paper = 0.75\ncarbon-black = 0.12\n");
     let matched = init_json(&[]);
     let truth = init_json(&["--true-inks", &inks]);
-    assert_eq!(truth["engine"], matched["engine"]);
+    assert_eq!(engine_told(&truth), engine_told(&matched));
     assert_eq!(truth["sensor"]["paper_reflectance"], 0.75);
     assert_eq!(truth["sensor"]["ink_reflectance"], 0.12);
     assert_eq!(truth["truth"]["configured"]["paper_reflectance"], 0.85);

@@ -384,6 +384,7 @@ mod tests {
             line_b_mm: vec![-1.8, -1.85, -1.9],
             seek_step_half_steps: 0.0,
             takeup_deg: 0.0,
+            signal_thresholds_v: None,
         }
     }
 

@@ -76,3 +76,69 @@ pub fn python_with_h5py(test: &str) -> Option<std::path::PathBuf> {
     eprintln!("\n*** SKIPPED {test}: no python3 with h5py (apt-get install python3-h5py) ***\n");
     None
 }
+
+/// Opens an HDF5 file for writing as the tests edit recordings, without libhdf5's own
+/// `flock`, as `coincide-record` opens them. The tests share one process, and libhdf5
+/// opens files without `O_CLOEXEC`: with its lock, a child that another test spawns
+/// meanwhile (python3, sh, mkfifo) inherits the descriptor and holds the lock for its whole
+/// life, and the next open of the file fails with "unable to lock file, errno = 11".
+pub fn h5_open_rw(path: &std::path::Path) -> hdf5::File {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .open_rw(path)
+        .unwrap_or_else(|e| panic!("cannot open {} for writing: {e}", path.display()))
+}
+
+/// Creates an HDF5 file (truncating one there) without libhdf5's lock; see [`h5_open_rw`].
+pub fn h5_create(path: &std::path::Path) -> hdf5::File {
+    hdf5::File::with_options()
+        .with_fapl(|p| p.file_locking(false))
+        .create(path)
+        .unwrap_or_else(|e| panic!("cannot create {}: {e}", path.display()))
+}
+
+/// `fixtures/NAME` copied to `DIR/TO`, for a test to edit.
+pub fn copy_fixture(dir: &std::path::Path, name: &str, to: &str) -> std::path::PathBuf {
+    let f = dir.join(to);
+    std::fs::copy(fixtures_dir().join(name), &f)
+        .unwrap_or_else(|e| panic!("cannot copy fixture {name}: {e}"));
+    f
+}
+
+/// Rewrites row `index` of `/events` of the recording at `path` in place.
+pub fn tamper(
+    path: &std::path::Path,
+    index: usize,
+    change: impl FnOnce(&mut coincide_record::EventRow),
+) {
+    let f = h5_open_rw(path);
+    let ds = f
+        .dataset("events")
+        .unwrap_or_else(|e| panic!("no /events: {e}"));
+    let mut rows = ds
+        .read_raw::<coincide_record::EventRow>()
+        .unwrap_or_else(|e| panic!("cannot read /events: {e}"));
+    change(&mut rows[index]);
+    ds.write_raw(&rows)
+        .unwrap_or_else(|e| panic!("cannot write /events: {e}"));
+}
+
+/// Rewrites the text attribute `name` of `group` (the root where empty) in place.
+pub fn set_text(path: &std::path::Path, group: &str, name: &str, value: &str) {
+    let f = h5_open_rw(path);
+    let g;
+    let loc: &hdf5::Location = if group.is_empty() {
+        &f
+    } else {
+        g = f
+            .group(group)
+            .unwrap_or_else(|e| panic!("no group {group}: {e}"));
+        &g
+    };
+    let value: hdf5::types::VarLenUnicode = value
+        .parse()
+        .unwrap_or_else(|e| panic!("not HDF5 text: {e:?}"));
+    loc.attr(name)
+        .and_then(|a| a.write_scalar(&value))
+        .unwrap_or_else(|e| panic!("cannot write attribute {name}: {e}"));
+}

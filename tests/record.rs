@@ -3,8 +3,9 @@
 
 use std::path::{Path, PathBuf};
 
-use coincide_record::EventRow;
-use coincide_tests::{coincide, fixtures_dir, gpu_renderer, json, python_with_h5py, scratch_dir};
+use coincide_tests::{
+    coincide, fixtures_dir, gpu_renderer, json, python_with_h5py, scratch_dir, tamper,
+};
 
 fn fixtures() -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(fixtures_dir())
@@ -79,15 +80,6 @@ fn recorded_configurations_simulate_again_to_the_recorded_result() {
     }
 }
 
-/// Rewrites one row of `/events` of `path` in place.
-fn tamper(path: &Path, index: usize, change: impl FnOnce(&mut EventRow)) {
-    let f = hdf5::File::open_rw(path).unwrap();
-    let ds = f.dataset("events").unwrap();
-    let mut rows = ds.read_raw::<EventRow>().unwrap();
-    change(&mut rows[index]);
-    ds.write_raw(&rows).unwrap();
-}
-
 #[test]
 fn a_tampered_recording_is_caught_with_the_divergence_named() {
     let dir = scratch_dir("tampered");
@@ -130,7 +122,7 @@ fn a_tampered_recording_is_caught_with_the_divergence_named() {
     let f = dir.join("result.h5");
     std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
     {
-        let h = hdf5::File::open_rw(&f).unwrap();
+        let h = coincide_tests::h5_open_rw(&f);
         let attr = h.group("result").unwrap().attr("outcome_json").unwrap();
         let text: hdf5::types::VarLenUnicode = attr.read_scalar().unwrap();
         let mut o = json(text.as_str());
@@ -152,7 +144,7 @@ fn an_interrupted_recording_replays_what_it_holds_and_says_so() {
     let f = dir.join("incomplete.h5");
     std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &f).unwrap();
     {
-        let h = hdf5::File::open_rw(&f).unwrap();
+        let h = coincide_tests::h5_open_rw(&f);
         h.attr("complete").unwrap().write_scalar(&0u8).unwrap();
         h.attr("status")
             .unwrap()
@@ -197,8 +189,7 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
     );
 
     let foreign = dir.join("foreign.h5");
-    hdf5::File::create(&foreign)
-        .unwrap()
+    coincide_tests::h5_create(&foreign)
         .new_dataset::<f64>()
         .shape(3)
         .create("temperature")
@@ -209,8 +200,7 @@ fn files_that_are_not_readable_recordings_exit_2_naming_what_is_wrong() {
 
     let newer = dir.join("newer.h5");
     std::fs::copy(fixtures_dir().join("ideal-analytic.h5"), &newer).unwrap();
-    hdf5::File::open_rw(&newer)
-        .unwrap()
+    coincide_tests::h5_open_rw(&newer)
         .attr("schema_version")
         .unwrap()
         .write_scalar(&(coincide_record::SCHEMA_VERSION + 1))

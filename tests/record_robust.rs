@@ -7,12 +7,12 @@
 //! this test binary again, running `child_process_entry` with the arguments in
 //! `COINCIDE_TEST_CHILD_ARGS`, under a memory limit and a timeout.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use coincide_record::EventRow;
-use coincide_tests::{coincide, fixtures_dir, scratch_dir};
+use coincide_tests::{coincide, copy_fixture, fixtures_dir, scratch_dir, set_text, tamper};
 
 const CHILD_ENV: &str = "COINCIDE_TEST_CHILD_ARGS";
 
@@ -112,43 +112,11 @@ fn isolated(args: &[&str], limit: Duration) -> Isolated {
     }
 }
 
-fn copy_fixture(dir: &Path, name: &str, to: &str) -> PathBuf {
-    let f = dir.join(to);
-    std::fs::copy(fixtures_dir().join(name), &f).unwrap();
-    f
-}
-
-/// Rewrites one row of `/events` of `path` in place.
-fn tamper(path: &Path, index: usize, change: impl FnOnce(&mut EventRow)) {
-    let f = hdf5::File::open_rw(path).unwrap();
-    let ds = f.dataset("events").unwrap();
-    let mut rows = ds.read_raw::<EventRow>().unwrap();
-    change(&mut rows[index]);
-    ds.write_raw(&rows).unwrap();
-}
-
-/// Rewrites a text attribute of a (version-1) fixture in place.
-fn set_text(path: &Path, group: &str, name: &str, value: &str) {
-    let f = hdf5::File::open_rw(path).unwrap();
-    let g;
-    let loc: &hdf5::Location = if group.is_empty() {
-        &f
-    } else {
-        g = f.group(group).unwrap();
-        &g
-    };
-    loc.attr(name)
-        .unwrap()
-        .write_scalar(&value.parse::<hdf5::types::VarLenUnicode>().unwrap())
-        .unwrap();
-}
-
 #[test]
 fn a_recording_claiming_2_27_rows_is_refused_in_seconds_without_the_allocation() {
     let dir = scratch_dir("huge-rows");
     let f = copy_fixture(&dir, "ideal-analytic.h5", "huge.h5");
-    hdf5::File::open_rw(&f)
-        .unwrap()
+    coincide_tests::h5_open_rw(&f)
         .dataset("events")
         .unwrap()
         .resize(1usize << 27)
@@ -394,7 +362,7 @@ fn a_recording_missing_a_field_of_its_events_is_refused_not_read_as_zero() {
     let dir = scratch_dir("missing-field");
     let f = copy_fixture(&dir, "ideal-analytic.h5", "no-fired.h5");
     {
-        let h = hdf5::File::open_rw(&f).unwrap();
+        let h = coincide_tests::h5_open_rw(&f);
         let rows = h.dataset("events").unwrap().read_raw::<EventRow>().unwrap();
         let reduced: Vec<RowWithoutFired> = rows
             .iter()

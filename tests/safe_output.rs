@@ -3,45 +3,13 @@
 //! re-run commands: `coincide-view`'s `rerun_commands_are_shell_quoted_and_run_nothing_from_data`;
 //! the pages in a browser: `tests/browser/view.test.mjs`.)
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use coincide_record::EventRow;
 use coincide_target::TargetDescriptor;
-use coincide_tests::{coincide, fixtures_dir, scratch_dir};
+use coincide_tests::{coincide, copy_fixture, scratch_dir, set_text, tamper};
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-fn copy_fixture(dir: &Path, name: &str, to: &str) -> PathBuf {
-    let f = dir.join(to);
-    std::fs::copy(fixtures_dir().join(name), &f).unwrap();
-    f
-}
-
-/// Rewrites a text attribute of a (version-1) fixture in place.
-fn set_text(path: &Path, group: &str, name: &str, value: &str) {
-    let f = hdf5::File::open_rw(path).unwrap();
-    let g;
-    let loc: &hdf5::Location = if group.is_empty() {
-        &f
-    } else {
-        g = f.group(group).unwrap();
-        &g
-    };
-    loc.attr(name)
-        .unwrap()
-        .write_scalar(&value.parse::<hdf5::types::VarLenUnicode>().unwrap())
-        .unwrap();
-}
-
-/// Rewrites one row of `/events` of `path` in place.
-fn tamper(path: &Path, index: usize, change: impl FnOnce(&mut EventRow)) {
-    let f = hdf5::File::open_rw(path).unwrap();
-    let ds = f.dataset("events").unwrap();
-    let mut rows = ds.read_raw::<EventRow>().unwrap();
-    change(&mut rows[index]);
-    ds.write_raw(&rows).unwrap();
 }
 
 /// A terminal's escape sequences: an OSC that sets the window title (ended by BEL), a

@@ -115,6 +115,17 @@ impl std::ops::Sub for Joints {
     }
 }
 
+impl std::ops::Mul<f64> for Joints {
+    type Output = Joints;
+    fn mul(self, k: f64) -> Joints {
+        Joints::new(
+            self.waist_rad * k,
+            self.shoulder_rad * k,
+            self.elbow_rad * k,
+        )
+    }
+}
+
 /// Integer half-step counts, one per joint (the TeachMover's resolution).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, Serialize, Deserialize)]
 pub struct HalfSteps {

@@ -12,6 +12,7 @@ use coincide_run::{
     ArtworkFile, Backend, ConfigPaths, Error, RunSpec, SensorKind, Settings, DEFAULT_START_DEG,
 };
 
+mod calibrate;
 mod emulate;
 mod error;
 mod init;
@@ -76,6 +77,12 @@ pub struct Cli {
 pub enum Command {
     /// Run the initialization procedure from a start pose and report the coincidence pose.
     Init(init::InitArgs),
+    /// Measure on the target what the sensor's model cannot know (where it fires over
+    /// this paper, where it switches at lines A and B, the roll's half-differences) and
+    /// write a calibration file for `--compensation FILE`. Needs the analog signal and
+    /// the wrist roll: --rig sim, or --rig live with --sensor-port.
+    #[command(long_about = calibrate::LONG_ABOUT)]
+    Calibrate(calibrate::CalibrateArgs),
     /// Reproduce the report: Table 2-1, its figures, and a page of its claims vs the model.
     #[command(subcommand)]
     Paper(paper::PaperCommand),
@@ -132,7 +139,7 @@ impl ConfigFiles {
 }
 
 /// The engine's settings that options can change (over the engine file's).
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct EngineArgs {
     /// Shoulder/elbow cycles after the first step 2 [default: 3, or the engine file's].
     #[arg(long, value_name = "N")]
@@ -217,7 +224,7 @@ impl EngineArgs {
 
 /// The simulated arm and its sensor: the options `init`, `study` and `emulate` share,
 /// with one set of defaults.
-#[derive(Debug, Args)]
+#[derive(Debug, Clone, Args)]
 pub struct SimArgs {
     /// The sensor [default: physical; the analytic rig has only the ideal one].
     #[arg(long, value_enum)]
@@ -330,6 +337,14 @@ pub struct SimArgs {
 }
 
 impl SimArgs {
+    /// The configured sensor in words, as a calibration file's identity names it.
+    pub fn sensor_text(&self) -> String {
+        match &self.sensor_file {
+            Some(f) => format!("the sensor of {}", f.display()),
+            None => "the reference sensor".to_string(),
+        }
+    }
+
     /// A run specification of these options on the simulated rig from `start_deg`.
     pub fn spec(&self, start_deg: [f64; 3]) -> Result<RunSpec, Error> {
         let sensor_config = match &self.sensor_file {
@@ -359,10 +374,7 @@ impl SimArgs {
             )?),
             None => None,
         };
-        let sensor_text = match &self.sensor_file {
-            Some(f) => format!("the sensor of {}", f.display()),
-            None => "the reference sensor".to_string(),
-        };
+        let sensor_text = self.sensor_text();
         let compensation = parse_compensation(
             &self.compensation,
             &mut settings,
@@ -654,6 +666,7 @@ pub fn run(cli: &Cli, out: &mut dyn Write, err: &mut dyn Write) -> Result<(), Cl
     };
     match &cli.command {
         Command::Init(args) => init::run(args, ui, out, err),
+        Command::Calibrate(args) => calibrate::run(args, ui, out, err),
         Command::Paper(cmd) => paper::run(cmd, out, err),
         Command::Sensor(cmd) => sensor::run(cmd, ui, out, err),
         Command::Study(cmd) => study::run(cmd, ui, out, err),

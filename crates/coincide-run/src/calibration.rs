@@ -77,6 +77,21 @@ pub struct Measured {
     /// The fit's residual RMS (V).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub residual_rms_v: Option<f64>,
+    /// The package's centre off the roll axis across the arm's plane (mm), from the two
+    /// rolls' crossings of line A (`coincide calibrate`; the footprint taken as
+    /// symmetric about its baseline, as an emitter and a receiver on the baseline make it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mount_offset_y_mm: Option<Measurement>,
+    /// Along the arm's plane, the two rolls' half-difference at line B at the firing
+    /// height (mm): the mount offset plus the footprint's own asymmetry along its
+    /// baseline, which two rolls cannot tell apart.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub roll_half_difference_x_mm: Option<Measurement>,
+    /// The fit's residual RMS (µm) and the signal's noise at rest (V RMS).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual_rms_um: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise_v_rms: Option<f64>,
 }
 
 /// What a calibration was measured for.

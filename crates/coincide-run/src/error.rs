@@ -23,6 +23,13 @@ pub enum Error {
     /// Options that do not go together, or one missing: the message says which to add.
     #[error("{0}")]
     Conflict(String),
+    /// A calibration refused: its measurements do not fit, or the robot does not move
+    /// as commanded (bad input: the rig or its settings are at fault).
+    #[error("calibrate: {0}")]
+    Calibration(String),
+    /// A calibration stopped by the rig (a link, a motion).
+    #[error("calibrate: {0}")]
+    CalibrationFailed(String),
     /// A settings, target, sensor or placement file that did not load.
     #[error(transparent)]
     Config(#[from] coincide_arm::ConfigError),
@@ -92,6 +99,7 @@ impl Error {
         match self {
             Error::OutOfRange { .. }
             | Error::Conflict(_)
+            | Error::Calibration(_)
             | Error::Config(_)
             | Error::Artwork(_)
             | Error::SensorBlind { .. }
@@ -102,7 +110,10 @@ impl Error {
             Error::Render(e) => matches!(e, RenderError::BadArtwork { .. }),
             Error::Run { source, .. } => run_error_is_bad_input(source),
             Error::Record(e) => !matches!(e, coincide_record::RecordError::Write { .. }),
-            Error::Port { .. } | Error::Connect { .. } | Error::Write { .. } => false,
+            Error::Port { .. }
+            | Error::Connect { .. }
+            | Error::Write { .. }
+            | Error::CalibrationFailed(_) => false,
         }
     }
 

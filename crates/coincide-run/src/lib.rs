@@ -15,6 +15,7 @@
 //!   run that failed.
 #![warn(unreachable_pub)]
 
+pub mod calibrate;
 pub mod calibration;
 pub mod compensation;
 mod error;

@@ -1,0 +1,1019 @@
+//! `coincide calibrate`: measuring on the target what the model of the sensor cannot
+//! know, and writing it as a calibration file for `--compensation FILE`.
+//!
+//! **What is measured, and how.** After an initialization (which leaves the registers'
+//! work-space offsets known to about a millimetre), the arm scans the target's two lines
+//! half-step by half-step, reading the analog signal at each:
+//!
+//! - *Where each line really is, in joint space.* Across a straight edge the signal is
+//!   an affine function of the kernel's mass over the ink, whatever the paper's and the
+//!   ink's reflectance; it is half-way between its paper and ink levels where the line
+//!   splits the footprint's kernel in two halves. Turning the package half round (roll
+//!   0° and 180°) mirrors the footprint, its asymmetry and the mount offset about the roll
+//!   axis, so the mean of the two half-level crossings is where W itself is over the line.
+//!   No model of the optics enters.
+//! - *The absolute pose, hence every height.* Line B's crossings at face heights from
+//!   5 to 25 mm lie on one curve of the arm's joint space (W's radius = line B's radius);
+//!   its curvature fixes the shoulder's and the elbow's offsets (least squares with
+//!   `coincide-fit`), and with them the face's absolute height at every reading. Line A's
+//!   crossings fix the waist's offset.
+//! - *What the engine needs* (the edge model): where the trigger fires over this paper
+//!   (the signal crossing the on threshold on a shoulder descent, at its absolute
+//!   height), and where the bit releases at line A and line B at each face height around
+//!   it, at roll 0 as the initialization runs (the signal crossing the off threshold),
+//!   relative to the lines.
+//! - The half-difference of the two rolls' crossings: the mount offset plus the
+//!   footprint's own asymmetry, along each line's normal.
+//!
+//! The procedure is a plan of [`Scan`]s computed before anything moves; its motion and
+//! time are printed first. Every motion is checked against the joint limits and the
+//! lowest face height along it, with the pose estimate's uncertainty.
+
+use coincide_arm::{ArmConfig, Joint, Joints};
+use coincide_engine::{
+    run as run_engine, EdgeModel, Engine, Observation, Outcome, Request, Rig, RigError,
+};
+use coincide_fit::{FitOptions, FitReport, Parameter};
+use serde::Serialize;
+
+use crate::calibration::{
+    CalibrationFile, CalibrationIdentity, Measured, Measurement, CALIBRATION_FORMAT_VERSION,
+};
+use crate::execute::{build_rig, RunOptions};
+use crate::settings::Settings;
+use crate::spec::RunSpec;
+use crate::Error;
+
+/// Face heights of the edge model's table, relative to where the sensor fires (mm), as
+/// `compensation::model_edge_model`'s (step 2 ends up to 2 mm lower).
+const TABLE_HEIGHTS_MM: [f64; 5] = [-2.0, -1.5, -1.0, -0.5, 0.0];
+/// Each scan runs from this far on the paper side of its line to as far on the ink
+/// side (mm of W's motion): beyond the footprint, which grows with the height, and the
+/// initialization's uncertainty.
+fn span_mm(face_mm: f64) -> f64 {
+    4.5 + 0.35 * face_mm
+}
+/// W's distance beyond line B where line A is crossed (mm), as the initialization's
+/// waist search (`compensation::model_edge_model`'s).
+const LINE_A_OUTSIDE_MM: f64 = 20.0;
+/// The waist scans step this many half-steps at a time (the waist's half-step moves W
+/// half as far as the elbow's at these radii).
+const WAIST_STRIDE: i64 = 2;
+/// The pose estimate's uncertainty after the initialization, for the safety checks (mm
+/// of face height): the uncompensated error of the worst sensor in the sweeps, doubled.
+const POSE_MARGIN_MM: f64 = 3.0;
+/// The roll approaches each orientation turning the same way, from this far (deg), so
+/// its play is taken up alike at 0° and 180°.
+const ROLL_TAKEUP_DEG: f64 = 10.0;
+/// A joint that must turn back against the way it was last taken up goes this many
+/// half-steps further and returns (more than any play a cable drive has).
+const TAKEUP_HALF_STEPS: i64 = 6;
+/// Every scan's crossing agrees with its line as the fit puts it within this (µm), or the
+/// calibration is refused: the floor under the interpolation between half-steps, the
+/// print's edge and the footprint's change with height between the rolls' scans.
+const RESIDUAL_FLOOR_UM: f64 = 15.0;
+/// How flat the ends of a profile must be (of its contrast): a scan whose first or last
+/// readings still change saw the footprint over both tones there.
+const FLAT_ENDS: f64 = 0.02;
+
+/// Which line a scan crosses, and with which joint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Line {
+    /// Line A, the waist turning toward the body.
+    A,
+    /// Line B, the elbow turning inward (the shoulder keeping the face's height).
+    B,
+}
+
+/// One scan of the plan: a line crossed at one face height, at one roll.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Scan {
+    pub line: Line,
+    /// The face height aimed at, by the initialization's estimate (mm).
+    pub face_mm: f64,
+    /// The package's roll (deg): 0 as the initialization runs, or 180.
+    pub roll_deg: f64,
+}
+
+/// The plan, before anything moves.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    pub scans: Vec<Scan>,
+    /// The initialization's motion (half-steps, summed over the joints), from a dry run
+    /// of the engine on the analytic model from the start estimate.
+    pub init_half_steps: u64,
+    /// The scans', the moves' between them and the rolls' (half-steps, summed over the
+    /// joints and the two wrist motors), estimated.
+    pub scan_half_steps: u64,
+    /// Readings of the signal the scans take.
+    pub readings: u64,
+    /// The motion's time at the rig's speed (s): every half-step at `half_steps_per_s`,
+    /// one joint after the other.
+    pub motion_s: f64,
+    pub half_steps_per_s: f64,
+}
+
+impl Plan {
+    /// The plan for settings `s` with the sensor firing near `fire_face_mm`.
+    pub fn new(
+        s: &Settings,
+        fire_face_mm: f64,
+        init_half_steps: u64,
+        half_steps_per_s: f64,
+    ) -> Self {
+        let mut scans = Vec::new();
+        for roll_deg in [0.0, 180.0] {
+            for dh in TABLE_HEIGHTS_MM {
+                scans.push(Scan {
+                    line: Line::A,
+                    face_mm: fire_face_mm + dh,
+                    roll_deg,
+                });
+            }
+            for dh in TABLE_HEIGHTS_MM {
+                scans.push(Scan {
+                    line: Line::B,
+                    face_mm: fire_face_mm + dh,
+                    roll_deg,
+                });
+            }
+        }
+        scans.retain(|sc| sc.face_mm >= s.engine.min_clearance_mm + POSE_MARGIN_MM);
+        let arm = &s.arm;
+        let shoulder_per_mm = arm.half_steps_per_rad.get(Joint::Shoulder) / arm.l1_mm;
+        let mut steps = 0.0;
+        let mut readings = 0u64;
+        for sc in &scans {
+            let span = 2.0 * span_mm(sc.face_mm);
+            let (per_mm, stride) = match sc.line {
+                Line::A => (
+                    arm.half_steps_per_rad.get(Joint::Waist)
+                        / (line_b_radial(s) + LINE_A_OUTSIDE_MM),
+                    WAIST_STRIDE,
+                ),
+                Line::B => (arm.half_steps_per_rad.get(Joint::Elbow) / arm.l2_mm, 1),
+            };
+            let n = span * per_mm;
+            // The scan, the way back, the shoulder's lift and descent around it, and on
+            // line B the shoulder keeping the height (a few half-steps).
+            steps += 2.0 * n + 2.0 * 6.0 * shoulder_per_mm + 20.0;
+            readings += (n / stride as f64).ceil() as u64 + 1;
+        }
+        // The rolls: to −10° and back (the take-up), half round and back, each motor of
+        // the differential moving as many half-steps as the roll.
+        steps += arm.wrist.roll_half_steps_per_deg * (4.0 * ROLL_TAKEUP_DEG + 2.0 * 180.0);
+        // The firing height: a descent of 6 mm and the way there.
+        steps += 2.0 * 6.0 * shoulder_per_mm;
+        readings += (6.0 * shoulder_per_mm) as u64;
+        let scan_half_steps = steps.ceil() as u64;
+        Self {
+            scans,
+            init_half_steps,
+            scan_half_steps,
+            readings,
+            motion_s: (init_half_steps + scan_half_steps) as f64 / half_steps_per_s,
+            half_steps_per_s,
+        }
+    }
+}
+
+/// Line B's distance along the cycles' arm plane (mm), K / cos δ.
+fn line_b_radial(s: &Settings) -> f64 {
+    s.target
+        .line_b_radial_at_offset(s.engine.waist_offset_deg.to_radians())
+}
+
+/// One reading of a scan: the registers (rad) and the signal (V).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Reading {
+    pub registers: Joints,
+    pub signal_v: f64,
+}
+
+/// The registers where the signal passes `level` between two readings (linear).
+fn between(a: &Reading, b: &Reading, level: f64) -> Joints {
+    let t = (level - a.signal_v) / (b.signal_v - a.signal_v);
+    a.registers + (b.registers - a.registers) * t
+}
+
+/// Where the signal first falls through `level` along the readings.
+fn falling_crossing(readings: &[Reading], level: f64) -> Option<Joints> {
+    readings.windows(2).find_map(|w| {
+        (w[0].signal_v >= level && w[1].signal_v < level).then(|| between(&w[0], &w[1], level))
+    })
+}
+
+/// A scan as measured.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Profile {
+    pub scan: Scan,
+    pub readings: Vec<Reading>,
+    /// The signal over paper and over ink (V): the first two and the last two readings.
+    pub paper_v: f64,
+    pub ink_v: f64,
+    /// The registers where the signal crossed half-way between the two levels.
+    pub half_level: Joints,
+    /// Where it fell through the trigger's off threshold: the bit's release.
+    pub release: Option<Joints>,
+}
+
+impl Profile {
+    fn of(scan: Scan, readings: Vec<Reading>, off_v: f64) -> Result<Self, Error> {
+        let n = readings.len();
+        let name = || {
+            format!(
+                "the line {:?} scan at a face height of {:.1} mm, roll {}°",
+                scan.line, scan.face_mm, scan.roll_deg
+            )
+        };
+        if n < 8 {
+            return Err(Error::Calibration(format!("{}: only {n} readings", name())));
+        }
+        let paper_v = 0.5 * (readings[0].signal_v + readings[1].signal_v);
+        let ink_v = 0.5 * (readings[n - 1].signal_v + readings[n - 2].signal_v);
+        let contrast = paper_v - ink_v;
+        if contrast.is_nan() || contrast <= 0.0 {
+            return Err(Error::Calibration(format!(
+                "{}: the signal over the ink ({ink_v:.4} V) is not below the paper's ({paper_v:.4} V); is the target under the sensor, and the ink darker than the paper in the infrared?",
+                name()
+            )));
+        }
+        let ends = [
+            (readings[0].signal_v - readings[2].signal_v).abs(),
+            (readings[n - 1].signal_v - readings[n - 3].signal_v).abs(),
+        ];
+        if ends.iter().any(|d| *d > FLAT_ENDS * contrast) {
+            return Err(Error::Calibration(format!(
+                "{}: the signal still changes at the ends of the scan ({:.2} % and {:.2} % of the contrast): the footprint is wider than the scan, or another edge is under it",
+                name(),
+                100.0 * ends[0] / contrast,
+                100.0 * ends[1] / contrast
+            )));
+        }
+        let half_level = falling_crossing(&readings, 0.5 * (paper_v + ink_v)).ok_or_else(|| {
+            Error::Calibration(format!(
+                "{}: the signal never falls through its half level",
+                name()
+            ))
+        })?;
+        let release = falling_crossing(&readings, off_v);
+        Ok(Self {
+            scan,
+            readings,
+            paper_v,
+            ink_v,
+            half_level,
+            release,
+        })
+    }
+}
+
+/// The scans' rig: the registers' work-space offsets as the initialization left them,
+/// every motion checked against the limits and the surface.
+struct Scanner<'a> {
+    rig: &'a mut dyn Rig,
+    arm: &'a ArmConfig,
+    /// Work-space angles = registers + offsets (the initialization's estimate).
+    offsets: Joints,
+    registers: Joints,
+    roll_rad: f64,
+    /// The last observation's signal.
+    signal_v: Option<f64>,
+    clearance_mm: f64,
+    half_steps: u64,
+    readings: u64,
+}
+
+impl Scanner<'_> {
+    fn work(&self) -> Joints {
+        self.registers + self.offsets
+    }
+
+    fn face_mm(&self) -> f64 {
+        self.arm.sensor_face(&self.work()).height_mm
+    }
+
+    fn observe(&mut self, request: Request) -> Result<Observation, Error> {
+        let o = self
+            .rig
+            .execute(&request)
+            .map_err(|e| rig_error(e, &request))?;
+        let d = self.arm.to_half_steps(&o.registers) - self.arm.to_half_steps(&self.registers);
+        self.half_steps += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
+        self.registers = o.registers;
+        self.signal_v = o.signal_v;
+        Ok(o)
+    }
+
+    /// Turns `joint` by `delta_rad`, refused where the estimate (less its margin) would
+    /// bring the face near the surface or a joint past its limits.
+    fn turn(&mut self, joint: Joint, delta_rad: f64) -> Result<(), Error> {
+        let from = self.work();
+        let lowest = self.arm.lowest_face_mm(&from, joint, delta_rad) - POSE_MARGIN_MM;
+        let mut to = from;
+        match joint {
+            Joint::Waist => to.waist_rad += delta_rad,
+            Joint::Shoulder => to.shoulder_rad += delta_rad,
+            Joint::Elbow => to.elbow_rad += delta_rad,
+        }
+        if lowest < self.clearance_mm {
+            return Err(Error::Calibration(format!(
+                "refused: turning the {joint} by {:+.3}° would bring the sensor face within {:.1} mm of the surface, allowing for the pose's uncertainty of {POSE_MARGIN_MM} mm",
+                delta_rad.to_degrees(),
+                lowest + POSE_MARGIN_MM
+            )));
+        }
+        self.arm.check_limits(&to).map_err(|e| {
+            Error::Calibration(format!(
+                "refused: turning the {joint} by {:+.3}° would pass a joint limit ({e})",
+                delta_rad.to_degrees()
+            ))
+        })?;
+        self.observe(Request::Move { joint, delta_rad }).map(|_| ())
+    }
+
+    /// Turns `joint` by `n` half-steps.
+    fn steps(&mut self, joint: Joint, n: i64) -> Result<(), Error> {
+        self.turn(joint, n as f64 / self.arm.half_steps_per_rad.get(joint))
+    }
+
+    /// Moves to the work-space pose `to`: the shoulder up first (the face 3 mm above the
+    /// higher of here and there), the waist (its last motion toward the body, as line A's
+    /// seek), the elbow, and the shoulder down last (as step 1, so the shoulder's play is
+    /// taken up alike at every reading).
+    fn go_to(&mut self, to: Joints, toward_body: f64) -> Result<(), Error> {
+        let face_now = self.face_mm();
+        let face_to = self.arm.sensor_face(&to).height_mm;
+        let lift = (face_now.max(face_to) + 3.0 - face_now).max(3.0);
+        let per_mm = 1.0 / (self.arm.l1_mm * self.work().shoulder_rad.cos()).max(20.0);
+        self.turn(Joint::Shoulder, lift * per_mm)?;
+        let d = to.waist_rad - self.work().waist_rad;
+        let back = TAKEUP_HALF_STEPS as f64 / self.arm.half_steps_per_rad.get(Joint::Waist);
+        if d * toward_body < 0.0 {
+            // Past it away from the body, and back.
+            self.turn(Joint::Waist, d - toward_body * back)?;
+            self.turn(Joint::Waist, toward_body * back)?;
+        } else if d.abs() > 1e-12 {
+            self.turn(Joint::Waist, d)?;
+        }
+        let d = to.elbow_rad - self.work().elbow_rad;
+        if d.abs() > 1e-12 {
+            self.turn(Joint::Elbow, d)?;
+        }
+        let d = to.shoulder_rad - self.work().shoulder_rad;
+        self.turn(Joint::Shoulder, d)
+    }
+
+    fn roll(&mut self, delta_deg: f64) -> Result<(), Error> {
+        let delta_rad = delta_deg.to_radians();
+        let request = Request::Roll { delta_rad };
+        let before = self.roll_rad;
+        let o = self
+            .rig
+            .execute(&request)
+            .map_err(|e| roll_error(e, delta_deg))?;
+        let step = 1.0 / self.arm.wrist.roll_half_steps_per_rad();
+        self.half_steps += (delta_rad.abs() / step).round() as u64;
+        let now = o.roll_rad.ok_or_else(|| {
+            Error::Calibration("the rig reports no wrist roll register: calibrate needs the roll (motors 4 and 5 on the TeachMover)".into())
+        })?;
+        if ((now - before) - delta_rad).abs() > 1.01 * step {
+            return Err(Error::Calibration(format!(
+                "the wrist does not roll as commanded: asked {delta_deg:+.2}°, its register moved {:+.2}°; check the wrist's motors 4 and 5 and the live settings roll_sign and roll_half_steps_per_deg",
+                (now - before).to_degrees()
+            )));
+        }
+        self.roll_rad = now;
+        self.registers = o.registers;
+        Ok(())
+    }
+
+    /// The registers and the signal now.
+    fn reading(&mut self) -> Result<Reading, Error> {
+        let signal_v = self.signal_v.filter(|v| v.is_finite()).ok_or_else(|| {
+            Error::Calibration("the rig reports no analog signal: calibrate needs it (--rig sim with the physical sensor, or --rig live with --sensor-port)".into())
+        })?;
+        self.readings += 1;
+        Ok(Reading {
+            registers: self.registers,
+            signal_v,
+        })
+    }
+
+    /// `n` strides of `stride` half-steps of `joint` in direction `dir`, a reading before
+    /// the first and after each. With `level_mm`, the shoulder keeps the face at that
+    /// height after each stride, to within half its half-step (a correction upward goes
+    /// past and comes back down, so the shoulder's play stays taken up downward), and
+    /// each reading is brought to that height by the signal's slope over height, measured
+    /// first over the paper with two half-steps of the shoulder down.
+    fn scan(
+        &mut self,
+        joint: Joint,
+        dir: i64,
+        n: usize,
+        stride: i64,
+        level_mm: Option<f64>,
+    ) -> Result<Vec<Reading>, Error> {
+        self.observe(Request::Read)?;
+        let slope = match level_mm {
+            Some(_) => Some(self.log_slope()?),
+            None => None,
+        };
+        let mut out = vec![self.level_reading(level_mm, slope)?];
+        for _ in 0..n {
+            self.steps(joint, dir * stride)?;
+            if let Some(aim) = level_mm {
+                let k = ((self.face_mm() - aim) / self.face_per_shoulder_step()).round() as i64;
+                if k > 0 {
+                    self.steps(Joint::Shoulder, -k)?;
+                } else if k < 0 {
+                    self.steps(Joint::Shoulder, -k + TAKEUP_HALF_STEPS)?;
+                    self.steps(Joint::Shoulder, -TAKEUP_HALF_STEPS)?;
+                }
+            }
+            out.push(self.level_reading(level_mm, slope)?);
+        }
+        Ok(out)
+    }
+
+    /// The face's rise for a half-step of the shoulder here (mm).
+    fn face_per_shoulder_step(&self) -> f64 {
+        self.arm.l1_mm * self.work().shoulder_rad.cos()
+            / self.arm.half_steps_per_rad.get(Joint::Shoulder)
+    }
+
+    /// The signal's logarithmic slope over the face's height here (1/mm): readings two
+    /// half-steps of the shoulder apart, down, then back up past and down again.
+    fn log_slope(&mut self) -> Result<f64, Error> {
+        let top = self.reading()?;
+        let h_top = self.face_mm();
+        self.steps(Joint::Shoulder, -2)?;
+        let low = self.reading()?;
+        let h_low = self.face_mm();
+        self.steps(Joint::Shoulder, 2 + TAKEUP_HALF_STEPS)?;
+        self.steps(Joint::Shoulder, -TAKEUP_HALF_STEPS)?;
+        let k = (top.signal_v / low.signal_v).ln() / (h_top - h_low);
+        if !(k.is_finite() && top.signal_v > 0.0 && low.signal_v > 0.0) {
+            return Err(Error::Calibration(format!(
+                "the signal over the paper ({:.4} V and {:.4} V at {h_top:.2} and {h_low:.2} mm) gives no slope over height",
+                top.signal_v, low.signal_v
+            )));
+        }
+        Ok(k)
+    }
+
+    /// A reading, brought to the face height `level_mm` by the slope where given.
+    fn level_reading(
+        &mut self,
+        level_mm: Option<f64>,
+        slope: Option<f64>,
+    ) -> Result<Reading, Error> {
+        let mut r = self.reading()?;
+        if let (Some(aim), Some(k)) = (level_mm, slope) {
+            r.signal_v *= (-k * (self.face_mm() - aim)).exp();
+        }
+        Ok(r)
+    }
+}
+
+fn rig_error(e: RigError, request: &Request) -> Error {
+    Error::CalibrationFailed(format!("the rig failed on '{request}': {e}"))
+}
+
+fn roll_error(e: RigError, delta_deg: f64) -> Error {
+    Error::Calibration(format!(
+        "the wrist does not roll as commanded ({delta_deg:+.1}°): {e}; check the wrist's motors 4 and 5 and the live settings roll_sign and roll_half_steps_per_deg"
+    ))
+}
+
+/// The shoulder and forearm angles (rad) that put W at radial `r_mm` and height `y_mm`,
+/// the elbow above, the forearm's angle as the registers count it (continuous with the
+/// default start's 277°); `None` out of reach.
+fn arm_pose(arm: &ArmConfig, r_mm: f64, y_mm: f64) -> Option<(f64, f64)> {
+    let dy = y_mm - arm.h_mm;
+    let d = r_mm.hypot(dy);
+    let c = (arm.l1_mm * arm.l1_mm + d * d - arm.l2_mm * arm.l2_mm) / (2.0 * arm.l1_mm * d);
+    if !(-1.0..=1.0).contains(&c) {
+        return None;
+    }
+    let a = dy.atan2(r_mm) + c.acos();
+    let fore = (dy - arm.l1_mm * a.sin()).atan2(r_mm - arm.l1_mm * a.cos());
+    Some((a, fore.rem_euclid(std::f64::consts::TAU)))
+}
+
+/// The forearm angle (rad) that puts W at radius `r_mm` with the upper arm at `a_rad`,
+/// the forearm pointing down from the elbow.
+fn forearm_for_radius(arm: &ArmConfig, a_rad: f64, r_mm: f64) -> Option<f64> {
+    let c = (r_mm - arm.l1_mm * a_rad.cos()) / arm.l2_mm;
+    (-1.0..=1.0)
+        .contains(&c)
+        .then(|| std::f64::consts::TAU - c.acos())
+}
+
+/// One line and face height measured from its two rolls' scans, in millimetres of W's
+/// motion by the initialization's pose estimate (differences only: the estimate's error
+/// scales them by a few parts in 10⁴).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EdgePoint {
+    pub line: Line,
+    /// The face's height at the bit's release (mm; the estimate's, which puts the
+    /// sensor's firing where the configured model does).
+    pub face_mm: f64,
+    /// W's distance from the line at the bit's release at roll 0 (mm): line A, short of
+    /// it on the free side along W's arc; line B, outside it along the arm's plane. The
+    /// line is where the two rolls' half-level crossings meet.
+    pub release_mm: f64,
+    /// Half the difference of the two rolls' half-level crossings (roll 0 − 180, mm, in
+    /// the same direction): the mount offset plus the footprint's own asymmetry.
+    pub half_difference_mm: f64,
+}
+
+/// The calibration as measured and fitted.
+#[derive(Debug, Clone, Serialize)]
+pub struct Calibration {
+    pub plan: Plan,
+    /// Every line and height measured.
+    pub points: Vec<EdgePoint>,
+    /// The least-squares fit of the smooth edge model to the points (µm): each line's
+    /// release a quadratic in the face height about where the sensor fires; the rolls'
+    /// half-differences the mount offset plus the footprint's asymmetry (along the
+    /// arm's plane, linear in the height), which the scans cannot tell apart.
+    pub fit: FitReport,
+    /// The signal's noise at rest (V RMS, from repeated readings) and the crossing's
+    /// scatter it explains (µm).
+    pub noise_v: f64,
+    pub noise_um: f64,
+    /// The residuals' RMS (µm) and the most any may reach (µm) before the calibration
+    /// is refused.
+    pub residual_rms_um: f64,
+    pub residual_limit_um: f64,
+    /// The configured model's trigger-height offset, kept (mm): the threshold set over
+    /// this paper at the trigger height, as the README's setup does, is the height
+    /// reference; the scans give no model-free absolute height.
+    pub trigger_height_offset_mm: f64,
+    pub file: CalibrationFile,
+    /// Half-steps moved and readings taken by the scans (the initialization's excluded).
+    pub half_steps_moved: u64,
+    pub readings: u64,
+}
+
+/// Runs the calibration `spec` describes (its rig `sim`, or `live` with the sensor
+/// board): an initialization, then the plan's scans; returns the fitted calibration.
+/// `sensor_text` names the configured sensor in the file's identity; `on_plan` sees the
+/// plan before anything moves.
+pub fn calibrate(
+    spec: &RunSpec,
+    sensor_text: &str,
+    options: &RunOptions<'_>,
+    notes: &mut dyn std::io::Write,
+    on_plan: &mut dyn FnMut(&Plan),
+) -> Result<Calibration, Error> {
+    if spec.rig == crate::RigKind::Analytic {
+        return Err(Error::Conflict(
+            "calibrate needs a rig with the analog signal and the wrist roll: --rig sim (the physical sensor) or --rig live with --sensor-port".into(),
+        ));
+    }
+    if spec.signal != crate::SignalUse::Edges {
+        return Err(Error::Conflict(
+            "calibrate reads the analog signal: leave --signal at edges".into(),
+        ));
+    }
+    let built = build_rig(spec, options, notes)?;
+    let s = built.settings.clone();
+    let mut rig = built.rig;
+    let [_, off_v] = s.engine.edge_model.signal_thresholds_v.ok_or_else(|| {
+        Error::Conflict("calibrate needs the rig's analog signal and its trigger's thresholds: --rig sim with the physical sensor, or --rig live with --sensor-port".into())
+    })?;
+    let dh_model = s.engine.edge_model.trigger_height_offset_mm;
+    let fire_face_mm = s.engine.trigger_height_mm + dh_model;
+    let speed = spec
+        .live
+        .as_ref()
+        .map_or(coincide_live::LiveConfig::default().half_steps_per_s, |l| {
+            l.config.half_steps_per_s
+        });
+    let plan = Plan::new(
+        &s,
+        fire_face_mm,
+        dry_run_half_steps(&s, spec.start())?,
+        speed,
+    );
+    on_plan(&plan);
+
+    // The initialization: the target located to about a millimetre.
+    let mut engine = Engine::new(s.arm.clone(), &s.target, s.engine.clone(), spec.start())
+        .map_err(Error::Refused)?;
+    let mut events: Vec<coincide_engine::Event> = Vec::new();
+    let outcome: Outcome = run_engine(&mut engine, rig.as_mut(), |ev| events.push(ev.clone()))
+        .map_err(|source| Error::Run { source, pose: None })?;
+    let arm = &s.arm;
+    let target = &s.target;
+    let side = target.line_a.body_side.sign();
+    let delta = s.engine.waist_offset_deg.to_radians();
+    let azimuth = target.line_a.azimuth_deg.to_radians();
+    let k = line_b_radial(&s);
+    let r_a = k + LINE_A_OUTSIDE_MM;
+    let mut sc = Scanner {
+        rig: rig.as_mut(),
+        arm,
+        offsets: outcome.offsets,
+        registers: outcome.registers,
+        roll_rad: 0.0,
+        signal_v: None,
+        clearance_mm: s.engine.min_clearance_mm,
+        half_steps: 0,
+        readings: 0,
+    };
+    // The signal's noise at rest.
+    let mut rest = Vec::with_capacity(NOISE_READINGS);
+    for _ in 0..NOISE_READINGS {
+        let o = sc.observe(Request::Read)?;
+        sc.roll_rad = o.roll_rad.unwrap_or(0.0);
+        rest.push(sc.reading()?.signal_v);
+    }
+    let noise_v = std_dev(&rest);
+
+    // Roll 0 approached turning positively, as 180° will be.
+    sc.roll(-ROLL_TAKEUP_DEG)?;
+    sc.roll(ROLL_TAKEUP_DEG)?;
+    let mut profiles: Vec<Profile> = Vec::new();
+    let mut roll_now = 0.0;
+    for scan in &plan.scans {
+        if scan.roll_deg != roll_now {
+            sc.roll(scan.roll_deg - roll_now)?;
+            roll_now = scan.roll_deg;
+        }
+        let span = span_mm(scan.face_mm);
+        let y = scan.face_mm + arm.l3_mm;
+        let readings = match scan.line {
+            Line::A => {
+                let line = target.line_a_azimuth_at_radius(r_a).unwrap_or(azimuth);
+                let (a, c) = arm_pose(arm, r_a, y).ok_or_else(|| unreachable_scan(scan))?;
+                let per = arm.half_steps_per_rad.get(Joint::Waist) / r_a;
+                let n = (2.0 * span * per / WAIST_STRIDE as f64).ceil() as usize;
+                sc.go_to(Joints::new(line - side * span / r_a, a, c), side)?;
+                sc.scan(Joint::Waist, side as i64, n, WAIST_STRIDE, None)?
+            }
+            Line::B => {
+                // In the cycles' arm plane: the baseline meets line B as in step 2.
+                let (a, _) = arm_pose(arm, k, y).ok_or_else(|| unreachable_scan(scan))?;
+                let fore =
+                    forearm_for_radius(arm, a, k + span).ok_or_else(|| unreachable_scan(scan))?;
+                let per = arm.half_steps_per_rad.get(Joint::Elbow) / arm.l2_mm;
+                let n = (2.0 * span * per).ceil() as usize;
+                sc.go_to(Joints::new(azimuth - side * delta, a, fore), side)?;
+                // Inward: W's radius (L2 cos of the forearm's angle) falls.
+                let inward = fore.sin().signum() as i64;
+                sc.scan(Joint::Elbow, inward, n, 1, Some(scan.face_mm))?
+            }
+        };
+        profiles.push(Profile::of(*scan, readings, off_v)?);
+    }
+    // Back to roll 0, approached the same way.
+    sc.roll(-roll_now - ROLL_TAKEUP_DEG)?;
+    sc.roll(ROLL_TAKEUP_DEG)?;
+    let (half_steps_moved, readings) = (sc.half_steps, sc.readings);
+
+    // Every scan's crossings, in mm along its line's normal by a pose estimate (the
+    // registers + `o`): line A laterally along W's arc (toward the body positive), line
+    // B as W's radius.
+    let along = |o: Joints, line: Line, j: Joints| -> f64 {
+        let w = j + o;
+        match line {
+            Line::A => side * w.waist_rad * arm.wrist(&w).radial_mm,
+            Line::B => arm.wrist(&w).radial_mm,
+        }
+    };
+    let heights: Vec<f64> = plan
+        .scans
+        .iter()
+        .filter(|sc| sc.line == Line::B && sc.roll_deg == 0.0)
+        .map(|sc| sc.face_mm)
+        .collect();
+    let index = |h: f64| heights.iter().position(|x| *x == h).unwrap_or(0);
+    // The model: each line where the mean of the rolls puts it, at every height alike;
+    // each roll's crossing off it by ± (the mount offset + the footprint's asymmetry).
+    // Along line B's normal the asymmetry is free at each height, so the mount offset
+    // there is not determined; across it (line A) the footprint is symmetric about its
+    // baseline and the mount offset is.
+    let nominal_b = k;
+    let nominal_a = side * target.line_a_azimuth_at_radius(r_a).unwrap_or(azimuth) * r_a;
+    let model = |p: &[f64], scan: &Scan| -> f64 {
+        let sign = if scan.roll_deg == 0.0 { 1.0 } else { -1.0 };
+        match scan.line {
+            Line::A => nominal_a + (p[0] + sign * p[1]) / 1000.0,
+            Line::B => nominal_b + (p[2] + sign * (p[3] + p[4 + index(scan.face_mm)])) / 1000.0,
+        }
+    };
+    let mut params = vec![
+        Parameter::free("line_a_lateral_um", 0.0, -5000.0, 5000.0, 10.0),
+        Parameter::free("mount_offset_y_um", 0.0, -5000.0, 5000.0, 10.0),
+        Parameter::free("line_b_radial_um", 0.0, -5000.0, 5000.0, 10.0),
+        Parameter::free("mount_offset_x_um", 0.0, -5000.0, 5000.0, 10.0),
+    ];
+    for h in &heights {
+        params.push(Parameter::free(
+            &format!("asymmetry_x_at_{h:.2}mm_um"),
+            0.0,
+            -5000.0,
+            5000.0,
+            10.0,
+        ));
+    }
+    let fit_lines = |o: Joints| -> Result<(FitReport, Vec<(Scan, f64)>), Error> {
+        let data: Vec<(Scan, f64)> = profiles
+            .iter()
+            .map(|p| (p.scan, along(o, p.scan.line, p.half_level)))
+            .collect();
+        let residual_fn = |p: &[f64]| -> Vec<f64> {
+            data.iter()
+                .map(|(scan, x)| 1000.0 * (x - model(p, scan)))
+                .collect()
+        };
+        let fit = coincide_fit::fit(
+            residual_fn,
+            &params,
+            &FitOptions {
+                vagueness: 100.0,
+                ..FitOptions::default()
+            },
+        )
+        .map_err(|e| Error::Calibration(format!("the fit of the lines to the scans: {e}")))?;
+        if !fit.converged {
+            return Err(Error::Calibration(format!(
+                "the fit of the lines to the scans did not converge in {} iterations (sum of squares {:.3e} µm²): the crossings do not agree on one line A and one line B",
+                fit.iterations, fit.sum_of_squares
+            )));
+        }
+        Ok((fit, data))
+    };
+    // The lines as the initialization's estimate sees them, then the estimate
+    // corrected: the waist so that line A lies where it is, the shoulder and the elbow
+    // so that line B does while the face keeps its height where step 1 last fired (the
+    // threshold, set over this paper at the trigger height, is the height reference).
+    let (first, _) = fit_lines(outcome.offsets)?;
+    let fire = events
+        .iter()
+        .rev()
+        .find(|ev| matches!(ev.phase, coincide_engine::Phase::Step1(_)))
+        .map_or(outcome.registers, |ev| ev.observation.registers);
+    let line_reg = profiles
+        .iter()
+        .filter(|p| p.scan.line == Line::B)
+        .map(|p| p.half_level)
+        .fold(Joints::default(), |acc, j| acc + j)
+        * (1.0
+            / profiles
+                .iter()
+                .filter(|p| p.scan.line == Line::B)
+                .count()
+                .max(1) as f64);
+    let offsets = corrected_offsets(
+        arm,
+        outcome.offsets,
+        fire,
+        line_reg,
+        first.values()[2] / 1000.0,
+        first.values()[0] / 1000.0 / (side * r_a),
+    );
+    let (fit, data) = fit_lines(offsets)?;
+    let est = |reg: Joints| reg + offsets;
+    let along = |line: Line, j: Joints| along(offsets, line, j);
+    // The crossings' scatter the signal's noise explains: a reading's noise over the
+    // profile's slope, for a crossing interpolated between two readings.
+    let slope = mean(
+        &profiles
+            .iter()
+            .map(|p| (p.paper_v - p.ink_v) / span_mm(p.scan.face_mm))
+            .collect::<Vec<_>>(),
+    )
+    .max(f64::MIN_POSITIVE);
+    let noise_um = 1000.0 * noise_v / slope;
+    let residual_limit_um = RESIDUAL_FLOOR_UM.max(4.0 * noise_um);
+    let residual_rms_um = (fit.sum_of_squares / fit.residuals.len().max(1) as f64).sqrt();
+    if let Some((i, worst)) = fit
+        .residuals
+        .iter()
+        .copied()
+        .enumerate()
+        .max_by(|x, y| x.1.abs().total_cmp(&y.1.abs()))
+    {
+        if worst.abs() > residual_limit_um {
+            let scan = &data[i].0;
+            return Err(Error::Calibration(format!(
+                "refused: the line {:?} scan at a face height of {:.2} mm, roll {}°, crossed {:+.1} µm off where the other scans put the line, beyond the {residual_limit_um:.1} µm the signal's noise ({:.3} mV RMS) and the interpolation explain: that scan does not fit (a missed step, a smudge or a fold in the print, a loose mount, a roll that did not turn as commanded?)",
+                scan.line,
+                scan.face_mm,
+                scan.roll_deg,
+                worst,
+                1000.0 * noise_v
+            )));
+        }
+    }
+    let values = fit.values();
+    let line_a = nominal_a + values[0] / 1000.0;
+    let line_b = nominal_b + values[2] / 1000.0;
+    // The bit's release at roll 0 from the fitted lines.
+    let mut points = Vec::new();
+    for p in profiles.iter().filter(|p| p.scan.roll_deg == 0.0) {
+        let name = || {
+            format!(
+                "the line {:?} scan at a face height of {:.1} mm",
+                p.scan.line, p.scan.face_mm
+            )
+        };
+        let rel = p.release.ok_or_else(|| {
+            Error::Calibration(format!(
+                "{}: the signal never fell through the trigger's off threshold ({off_v:.4} V): the bit would not release over this ink (or was not fired over the paper); is the ink dark enough, and the threshold set over this paper at the trigger height?",
+                name()
+            ))
+        })?;
+        let x = along(p.scan.line, rel);
+        let partner = profiles.iter().find(|q| {
+            q.scan.roll_deg != 0.0 && q.scan.line == p.scan.line && q.scan.face_mm == p.scan.face_mm
+        });
+        let half_difference_mm = partner.map_or(f64::NAN, |q| {
+            0.5 * (along(p.scan.line, p.half_level) - along(q.scan.line, q.half_level))
+        });
+        points.push(EdgePoint {
+            line: p.scan.line,
+            face_mm: arm.sensor_face(&est(rel)).height_mm,
+            release_mm: match p.scan.line {
+                // Short of line A: W still on the free side.
+                Line::A => line_a - x,
+                // Outside line B: W's radius still larger.
+                Line::B => x - line_b,
+            },
+            half_difference_mm,
+        });
+    }
+
+    // The table the engine reads: each line's releases at the heights measured.
+    let rows = |line: Line| -> Vec<(f64, f64)> {
+        let mut v: Vec<(f64, f64)> = points
+            .iter()
+            .filter(|p| p.line == line)
+            .map(|p| (p.face_mm, p.release_mm))
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v
+    };
+    let (rows_a, rows_b) = (rows(Line::A), rows(Line::B));
+    let table_heights: Vec<f64> = rows_b.iter().map(|r| r.0).collect();
+    let edge_model = EdgeModel {
+        source: "calibrate".into(),
+        waist_offset_deg: Some(s.engine.waist_offset_deg),
+        trigger_height_offset_mm: dh_model,
+        line_a_mm: table_heights
+            .iter()
+            .map(|h| interpolate(&rows_a, *h))
+            .collect(),
+        line_b_mm: rows_b.iter().map(|r| r.1).collect(),
+        face_heights_mm: table_heights,
+        // How the seeks stop, the play and the thresholds are the rig's, set where the
+        // file is used.
+        ..EdgeModel::none()
+    };
+    let measured = |name: &str| -> Option<Measurement> {
+        let p = fit.parameters.iter().find(|p| p.name == name)?;
+        let se = p.std_error?;
+        (p.status == coincide_fit::Status::Fitted).then_some(Measurement {
+            value: p.value / 1000.0,
+            standard_error: se / 1000.0,
+        })
+    };
+    let at_fire = format!(
+        "asymmetry_x_at_{:.2}mm_um",
+        heights.last().copied().unwrap_or(0.0)
+    );
+    let file = CalibrationFile {
+        format_version: CALIBRATION_FORMAT_VERSION,
+        comment: format!(
+            "coincide calibrate --rig {}: {} scans; the lines fitted within {residual_rms_um:.2} µm RMS",
+            spec.rig.name(),
+            plan.scans.len()
+        ),
+        identity: Some(CalibrationIdentity::of(spec.sensor_config.as_ref(), sensor_text, target)),
+        edge_model,
+        measured: Measured {
+            mount_offset_y_mm: measured("mount_offset_y_um"),
+            roll_half_difference_x_mm: measured(&at_fire),
+            residual_rms_um: Some(residual_rms_um),
+            noise_v_rms: Some(noise_v),
+            ..Measured::default()
+        },
+    };
+    Ok(Calibration {
+        plan,
+        points,
+        fit,
+        noise_v,
+        noise_um,
+        residual_rms_um,
+        residual_limit_um,
+        trigger_height_offset_mm: dh_model,
+        file,
+        half_steps_moved,
+        readings,
+    })
+}
+
+/// Readings at rest for the signal's noise.
+const NOISE_READINGS: usize = 8;
+
+fn std_dev(v: &[f64]) -> f64 {
+    let n = v.len();
+    if n < 2 {
+        return 0.0;
+    }
+    let m = mean(v);
+    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+}
+
+/// The registers' work-space offsets `o` corrected so that the pose estimate puts W
+/// `line_b_mm` less far out at the registers `line` (where line B was crossed), the face
+/// at the same height at the registers `fire` (where step 1 fired), and the waist
+/// `waist_rad` further (line A's lateral error over its radius): Newton's method on the
+/// shoulder's and the elbow's offsets.
+fn corrected_offsets(
+    arm: &ArmConfig,
+    o: Joints,
+    fire: Joints,
+    line: Joints,
+    line_b_mm: f64,
+    waist_rad: f64,
+) -> Joints {
+    let face = |o: Joints| arm.sensor_face(&(fire + o)).height_mm;
+    let radius = |o: Joints| arm.wrist(&(line + o)).radial_mm;
+    let (face0, radius0) = (face(o), radius(o) - line_b_mm);
+    let mut x = o;
+    for _ in 0..8 {
+        let f = [face(x) - face0, radius(x) - radius0];
+        let h = 1e-7;
+        let da = Joints::new(0.0, h, 0.0);
+        let dc = Joints::new(0.0, 0.0, h);
+        let j = [
+            [(face(x + da) - face(x)) / h, (face(x + dc) - face(x)) / h],
+            [
+                (radius(x + da) - radius(x)) / h,
+                (radius(x + dc) - radius(x)) / h,
+            ],
+        ];
+        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+        if det.abs() < 1e-12 {
+            break;
+        }
+        let step_a = (f[0] * j[1][1] - f[1] * j[0][1]) / det;
+        let step_c = (j[0][0] * f[1] - j[1][0] * f[0]) / det;
+        x = x - Joints::new(0.0, step_a, step_c);
+    }
+    x.waist_rad = o.waist_rad - waist_rad;
+    x
+}
+
+/// Linear interpolation in `rows` (x ascending), the end values held beyond them.
+fn interpolate(rows: &[(f64, f64)], x: f64) -> f64 {
+    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
+        return 0.0;
+    };
+    if x <= first.0 {
+        return first.1;
+    }
+    if x >= last.0 {
+        return last.1;
+    }
+    rows.windows(2)
+        .find(|w| x >= w[0].0 && x <= w[1].0)
+        .map_or(last.1, |w| {
+            w[0].1 + (x - w[0].0) / (w[1].0 - w[0].0) * (w[1].1 - w[0].1)
+        })
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+fn unreachable_scan(scan: &Scan) -> Error {
+    Error::Calibration(format!(
+        "the line {:?} scan at a face height of {:.1} mm is out of the arm's reach",
+        scan.line, scan.face_mm
+    ))
+}
+
+/// The initialization's half-steps, from a dry run of the engine on the analytic model.
+fn dry_run_half_steps(s: &Settings, start: Joints) -> Result<u64, Error> {
+    let ideal = coincide_engine::IdealSensor::new(s.engine.trigger_height_mm);
+    let mut rig = coincide_engine::AnalyticRig::new(s.arm.clone(), s.target.clone(), ideal, start);
+    let mut engine =
+        Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start).map_err(Error::Refused)?;
+    let mut steps = 0u64;
+    let mut previous = s.arm.to_half_steps(&start);
+    let _ = run_engine(&mut engine, &mut rig, |ev| {
+        let now = s.arm.to_half_steps(&ev.observation.registers);
+        let d = now - previous;
+        steps += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
+        previous = now;
+    });
+    Ok(steps)
+}

@@ -211,6 +211,7 @@ fn a_studys_side_by_side_runs_are_the_studies_run_each_way() {
                 seed: 21,
                 settings: spec.settings,
                 true_physical: None,
+                true_mount_offset_mm: None,
             },
             runs: 12,
         })
@@ -265,6 +266,7 @@ fn the_signal_locates_each_switch_between_half_steps() {
                 missed_step_probability: 0.0,
                 seed: 5,
                 true_physical: None,
+                true_mount_offset_mm: None,
                 settings: spec.settings,
             },
             runs: 80,

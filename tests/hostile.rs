@@ -383,9 +383,9 @@ fn a_mount_offset_is_two_lengths_of_a_few_millimetres() {
             "--sensor",
             "ideal",
             "--mount-offset",
-            "1,0",
+            "9,0",
         ],
-        "a study does not take it",
+        "a mount offset is at most",
     );
 }
 

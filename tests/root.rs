@@ -2,6 +2,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test helpers fail loudly by design
 
+mod calibrate;
 mod cli;
 mod compensation;
 mod fast;

@@ -80,6 +80,7 @@ fn small_study(runs: u32, seed: u64) -> StudySpec {
             seed,
             settings: spec.settings,
             true_physical: None,
+            true_mount_offset_mm: None,
         },
         runs,
     })

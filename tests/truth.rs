@@ -226,6 +226,7 @@ fn calibration(dir: &std::path::Path) -> (Value, coincide_run::CalibrationFile) 
                 standard_error: [0.03, 0.03],
             }),
             residual_rms_v: Some(0.003),
+            ..Measured::default()
         },
     );
     file.comment = "written by a test".into();

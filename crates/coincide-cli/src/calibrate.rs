@@ -134,7 +134,7 @@ impl std::fmt::Display for PlanText<'_> {
         writeln!(f, "calibration plan (before anything moves):")?;
         writeln!(
             f,
-            "  1. an initialization: about {} half-steps",
+            "  1. an initialization, and at the end the way back to the start: about {} half-steps",
             p.init_half_steps
         )?;
         writeln!(

@@ -97,7 +97,17 @@ pub fn run(
     )
     .map_err(CliError::io("standard output"))?;
     if let Some(b) = &board {
-        writeln!(out, "sensor board on {}", b.path).map_err(CliError::io("standard output"))?;
+        match settings.engine.edge_model.signal_thresholds_v {
+            // The board's own trigger, as a real board's trimmers set it: a live run
+            // needs these (board_v_on, board_v_off), not the configured sensor's.
+            Some([on, off]) => writeln!(
+                out,
+                "sensor board on {}: its trigger's thresholds V_on = {on:.6} V, V_off = {off:.6} V (give them to init and calibrate as board_v_on and board_v_off in --live-settings)",
+                b.path
+            ),
+            None => writeln!(out, "sensor board on {}", b.path),
+        }
+        .map_err(CliError::io("standard output"))?;
     }
     out.flush().map_err(CliError::io("standard output"))?;
     let stop = crate::stop_flag();

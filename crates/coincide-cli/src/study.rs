@@ -367,14 +367,10 @@ pub fn run(
 }
 
 fn sim_study(a: &StudyRunArgs, spread_deg: f64) -> Result<SimStudy, CliError> {
-    if a.sim.mount_offset.is_some() {
-        return Err(CliError::bad_input(
-            "--mount-offset is a simulation truth for `init` and `emulate`; a study does not take it (its runs never roll the wrist)",
-        ));
-    }
     let spec = a.sim.spec(parse_start("--start", a.start.as_deref())?)?;
     Ok(SimStudy {
         true_physical: spec.truth_physical(),
+        true_mount_offset_mm: spec.true_mount_offset_mm,
         physical: spec.physical(),
         sensor: spec.sensor,
         start_deg: spec.start_deg,

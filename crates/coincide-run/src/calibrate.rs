@@ -100,8 +100,9 @@ pub struct Scan {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Plan {
     pub scans: Vec<Scan>,
-    /// The initialization's motion (half-steps, summed over the joints), from a dry run
-    /// of the engine on the analytic model from the start estimate.
+    /// The initialization's motion and the way back to the start at the end
+    /// (half-steps, summed over the joints), from a dry run of the engine on the analytic
+    /// model from the start estimate.
     pub init_half_steps: u64,
     /// The scans', the moves' between them and the rolls' (half-steps, summed over the
     /// joints and the two wrist motors), estimated.
@@ -670,9 +671,11 @@ pub fn calibrate(
         };
         profiles.push(Profile::of(*scan, readings, off_v)?);
     }
-    // Back to roll 0, approached the same way.
+    // Back to roll 0, approached the same way, and to the start pose (by the estimate),
+    // where the operator left the arm: an initialization can follow.
     sc.roll(-roll_now - ROLL_TAKEUP_DEG)?;
     sc.roll(ROLL_TAKEUP_DEG)?;
+    sc.go_to(spec.start(), side)?;
     let (half_steps_moved, readings) = (sc.half_steps, sc.readings);
 
     // Every scan's crossings, in mm along its line's normal by a pose estimate (the
@@ -972,23 +975,33 @@ fn corrected_offsets(
     x
 }
 
-/// Linear interpolation in `rows` (x ascending), the end values held beyond them.
+/// Linear interpolation in `rows` (x ascending); beyond them the end segment's line, at
+/// most `EXTRAPOLATE_MM` past its end, then held (the two lines' scans come out at
+/// heights a few tens of µm apart, and a release's offset rises steeply near the
+/// firing height).
 fn interpolate(rows: &[(f64, f64)], x: f64) -> f64 {
-    let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
-        return 0.0;
-    };
-    if x <= first.0 {
-        return first.1;
+    let n = rows.len();
+    if n < 2 {
+        return rows.first().map_or(0.0, |r| r.1);
     }
-    if x >= last.0 {
-        return last.1;
+    let line = |a: (f64, f64), b: (f64, f64), x: f64| a.1 + (x - a.0) / (b.0 - a.0) * (b.1 - a.1);
+    if x <= rows[0].0 {
+        return line(rows[0], rows[1], x.max(rows[0].0 - EXTRAPOLATE_MM));
+    }
+    if x >= rows[n - 1].0 {
+        return line(
+            rows[n - 2],
+            rows[n - 1],
+            x.min(rows[n - 1].0 + EXTRAPOLATE_MM),
+        );
     }
     rows.windows(2)
         .find(|w| x >= w[0].0 && x <= w[1].0)
-        .map_or(last.1, |w| {
-            w[0].1 + (x - w[0].0) / (w[1].0 - w[0].0) * (w[1].1 - w[0].1)
-        })
+        .map_or(rows[n - 1].1, |w| line(w[0], w[1], x))
 }
+
+/// How far beyond a line's scans its table is extended along the end segment (mm).
+const EXTRAPOLATE_MM: f64 = 0.25;
 
 fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len().max(1) as f64
@@ -1001,7 +1014,8 @@ fn unreachable_scan(scan: &Scan) -> Error {
     ))
 }
 
-/// The initialization's half-steps, from a dry run of the engine on the analytic model.
+/// The initialization's half-steps, from a dry run of the engine on the analytic model,
+/// and the way from its end back to the start.
 fn dry_run_half_steps(s: &Settings, start: Joints) -> Result<u64, Error> {
     let ideal = coincide_engine::IdealSensor::new(s.engine.trigger_height_mm);
     let mut rig = coincide_engine::AnalyticRig::new(s.arm.clone(), s.target.clone(), ideal, start);
@@ -1015,5 +1029,8 @@ fn dry_run_half_steps(s: &Settings, start: Joints) -> Result<u64, Error> {
         steps += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
         previous = now;
     });
+    // And the way back to the start at the end.
+    let d = s.arm.to_half_steps(&start) - previous;
+    steps += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
     Ok(steps)
 }

@@ -225,8 +225,10 @@ pub fn build_rig(
                     s.engine.edge_model.line_b_at(s.engine.trigger_height_mm)
                 );
             } else {
+                // A file's edge model (or none) with this robot's seek step and take-up.
                 let target = s.target.clone();
-                crate::compensation::apply(spec.compensation, None, &mut s, &target, 0.0)?;
+                let step = f64::from(live.config.seek_step_half_steps);
+                crate::compensation::apply(spec.compensation, None, &mut s, &target, step)?;
             }
             let stop = options.stop.clone().unwrap_or_default();
             let mut live = live.clone();

@@ -487,6 +487,7 @@ mod tests {
             missed_step_probability: 0.0,
             seed: 1,
             true_physical: None,
+            true_mount_offset_mm: None,
         };
         StudyRuns {
             spec: StudySpec::Repeatability(RepeatabilitySpec { sim, runs: 1 }),

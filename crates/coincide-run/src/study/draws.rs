@@ -39,6 +39,10 @@ pub struct SimStudy {
     /// simulated sensor is built from it, the engine and its model from `physical`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_physical: Option<PhysicalSpec>,
+    /// The simulation's true mount offset of the sensor package off the wrist's roll
+    /// axis (mm; `--mount-offset`): it moves the footprint at roll 0 too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub true_mount_offset_mm: Option<[f64; 2]>,
 }
 
 impl SimStudy {
@@ -418,7 +422,14 @@ impl Runner {
             missed_step_probability: sim.missed_step_probability,
             seed: draw.seed,
         };
-        let mut rig = match SteppedRig::with_sensor(s.arm.clone(), sensor, actuators, before) {
+        let rig =
+            SteppedRig::with_sensor(s.arm.clone(), sensor, actuators, before).and_then(
+                |r| match sim.true_mount_offset_mm {
+                    Some(m) => r.with_mount_offset(m),
+                    None => Ok(r),
+                },
+            );
+        let mut rig = match rig {
             Ok(r) => r,
             Err(e) => return row(index, draw, Err(RunResult::failed(e)), None),
         };

@@ -46,8 +46,8 @@ for v in 8.0 12.0; do sensor geometry crossing_distance_mm "$v" > "$OUT/crossing
 for v in 0.5,0 -0.5,0 0,0.5 0,-0.5 0.35,0.35 -0.35,-0.35; do add "mount offset $v mm" "--mount-offset=$v"; done
 
 {
-  echo "| the robot differs from the model by | calibrated x (µm) | calibrated y (µm) | joints (half-steps) | model only x (µm) | model only y (µm) | none x (µm) | calibrate's motion (s) |"
-  echo "|---|---|---|---|---|---|---|---|"
+  echo "| the robot differs from the model by | calibrated x (µm) | calibrated y (µm) | largest mean joint error (half-steps) | model only x (µm) | model only y (µm) | none x (µm) |"
+  echo "|---|---|---|---|---|---|---|"
 } > "$OUT/bias.md"
 for c in "${cases[@]}"; do
   name=${c%%|*}; opts=${c#*|}
@@ -59,12 +59,12 @@ for c in "${cases[@]}"; do
   "$BIN" study repeatability --runs "$RUNS" -q $opts --compensation "$OUT/$tag.cal.toml" --out "$OUT/$tag" > "$OUT/$tag.log" 2>&1
   python3 - "$OUT/$tag/repeatability.json" "$OUT/$tag.cal.json" "$name" >> "$OUT/bias.md" <<'PY'
 import json, sys
-d = json.load(open(sys.argv[1])); cal = json.load(open(sys.argv[2]))
+d = json.load(open(sys.argv[1]))
 f = lambda s: f"{s['mean']:+.1f} ± {s['std']:.1f}"
 j = max(abs(d['joint_error_half_steps'][k]['mean']) for k in ('waist', 'shoulder', 'elbow'))
 print(f"| {sys.argv[3]} | {f(d['error_um']['x'])} | {f(d['error_um']['y'])} | {j:.2f} | "
       f"{f(d['model_only']['error_um']['x'])} | {f(d['model_only']['error_um']['y'])} | "
-      f"{d['uncompensated']['error_um']['x']['mean']:+.0f} | {cal['plan']['motion_s']:.0f} |")
+      f"{d['uncompensated']['error_um']['x']['mean']:+.0f} |")
 PY
   tail -1 "$OUT/bias.md"
 done

@@ -57,6 +57,17 @@ fn calibrating_a_robot_whose_emitter_is_not_the_model_brings_its_bias_within_30_
     );
     let motion = cal["plan"]["motion_s"].as_f64().unwrap();
     assert!(motion > 10.0 && motion <= 120.0, "{motion} s");
+    // The plan holds what was carried out, to 10 %.
+    let moved =
+        cal["half_steps_moved"].as_f64().unwrap() + cal["init_half_steps_moved"].as_f64().unwrap();
+    let speed = cal["plan"]["half_steps_per_s"].as_f64().unwrap();
+    assert!(
+        moved / speed <= 1.1 * motion,
+        "moved {moved} half-steps, planned {motion} s"
+    );
+    // The ink is the carbon black (0.05) on the paper (0.85), the dark level small.
+    let ratio = cal["ink_to_paper"].as_f64().unwrap();
+    assert!((ratio - 0.05 / 0.85).abs() < 0.01, "ink/paper {ratio}");
     // Every scan fitted the lines within the floor; the mount offset along the arm's
     // plane is named undetermined (the footprint's asymmetry is not separable from it).
     assert!(cal["residual_rms_um"].as_f64().unwrap() < 5.0, "{out}");

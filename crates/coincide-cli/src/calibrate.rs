@@ -171,8 +171,13 @@ impl std::fmt::Display for CalibrationText<'_> {
         let m = &c.file.edge_model;
         writeln!(
             f,
-            "moved        {} half-steps, {} readings of the signal (the initialization's aside)",
-            c.half_steps_moved, c.readings
+            "moved        {} half-steps and {} readings of the signal in the scans, {} half-steps in the initialization ({:.0} s of motion at {} half-steps/s; planned {:.0} s)",
+            c.half_steps_moved,
+            c.readings,
+            c.init_half_steps_moved,
+            (c.half_steps_moved + c.init_half_steps_moved) as f64 / c.plan.half_steps_per_s,
+            c.plan.half_steps_per_s,
+            c.plan.motion_s
         )?;
         writeln!(
             f,
@@ -229,6 +234,11 @@ impl std::fmt::Display for CalibrationText<'_> {
             f,
             "fires at     the trigger height {:+.4} mm, as the configured model says: set the threshold over this paper at the trigger height (the README's setup); the scans give no model-free absolute height",
             c.trigger_height_offset_mm
+        )?;
+        writeln!(
+            f,
+            "ink/paper    {:.4} (the signal over the ink over the signal over the paper at the same height)",
+            c.ink_to_paper
         )?;
         writeln!(
             f,

@@ -158,7 +158,7 @@ impl Plan {
             let n = span * per_mm;
             // The scan, the way back, the shoulder's lift and descent around it, and on
             // line B the shoulder keeping the height (a few half-steps).
-            steps += 2.0 * n + 2.0 * 6.0 * shoulder_per_mm + 20.0;
+            steps += 2.0 * n + 2.0 * 6.0 * shoulder_per_mm + 40.0;
             readings += (n / stride as f64).ceil() as u64 + 1;
         }
         // The rolls: to −10° and back (the take-up), half round and back, each motor of
@@ -549,13 +549,20 @@ pub struct Calibration {
     /// is refused.
     pub residual_rms_um: f64,
     pub residual_limit_um: f64,
+    /// The signal over the ink relative to the signal over the paper at the same height
+    /// (line B's scans): the ink's reflectance relative to the paper's where the sensor's
+    /// dark level is small. No model enters; the paper's absolute reflectance needs a card
+    /// of known reflectance (the threshold set over the paper fixes the signal there).
+    pub ink_to_paper: f64,
     /// The configured model's trigger-height offset, kept (mm): the threshold set over
     /// this paper at the trigger height, as the README's setup does, is the height
     /// reference; the scans give no model-free absolute height.
     pub trigger_height_offset_mm: f64,
     pub file: CalibrationFile,
-    /// Half-steps moved and readings taken by the scans (the initialization's excluded).
+    /// Half-steps moved and readings taken by the scans (the initialization's excluded),
+    /// and by the initialization (summed over the joints).
     pub half_steps_moved: u64,
+    pub init_half_steps_moved: u64,
     pub readings: u64,
 }
 
@@ -907,7 +914,23 @@ pub fn calibrate(
             ..Measured::default()
         },
     };
+    let mut init_half_steps_moved = 0u64;
+    let mut previous = arm.to_half_steps(&Joints::default());
+    for ev in &events {
+        let d = arm.to_half_steps(&ev.observation.registers) - previous;
+        init_half_steps_moved += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
+        previous = arm.to_half_steps(&ev.observation.registers);
+    }
+    let ink_to_paper = mean(
+        &profiles
+            .iter()
+            .filter(|p| p.scan.line == Line::B)
+            .map(|p| p.ink_v / p.paper_v)
+            .collect::<Vec<_>>(),
+    );
     Ok(Calibration {
+        ink_to_paper,
+        init_half_steps_moved,
         plan,
         points,
         fit,
@@ -1022,7 +1045,8 @@ fn dry_run_half_steps(s: &Settings, start: Joints) -> Result<u64, Error> {
     let mut engine =
         Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start).map_err(Error::Refused)?;
     let mut steps = 0u64;
-    let mut previous = s.arm.to_half_steps(&start);
+    // The registers count from zero at the start.
+    let mut previous = s.arm.to_half_steps(&Joints::default());
     let _ = run_engine(&mut engine, &mut rig, |ev| {
         let now = s.arm.to_half_steps(&ev.observation.registers);
         let d = now - previous;
@@ -1030,7 +1054,7 @@ fn dry_run_half_steps(s: &Settings, start: Joints) -> Result<u64, Error> {
         previous = now;
     });
     // And the way back to the start at the end.
-    let d = s.arm.to_half_steps(&start) - previous;
+    let d = s.arm.to_half_steps(&Joints::default()) - previous;
     steps += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
     Ok(steps)
 }

@@ -162,6 +162,7 @@ fn study(c: &mut Criterion) {
             seed: 4,
             settings: spec.settings,
             true_physical: None,
+            true_mount_offset_mm: None,
         },
         runs,
     });

@@ -3,7 +3,8 @@
 //!
 //! **What is measured, and how.** After an initialization (which leaves the registers'
 //! work-space offsets known to about a millimetre), the arm scans the target's two lines
-//! half-step by half-step, reading the analog signal at each:
+//! half-step by half-step, reading the analog signal at each (on line B the shoulder
+//! keeps the face's height, each reading brought to it by the signal's slope over height):
 //!
 //! - *Where each line really is, in joint space.* Across a straight edge the signal is
 //!   an affine function of the kernel's mass over the ink, whatever the paper's and the
@@ -12,18 +13,22 @@
 //!   0° and 180°) mirrors the footprint, its asymmetry and the mount offset about the roll
 //!   axis, so the mean of the two half-level crossings is where W itself is over the line.
 //!   No model of the optics enters.
-//! - *The absolute pose, hence every height.* Line B's crossings at face heights from
-//!   5 to 25 mm lie on one curve of the arm's joint space (W's radius = line B's radius);
-//!   its curvature fixes the shoulder's and the elbow's offsets (least squares with
-//!   `coincide-fit`), and with them the face's absolute height at every reading. Line A's
-//!   crossings fix the waist's offset.
-//! - *What the engine needs* (the edge model): where the trigger fires over this paper
-//!   (the signal crossing the on threshold on a shoulder descent, at its absolute
-//!   height), and where the bit releases at line A and line B at each face height around
-//!   it, at roll 0 as the initialization runs (the signal crossing the off threshold),
-//!   relative to the lines.
-//! - The half-difference of the two rolls' crossings: the mount offset plus the
-//!   footprint's own asymmetry, along each line's normal.
+//! - *The lines, fitted*: by least squares with `coincide-fit`, line A's and line B's
+//!   positions (one each, at every height alike), the mount offset across the arm's
+//!   plane, and along it the mount offset plus the footprint's asymmetry at each height
+//!   (the mount offset there is named undetermined: two rolls cannot separate it from the
+//!   asymmetry). The pose estimate is then corrected so that it puts the lines where the
+//!   scans found them, the face keeping its height where step 1 last fired.
+//! - *What the engine needs* (the edge model): where the bit releases at line A and at
+//!   line B at each face height from 2 mm below where the sensor fires up to it, at roll
+//!   0 as the initialization runs (the signal crossing the trigger's off threshold),
+//!   relative to the fitted lines.
+//! - *What it cannot measure*: the face's absolute height. Line B's crossings at many
+//!   heights lie on one curve of joint space whose curvature fixes the pose in principle,
+//!   but a 1 µm bias of a crossing moves the height by 10 µm, and the print and the
+//!   footprint's tails bias them by 10 to 40 µm. The height reference is the threshold,
+//!   set over this paper at the trigger height (the README's setup): the file keeps the
+//!   configured model's trigger-height offset.
 //!
 //! The procedure is a plan of [`Scan`]s computed before anything moves; its motion and
 //! time are printed first. Every motion is checked against the joint limits and the
@@ -164,9 +169,9 @@ impl Plan {
         // The rolls: to −10° and back (the take-up), half round and back, each motor of
         // the differential moving as many half-steps as the roll.
         steps += arm.wrist.roll_half_steps_per_deg * (4.0 * ROLL_TAKEUP_DEG + 2.0 * 180.0);
-        // The firing height: a descent of 6 mm and the way there.
-        steps += 2.0 * 6.0 * shoulder_per_mm;
-        readings += (6.0 * shoulder_per_mm) as u64;
+        // The signal's noise at rest, and on line B its slope over height (two readings).
+        readings += NOISE_READINGS as u64
+            + 2 * scans.iter().filter(|sc| sc.line == Line::B).count() as u64;
         let scan_half_steps = steps.ceil() as u64;
         Self {
             scans,

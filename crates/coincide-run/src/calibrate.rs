@@ -170,8 +170,8 @@ impl Plan {
         // the differential moving as many half-steps as the roll.
         steps += arm.wrist.roll_half_steps_per_deg * (4.0 * ROLL_TAKEUP_DEG + 2.0 * 180.0);
         // The signal's noise at rest, and on line B its slope over height (two readings).
-        readings += NOISE_READINGS as u64
-            + 2 * scans.iter().filter(|sc| sc.line == Line::B).count() as u64;
+        readings +=
+            NOISE_READINGS as u64 + 2 * scans.iter().filter(|sc| sc.line == Line::B).count() as u64;
         let scan_half_steps = steps.ceil() as u64;
         Self {
             scans,

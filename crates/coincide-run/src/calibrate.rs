@@ -47,6 +47,12 @@ use crate::calibration::{
 use crate::execute::{build_rig, RunOptions};
 use crate::settings::Settings;
 use crate::spec::RunSpec;
+use crate::study::Summary;
+
+/// The mean of `v` (0 when empty), through the studies' `Summary`.
+fn mean_of(v: &[f64]) -> f64 {
+    Summary::of(v).map_or(0.0, |x| x.mean)
+}
 use crate::Error;
 
 /// Face heights of the edge model's table, relative to where the sensor fires (mm), as
@@ -645,7 +651,7 @@ pub fn calibrate(
         sc.roll_rad = o.roll_rad.unwrap_or(0.0);
         rest.push(sc.reading()?.signal_v);
     }
-    let noise_v = std_dev(&rest);
+    let noise_v = Summary::of(&rest).map_or(0.0, |x| x.std);
 
     // Roll 0 approached turning positively, as 180° will be.
     sc.roll(-ROLL_TAKEUP_DEG)?;
@@ -797,7 +803,7 @@ pub fn calibrate(
     let along = |line: Line, j: Joints| along(offsets, line, j);
     // The crossings' scatter the signal's noise explains: a reading's noise over the
     // profile's slope, for a crossing interpolated between two readings.
-    let slope = mean(
+    let slope = mean_of(
         &profiles
             .iter()
             .map(|p| (p.paper_v - p.ink_v) / span_mm(p.scan.face_mm))
@@ -926,7 +932,7 @@ pub fn calibrate(
         init_half_steps_moved += (d.waist.abs() + d.shoulder.abs() + d.elbow.abs()) as u64;
         previous = arm.to_half_steps(&ev.observation.registers);
     }
-    let ink_to_paper = mean(
+    let ink_to_paper = mean_of(
         &profiles
             .iter()
             .filter(|p| p.scan.line == Line::B)
@@ -952,15 +958,6 @@ pub fn calibrate(
 
 /// Readings at rest for the signal's noise.
 const NOISE_READINGS: usize = 8;
-
-fn std_dev(v: &[f64]) -> f64 {
-    let n = v.len();
-    if n < 2 {
-        return 0.0;
-    }
-    let m = mean(v);
-    (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
-}
 
 /// The registers' work-space offsets `o` corrected so that the pose estimate puts W
 /// `line_b_mm` less far out at the registers `line` (where line B was crossed), the face
@@ -1030,10 +1027,6 @@ fn interpolate(rows: &[(f64, f64)], x: f64) -> f64 {
 
 /// How far beyond a line's scans its table is extended along the end segment (mm).
 const EXTRAPOLATE_MM: f64 = 0.25;
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
 
 fn unreachable_scan(scan: &Scan) -> Error {
     Error::Calibration(format!(

@@ -37,6 +37,22 @@ unit:
 bench:
 	$(CARGO) bench -p coincide-benches
 
+# The Python package (python/, the module crates/coincide-py): a virtual environment
+# .venv/ at the repository root (ignored by git) with maturin, pytest, numpy and pandas
+# from PyPI, the package built into it by `maturin develop` (the dev profile, sharing
+# target/ with cargo), and its tests under pytest. `make python` stops after the build.
+VENV ?= .venv
+PYTHON ?= python3
+.PHONY: python test-python
+python: setup
+	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check "maturin>=1.9,<2" patchelf "pytest>=7" "numpy>=1.21" "pandas>=1.3" h5py
+	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) $(CURDIR)/$(VENV)/bin/maturin develop --quiet
+# The tests compare the package with the `coincide` binary of the same sources.
+test-python: python
+	$(CARGO) build --quiet --workspace --bins
+	$(VENV)/bin/python -m pytest python/tests -q
+
 # The Slurm study scripts end to end on a throwaway single-node cluster on this
 # machine (installs munge and Slurm where missing; needs root): a 4-task array job
 # of scripts/slurm/study.sbatch, merged, must equal the unsharded run.

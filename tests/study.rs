@@ -55,10 +55,16 @@ fn the_library_report_is_what_init_prints() {
         )
         .unwrap();
         let library = serde_json::to_value(&report).unwrap();
+        // The report reads back from its JSON as it was (floats to the bit).
+        let back: coincide_run::RunReport = serde_json::from_value(library.clone()).unwrap();
+        assert_eq!(back, report, "{rig:?}");
         let cli = coincide_json(&args);
-        assert_eq!(timeless(library), timeless(cli), "{rig:?}");
+        assert_eq!(timeless(library), timeless(cli.clone()), "{rig:?}");
+        // And so does the command line's.
+        let printed: coincide_run::RunReport = serde_json::from_value(cli).unwrap();
+        assert_eq!(printed.final_pose, report.final_pose, "{rig:?}");
         // Typed all the way: the report's fields are the printed values.
-        assert_eq!(report.rig, rig.name());
+        assert_eq!(report.rig, rig);
         assert!(report.error_um.is_some() && report.truth_known);
     }
 }

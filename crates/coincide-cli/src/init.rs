@@ -5,9 +5,7 @@ use std::path::PathBuf;
 
 use clap::Args;
 use coincide_engine::Event;
-use coincide_run::{
-    execute, FailureReport, LiveSpec, RigKind, RunOptions, RunSpec, RunText, SensorKind,
-};
+use coincide_run::{execute, FailureReport, RigKind, RunOptions, RunSpec, RunText};
 
 use crate::output::{write_json, Ui};
 use crate::{parse_start, CliError, Format, SimArgs};
@@ -65,68 +63,20 @@ impl InitArgs {
     /// The run these options describe.
     pub fn spec(&self) -> Result<RunSpec, CliError> {
         let start = parse_start("--start", self.start.as_deref())?;
-        let mut spec = self.sim.spec(start)?;
-        spec.true_start_deg = match &self.true_start {
-            Some(t) => Some(crate::parse_start_over("--true-start", start, t)?),
-            None => None,
+        let options = coincide_run::InitOptions {
+            rig: self.rig,
+            start_deg: self.start.is_some().then_some(start),
+            true_start_deg: match &self.true_start {
+                Some(t) => Some(crate::parse_start_over("--true-start", start, t)?),
+                None => None,
+            },
+            misplace_e_mm: self.misplace_e,
+            sim: self.sim.options()?,
+            port: self.port.clone(),
+            sensor_port: self.sensor_port.clone(),
+            live_settings: self.live_settings.clone(),
         };
-        spec.rig = self.rig;
-        spec.misplace_e_mm = self.misplace_e;
-        if self.rig == RigKind::Live && self.start.is_none() {
-            // A robot does not know where it is: start from the default region.
-            let region = spec.settings.engine.start_region;
-            spec = spec.in_region(&region).ok_or_else(|| {
-                CliError::bad_input(
-                    "the default start region is out of the arm's reach: give --start",
-                )
-            })?;
-        }
-        if self.rig == RigKind::Analytic {
-            // The analytic rig has continuous joints and the ideal sensor only.
-            spec.backlash_half_steps = self.sim.backlash.unwrap_or(0);
-            spec.sensor = self.sim.sensor.unwrap_or(SensorKind::Ideal);
-        }
-        if self.rig == RigKind::Live {
-            // The robot has its own sensor and motors: simulation options mean nothing.
-            for (given, option) in [
-                (self.sim.backlash.is_some(), "--backlash"),
-                (self.sim.sensor.is_some(), "--sensor"),
-                (self.sim.missed_steps > 0.0, "--missed-steps"),
-                (self.sim.dead_sensor, "--dead-sensor"),
-                (self.sim.artwork.is_some(), "--artwork"),
-                (self.sim.true_sensor.is_some(), "--true-sensor"),
-                (self.sim.true_inks.is_some(), "--true-inks"),
-                (self.sim.mount_offset.is_some(), "--mount-offset"),
-            ] {
-                if given {
-                    return Err(CliError::bad_input(format!(
-                        "{option} is for a simulated rig; with --rig live the robot's own sensor and motors are used: leave it out"
-                    )));
-                }
-            }
-        } else if self.live_settings.is_some() {
-            return Err(CliError::bad_input(
-                "--live-settings is for --rig live (the serial link's settings); leave it out or add --rig live --port PATH",
-            ));
-        }
-        spec.live = match (self.rig, &self.port) {
-            (RigKind::Live, Some(port)) => Some(LiveSpec {
-                port: port.clone(),
-                sensor_port: self.sensor_port.clone(),
-                config: match &self.live_settings {
-                    Some(p) => coincide_live::LiveConfig::from_toml_file(p)?,
-                    None => coincide_live::LiveConfig::default(),
-                },
-            }),
-            (RigKind::Live, None) => None,
-            _ if self.port.is_some() || self.sensor_port.is_some() => {
-                return Err(CliError::bad_input(
-                    "--port and --sensor-port are for --rig live",
-                ))
-            }
-            _ => None,
-        };
-        Ok(spec)
+        Ok(options.spec()?)
     }
 }
 

@@ -5,13 +5,12 @@
 
 use std::ffi::OsString;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use coincide_run::{
-    ArtworkFile, Backend, ConfigPaths, Error, RunSpec, SensorKind, Settings, DEFAULT_START_DEG,
-};
+use coincide_run::{Backend, ConfigPaths, Error, RunSpec, SensorKind, Settings, DEFAULT_START_DEG};
 
+pub mod bindings;
 mod calibrate;
 mod emulate;
 mod error;
@@ -185,40 +184,35 @@ pub struct EngineArgs {
 }
 
 impl EngineArgs {
+    /// These options as the library takes them.
+    pub fn options(&self) -> Result<coincide_run::EngineOptions, Error> {
+        Ok(coincide_run::EngineOptions {
+            arm: self.files.arm.clone(),
+            target: self.files.target.clone(),
+            engine: self.files.engine.clone(),
+            cycles: self.cycles,
+            trigger_height_mm: self.trigger_height,
+            back_rotation_shoulder_deg: self.back_rotation_shoulder,
+            back_rotation_elbow_deg: self.back_rotation_elbow,
+            waist_offset_deg: self.waist_offset,
+            precise_waist: self.precise_waist,
+            edge_samples: self.edge_samples,
+            edge_tolerance_deg: self.edge_tolerance,
+            edge_retries: self.edge_retries,
+            edge_retreat_deg: self.edge_retreat,
+            start_uncertainty_deg: match &self.start_uncertainty {
+                Some(t) => Some(
+                    parse_start_over("--start-uncertainty", [0.0; 3], t)
+                        .map_err(|x| Error::Conflict(x.to_string()))?,
+                ),
+                None => None,
+            },
+        })
+    }
+
     /// The settings files with these options over them, checked.
     pub fn settings(&self) -> Result<Settings, Error> {
-        let mut s = self.files.load()?;
-        let e = &mut s.engine;
-        let set = |slot: &mut f64, v: Option<f64>| {
-            if let Some(v) = v {
-                *slot = v;
-            }
-        };
-        if let Some(v) = self.cycles {
-            e.cycles = v;
-        }
-        set(&mut e.trigger_height_mm, self.trigger_height);
-        set(
-            &mut e.back_rotation_shoulder_deg,
-            self.back_rotation_shoulder,
-        );
-        set(&mut e.back_rotation_elbow_deg, self.back_rotation_elbow);
-        set(&mut e.waist_offset_deg, self.waist_offset);
-        e.precise_waist |= self.precise_waist;
-        if let Some(v) = self.edge_samples {
-            e.edge_samples = v;
-        }
-        set(&mut e.edge_tolerance_deg, self.edge_tolerance);
-        if let Some(v) = self.edge_retries {
-            e.edge_retries = v;
-        }
-        set(&mut e.edge_retreat_deg, self.edge_retreat);
-        if let Some(t) = &self.start_uncertainty {
-            e.start_uncertainty_deg = parse_start_over("--start-uncertainty", [0.0; 3], t)
-                .map_err(|x| Error::Conflict(x.to_string()))?;
-        }
-        s.validate_engine()?;
-        Ok(s)
+        self.options()?.settings()
     }
 }
 
@@ -345,78 +339,38 @@ impl SimArgs {
         }
     }
 
-    /// A run specification of these options on the simulated rig from `start_deg`.
-    pub fn spec(&self, start_deg: [f64; 3]) -> Result<RunSpec, Error> {
-        let sensor_config = match &self.sensor_file {
-            Some(p) => Some(coincide_sensor::SensorConfig::from_toml_file(p)?),
-            None => None,
-        };
-        let mut settings = self.engine.settings()?;
-        let inks = match &self.inks {
-            Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
-            None => None,
-        };
-        if self.sensor.unwrap_or(SensorKind::Physical) == SensorKind::Physical {
-            coincide_run::procedure::follow_the_sensor(
-                &mut settings,
-                sensor_config.as_ref(),
-                self.sensor_file.as_deref(),
-                self.engine.trigger_height,
-                inks.as_ref(),
-                &self.ink,
-            )?;
-        }
-        let artwork = match &self.artwork {
-            Some(png) => Some(ArtworkFile::load(
-                png,
-                self.placement.as_deref(),
-                Some(&settings.target.name),
-            )?),
-            None => None,
-        };
-        let sensor_text = self.sensor_text();
-        let compensation = parse_compensation(
-            &self.compensation,
-            &mut settings,
-            sensor_config.as_ref(),
-            &sensor_text,
-        )?;
-        let true_sensor_config = match &self.true_sensor {
-            Some(p) => Some(coincide_sensor::SensorConfig::from_toml_file(p)?),
-            None => None,
-        };
-        let true_inks = match &self.true_inks {
-            Some(p) => Some(coincide_artwork::Inks::with_file(p)?),
-            None => None,
-        };
-        Ok(RunSpec {
-            true_sensor_config,
-            true_inks,
-            compensation,
-            signal: self.signal,
-            sensor: self.sensor.unwrap_or(SensorKind::Physical),
+    /// These options as the library takes them.
+    pub fn options(&self) -> Result<coincide_run::SimOptions, Error> {
+        Ok(coincide_run::SimOptions {
+            sensor: self.sensor,
             backend: self.backend,
-            start_deg,
-            backlash_half_steps: self
-                .backlash
-                .unwrap_or(coincide_run::DEFAULT_BACKLASH_HALF_STEPS),
+            backlash_half_steps: self.backlash,
             missed_steps: self.missed_steps,
             seed: self.seed,
+            sensor_file: self.sensor_file.clone(),
             dpi: self.dpi,
+            artwork: self.artwork.clone(),
+            placement: self.placement.clone(),
             ink: self.ink.clone(),
+            inks: self.inks.clone(),
             baseline_deg: self.baseline,
-            sensor_config,
-            artwork,
-            inks,
+            true_sensor: self.true_sensor.clone(),
+            true_inks: self.true_inks.clone(),
             dead_sensor: self.dead_sensor,
-            true_mount_offset_mm: self
+            mount_offset_mm: self
                 .mount_offset
                 .as_deref()
                 .map(parse_mount_offset)
                 .transpose()?,
-            settings,
-            ..RunSpec::default()
+            compensation: coincide_run::CompensationChoice::parse(&self.compensation),
+            signal: self.signal,
+            engine: self.engine.options()?,
         })
+    }
+
+    /// A run specification of these options on the simulated rig from `start_deg`.
+    pub fn spec(&self, start_deg: [f64; 3]) -> Result<RunSpec, Error> {
+        self.options()?.spec(start_deg)
     }
 }
 
@@ -449,44 +403,7 @@ pub fn parse_mount_offset(text: &str) -> Result<[f64; 2], Error> {
     let (Some(x), Some(y)) = (num(x), num(y)) else {
         return Err(bad("X and Y must be finite numbers (mm)"));
     };
-    let max = coincide_arm::MAX_MOUNT_OFFSET_MM;
-    if x.hypot(y) > max {
-        return Err(bad(&format!(
-            "{:.3} mm off the roll axis; a mount offset is at most {max} mm",
-            x.hypot(y)
-        )));
-    }
-    Ok([x, y])
-}
-
-/// `--compensation model|none|FILE`: a file's edge model goes into the engine's
-/// settings as given, once the file is checked to be for the configured `sensor`
-/// (`None`: the reference sensor; `sensor_text` names it) and the settings' target.
-pub fn parse_compensation(
-    text: &str,
-    settings: &mut coincide_run::Settings,
-    sensor: Option<&coincide_sensor::SensorConfig>,
-    sensor_text: &str,
-) -> Result<coincide_run::Compensation, Error> {
-    use coincide_run::Compensation;
-    Ok(match text.trim() {
-        // An edge model given in --engine FILE is the user's: it stands.
-        "model" if settings.engine.edge_model != coincide_engine::EdgeModel::none() => {
-            Compensation::Given
-        }
-        "model" => Compensation::Model,
-        "none" => Compensation::None,
-        path => {
-            let file = coincide_run::CalibrationFile::read(Path::new(path))?;
-            file.check_for(Path::new(path), sensor, sensor_text, &settings.target)?;
-            settings.engine.edge_model = coincide_engine::EdgeModel {
-                source: format!("file {path}"),
-                ..file.edge_model
-            };
-            settings.validate_engine()?;
-            Compensation::Given
-        }
-    })
+    coincide_run::options::check_mount_offset([x, y], text)
 }
 
 /// Parses `waist=DEG,shoulder=DEG,elbow=DEG` (any subset) over the default start.

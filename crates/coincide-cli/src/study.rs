@@ -280,48 +280,7 @@ pub fn run(
             let runs = merge(&m.shards)?;
             return report(&runs, m.format, m.out.as_deref(), out, err);
         }
-        StudyCommand::Repeatability(r) => (
-            StudySpec::Repeatability(RepeatabilitySpec {
-                sim: sim_study(&r.study, r.spread)?,
-                runs: r.runs,
-            }),
-            &r.study,
-        ),
-        StudyCommand::Tolerance(t) => {
-            let sim = sim_study(&t.study, 0.0)?;
-            let region = match &t.region {
-                Some(p) => coincide_arm::ConfigError::load_toml(p, "start region")?,
-                None => sim.settings.engine.start_region,
-            };
-            (
-                StudySpec::Tolerance(ToleranceSpec {
-                    sim,
-                    region,
-                    true_region: match &t.true_region {
-                        Some(p) => Some(coincide_arm::ConfigError::load_toml(p, "start region")?),
-                        None => None,
-                    },
-                    spread: match t.grid {
-                        Some(n) => Spread::Grid {
-                            x: t.grid_x,
-                            y: t.grid_y,
-                            n,
-                        },
-                        None => Spread::Uniform { runs: t.runs },
-                    },
-                }),
-                &t.study,
-            )
-        }
-        StudyCommand::Sweep(s) => (
-            StudySpec::Sweep(SweepSpec {
-                sim: sim_study(&s.study, s.spread)?,
-                param: s.param,
-                values: crate::sensor::parse_range("--values", &s.values)?,
-                runs_per_value: s.runs,
-            }),
-            &s.study,
-        ),
+        other => study_spec(other)?,
     };
     let shard = match &a.shard {
         Some(text) => Some(parse_shard(text)?),
@@ -366,6 +325,60 @@ pub fn run(
     }
 }
 
+/// The study a `study repeatability | sweep | tolerance` command line describes, with
+/// the options every study shares (shard, output).
+pub(crate) fn study_spec(cmd: &StudyCommand) -> Result<(StudySpec, &StudyRunArgs), CliError> {
+    Ok(match cmd {
+        StudyCommand::Sensors(_) | StudyCommand::Merge(_) => {
+            return Err(CliError::bad_input(
+                "study sensors and study merge are not a study of runs",
+            ))
+        }
+        StudyCommand::Repeatability(r) => (
+            StudySpec::Repeatability(RepeatabilitySpec {
+                sim: sim_study(&r.study, r.spread)?,
+                runs: r.runs,
+            }),
+            &r.study,
+        ),
+        StudyCommand::Tolerance(t) => {
+            let sim = sim_study(&t.study, 0.0)?;
+            let region = match &t.region {
+                Some(p) => coincide_arm::ConfigError::load_toml(p, "start region")?,
+                None => sim.settings.engine.start_region,
+            };
+            (
+                StudySpec::Tolerance(ToleranceSpec {
+                    sim,
+                    region,
+                    true_region: match &t.true_region {
+                        Some(p) => Some(coincide_arm::ConfigError::load_toml(p, "start region")?),
+                        None => None,
+                    },
+                    spread: match t.grid {
+                        Some(n) => Spread::Grid {
+                            x: t.grid_x,
+                            y: t.grid_y,
+                            n,
+                        },
+                        None => Spread::Uniform { runs: t.runs },
+                    },
+                }),
+                &t.study,
+            )
+        }
+        StudyCommand::Sweep(s) => (
+            StudySpec::Sweep(SweepSpec {
+                sim: sim_study(&s.study, s.spread)?,
+                param: s.param,
+                values: crate::sensor::parse_range("--values", &s.values)?,
+                runs_per_value: s.runs,
+            }),
+            &s.study,
+        ),
+    })
+}
+
 fn sim_study(a: &StudyRunArgs, spread_deg: f64) -> Result<SimStudy, CliError> {
     let spec = a.sim.spec(parse_start("--start", a.start.as_deref())?)?;
     Ok(SimStudy {
@@ -384,7 +397,7 @@ fn sim_study(a: &StudyRunArgs, spread_deg: f64) -> Result<SimStudy, CliError> {
 }
 
 /// `I/N`, or `slurm` (from the array job's environment).
-fn parse_shard(text: &str) -> Result<Shard, CliError> {
+pub(crate) fn parse_shard(text: &str) -> Result<Shard, CliError> {
     let num = |name: &str, v: &str| {
         v.trim().parse::<u32>().map_err(|_| {
             CliError::bad_input(format!(
@@ -428,6 +441,26 @@ fn parse_shard(text: &str) -> Result<Shard, CliError> {
     Ok(shard)
 }
 
+/// A whole (or merged) study's summary as text and as `--format json` prints it.
+pub(crate) fn summary(runs: &StudyRuns) -> Result<(String, serde_json::Value), CliError> {
+    let (text, json) = match &runs.spec {
+        StudySpec::Repeatability(_) => {
+            let s = coincide_run::study::repeatability::summarize(runs)?;
+            (s.to_string(), serde_json::to_value(&s))
+        }
+        StudySpec::Tolerance(_) => {
+            let s = coincide_run::study::tolerance::summarize(runs)?;
+            (s.to_string(), serde_json::to_value(&s))
+        }
+        StudySpec::Sweep(_) => {
+            let s = coincide_run::study::sweep::summarize(runs)?;
+            (s.to_string(), serde_json::to_value(&s))
+        }
+    };
+    let json = json.map_err(|e| CliError::failed(format!("cannot render the summary: {e}")))?;
+    Ok((text, json))
+}
+
 /// Renders a whole (or merged) study's summary, and writes its files to `dir`.
 fn report(
     runs: &StudyRuns,
@@ -437,39 +470,26 @@ fn report(
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
     let csv = runs_csv(&runs.rows);
-    let mut histograms = Vec::new();
-    let (text, json, figures, stem) = match &runs.spec {
-        StudySpec::Repeatability(_) => {
-            let s = coincide_run::study::repeatability::summarize(runs)?;
-            histograms = coincide_run::study::repeatability::histograms(runs);
-            (
-                s.to_string(),
-                serde_json::to_value(&s),
-                Vec::new(),
-                "repeatability",
-            )
-        }
-        StudySpec::Tolerance(_) => {
-            let s = coincide_run::study::tolerance::summarize(runs)?;
-            let map = coincide_run::study::tolerance::success_map(runs);
-            (
-                s.to_string(),
-                serde_json::to_value(&s),
-                map.into_iter().collect(),
-                "tolerance",
-            )
-        }
-        StudySpec::Sweep(_) => {
-            let s = coincide_run::study::sweep::summarize(runs)?;
-            (
-                s.to_string(),
-                serde_json::to_value(&s),
-                s.figures(),
-                "sweep",
-            )
-        }
+    let (text, json) = summary(runs)?;
+    let (figures, stem, histograms) = match &runs.spec {
+        StudySpec::Repeatability(_) => (
+            Vec::new(),
+            "repeatability",
+            coincide_run::study::repeatability::histograms(runs),
+        ),
+        StudySpec::Tolerance(_) => (
+            coincide_run::study::tolerance::success_map(runs)
+                .into_iter()
+                .collect(),
+            "tolerance",
+            Vec::new(),
+        ),
+        StudySpec::Sweep(_) => (
+            coincide_run::study::sweep::summarize(runs)?.figures(),
+            "sweep",
+            Vec::new(),
+        ),
     };
-    let json = json.map_err(|e| CliError::failed(format!("cannot render the summary: {e}")))?;
     match format {
         Format::Json => write_json(out, &json)?,
         Format::Text => out

@@ -433,8 +433,8 @@ pub fn execute(
     }
     let wrist = s.arm.wrist(&truth);
     let report = RunReport {
-        status: "ok",
-        rig: spec.rig.name(),
+        status: crate::report::RunStatus::Ok,
+        rig: spec.rig,
         half_steps_moved: stats.map_or(half_steps_moved, |x| x.half_steps_moved as i64),
         sensor,
         sensor_evaluations: stats.map(|x| x.sensor_evaluations),

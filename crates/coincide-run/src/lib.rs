@@ -20,6 +20,8 @@ pub mod calibration;
 pub mod compensation;
 mod error;
 mod execute;
+pub mod flux;
+pub mod options;
 pub mod procedure;
 mod replay;
 mod report;
@@ -34,12 +36,15 @@ pub use calibration::CalibrationFile;
 pub use compensation::{Compensation, SignalUse};
 pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
+pub use options::{CompensationChoice, EngineOptions, InitOptions, SimOptions};
 pub use procedure::SensorProcedure;
 pub use replay::{
     replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay, ReplayDetail,
     ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
 };
-pub use report::{FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, TruthReport};
+pub use report::{
+    FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, RunStatus, TruthReport,
+};
 pub use sensor::{
     open_backend, physical_sensor, raster_sha256, sha256_hex, BackendReport, BuiltSensor,
     PhysicalReport, PhysicalSpec, SensorReport, SENSING_MARGIN_MM,

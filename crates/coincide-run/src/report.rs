@@ -56,13 +56,21 @@ pub struct PoseSteps {
     pub half_steps: HalfSteps,
 }
 
-/// A finished run.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// A run's status in its report: a finished run is `ok` (a run that stopped is an
+/// [`crate::Error`], reported as a [`FailureReport`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    Ok,
+}
+
+/// A finished run. It deserializes from what it serializes to (`init --format json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
-    /// Always `ok` (a run that stopped is an [`crate::Error`]).
-    pub status: &'static str,
+    /// Always `ok`.
+    pub status: RunStatus,
     /// `analytic`, `sim` or `live`.
-    pub rig: &'static str,
+    pub rig: crate::RigKind,
     /// Half-steps the motors were commanded, all joints together.
     pub half_steps_moved: i64,
     pub sensor: SensorReport,
@@ -76,7 +84,7 @@ pub struct RunReport {
     /// The operator's start estimate.
     pub start: PoseDeg,
     /// A simulated arm's true start, where it differs from the estimate.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub true_start: Option<PoseDeg>,
     /// The rig's true final pose (the engine's estimate where the rig cannot know it).
     pub final_pose: PoseDeg,
@@ -105,7 +113,7 @@ pub struct RunReport {
     /// Where the simulation's sensor or print is not the configured one
     /// (`--true-sensor`, `--true-inks`): what differs, and the configured sensor the
     /// engine and its model used (`sensor` is then the simulated, true one).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<TruthReport>,
 }
 

@@ -27,11 +27,12 @@ fn version_1() -> u32 {
 }
 
 /// Which rig answers the engine's requests.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum RigKind {
     /// The report's model: continuous joints, the ideal sensor, exact crossings.
+    #[default]
     Analytic,
     /// A simulated TeachMover: joints in integer half-steps (with --backlash and
     /// --missed-steps), the physical sensor over the target artwork (or --sensor ideal).

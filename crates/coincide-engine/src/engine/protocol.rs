@@ -186,7 +186,7 @@ pub struct Outcome {
 }
 
 /// How one edge was read.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EdgeReport {
     /// The seek that found the edge.
     pub phase: Phase,

@@ -9,6 +9,7 @@
 //! [`sweep`]) are computed from the rows in index order, so a merged study and an
 //! unsharded one are equal to the bit.
 
+mod columns;
 mod draws;
 pub mod repeatability;
 pub mod sensors;
@@ -17,9 +18,10 @@ mod stats;
 pub mod sweep;
 pub mod tolerance;
 
+pub use columns::{run_columns, Column};
 pub use draws::{run_rng, Draw, SimStudy};
 pub use shard::{
-    merge, read_shard_file, shard_file_name, write_shard_file, Shard, StudyRuns,
+    merge, read_shard_file, shard_file_name, shard_text, write_shard_file, Shard, StudyRuns,
     MAX_SHARD_FILE_BYTES, MAX_SHARD_LINE_BYTES,
 };
 pub use stats::Summary;

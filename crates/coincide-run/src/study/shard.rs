@@ -98,15 +98,27 @@ pub fn shard_file_name(spec: &StudySpec, shard: Shard) -> String {
 /// run. Written to a temporary name and renamed, so a file under the final name is
 /// complete.
 pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> {
+    let text = shard_text(runs)?;
+    let shard = runs.shards[0];
+    std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
+    let path = dir.join(shard_file_name(&runs.spec, shard));
+    let tmp = coincide_arm::TempPath::new(path.with_extension("jsonl.partial"));
+    let mut f = std::fs::File::create(tmp.path()).map_err(Error::write(tmp.path()))?;
+    f.write_all(text.as_bytes())
+        .map_err(Error::write(tmp.path()))?;
+    f.sync_all().map_err(Error::write(tmp.path()))?;
+    tmp.persist(&path).map_err(Error::write(&path))?;
+    Ok(path)
+}
+
+/// One shard's runs as its file holds them (JSON Lines: the header, then a line per run).
+pub fn shard_text(runs: &StudyRuns) -> Result<String, Error> {
     let [shard] = runs.shards[..] else {
         return Err(Error::Shards(format!(
             "a shard file holds one shard; these runs come from {} shards",
             runs.shards.len()
         )));
     };
-    std::fs::create_dir_all(dir).map_err(Error::write(dir))?;
-    let path = dir.join(shard_file_name(&runs.spec, shard));
-    let tmp = coincide_arm::TempPath::new(path.with_extension("jsonl.partial"));
     let header = ShardHeader {
         format: FORMAT.into(),
         version: VERSION,
@@ -117,18 +129,18 @@ pub fn write_shard_file(runs: &StudyRuns, dir: &Path) -> Result<PathBuf, Error> 
         sensor: runs.sensor.clone(),
         spec: runs.spec.clone(),
     };
-    let mut text = serde_json::to_string(&header).unwrap_or_default();
-    text.push('\n');
+    let mut text = json_line(&header)?;
     for r in &runs.rows {
-        text.push_str(&serde_json::to_string(r).unwrap_or_default());
-        text.push('\n');
+        text.push_str(&json_line(r)?);
     }
-    let mut f = std::fs::File::create(tmp.path()).map_err(Error::write(tmp.path()))?;
-    f.write_all(text.as_bytes())
-        .map_err(Error::write(tmp.path()))?;
-    f.sync_all().map_err(Error::write(tmp.path()))?;
-    tmp.persist(&path).map_err(Error::write(&path))?;
-    Ok(path)
+    Ok(text)
+}
+
+fn json_line(v: &impl Serialize) -> Result<String, Error> {
+    let mut line = serde_json::to_string(v)
+        .map_err(|e| Error::Shards(format!("cannot render a shard's line: {e}")))?;
+    line.push('\n');
+    Ok(line)
 }
 
 /// The largest shard file read (bytes): a million runs' rows take a few hundred MB.

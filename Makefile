@@ -47,7 +47,7 @@ PYTHON ?= python3
 python: setup
 	@test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check "maturin>=1.9,<2" patchelf "pytest>=7" "numpy>=1.21" "pandas>=1.3" h5py
-	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) $(CURDIR)/$(VENV)/bin/maturin develop --quiet
+	cd python && VIRTUAL_ENV=$(CURDIR)/$(VENV) PATH=$(CURDIR)/$(VENV)/bin:$$PATH $(CURDIR)/$(VENV)/bin/maturin develop --quiet
 # The tests compare the package with the `coincide` binary of the same sources.
 test-python: python
 	$(CARGO) build --quiet --workspace --bins

@@ -17,10 +17,10 @@ use std::sync::Arc;
 
 use coincide_artwork::{render, ArtworkSurface, Inks};
 use coincide_engine::{run, Actuators, Engine, EngineConfig, PathSensor, SteppedRig};
-use coincide_render::{BackendChoice, FluxBackend, FluxRenderer, GpuContext, Print, Scene};
+use coincide_render::{Backend, FluxBackend, FluxRenderer, GpuContext, Print, Scene};
 use coincide_run::study::repeatability::RepeatabilitySpec;
 use coincide_run::study::{Shard, SimStudy, StudySpec};
-use coincide_run::{Backend, RunSpec};
+use coincide_run::RunSpec;
 use coincide_sensor::{Sensor, SensorConfig, SensorPose};
 use coincide_sim::PhysicalSensor;
 use coincide_target::TargetDescriptor;
@@ -45,7 +45,7 @@ fn poses(art: &ArtworkSurface, n: usize) -> Vec<SensorPose> {
 }
 
 fn gpu() -> Option<FluxBackend> {
-    match FluxBackend::open(BackendChoice::Gpu) {
+    match FluxBackend::open(Backend::Gpu) {
         Ok((b, _)) => Some(b),
         Err(e) => {
             eprintln!("\n*** backends bench: no GPU adapter ({e}); GPU rows skipped ***\n");

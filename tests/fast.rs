@@ -6,7 +6,7 @@
 use std::sync::Arc;
 
 use coincide_artwork::{render, ArtworkSurface, Inks};
-use coincide_render::{BackendChoice, FluxBackend, PreparedScene, Scene};
+use coincide_render::{Backend, FluxBackend, PreparedScene, Scene};
 use coincide_sensor::{EdgeSurface, Sensor, SensorConfig, SensorPose};
 use coincide_target::TargetDescriptor;
 
@@ -17,7 +17,7 @@ type Scan = (f64, f64, f64);
 /// The agreement asked for in trigger heights and switch points (mm).
 const TOLERANCE_MM: f64 = 0.01;
 
-fn open(choice: BackendChoice) -> FluxBackend {
+fn open(choice: Backend) -> FluxBackend {
     FluxBackend::open(choice).unwrap().0
 }
 
@@ -87,9 +87,9 @@ fn both(
     pose_at: &dyn Fn(f64) -> SensorPose,
     scan: (f64, f64, f64),
 ) -> (f64, f64) {
-    let mut fast = open(BackendChoice::Cpu);
+    let mut fast = open(Backend::Cpu);
     let fast_scene = fast.prepare(scene.clone()).unwrap();
-    let mut reference = open(BackendChoice::Reference);
+    let mut reference = open(Backend::Reference);
     let reference_scene = reference.prepare(scene).unwrap();
     let br = bracket(&mut fast, &fast_scene, sensor, threshold_v, pose_at, scan);
     // Widened by a step either way: the two crossings lie within one.
@@ -109,7 +109,7 @@ fn both(
 
 #[test]
 fn trigger_heights_over_paper_agree_with_the_reference_within_a_hundredth_of_a_millimetre() {
-    let mut b = open(BackendChoice::Cpu);
+    let mut b = open(Backend::Cpu);
     let base = Sensor::new(SensorConfig::default()).unwrap();
     for (rho, tilt) in [
         (0.85, [0.0, 0.0]),
@@ -145,7 +145,7 @@ fn trigger_heights_over_paper_agree_with_the_reference_within_a_hundredth_of_a_m
 /// the engine keeps step 2 above), on the fast method and on the reference.
 #[test]
 fn the_detection_window_agrees_with_the_reference_within_a_hundredth_of_a_millimetre() {
-    let mut b = open(BackendChoice::Cpu);
+    let mut b = open(Backend::Cpu);
     let s = Sensor::new(SensorConfig::default()).unwrap();
     for rho in [0.75, 0.85, 0.95] {
         let reference = s.window_mm(rho).unwrap();

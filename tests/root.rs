@@ -9,6 +9,7 @@ mod fast;
 mod files;
 mod gpu;
 mod hostile;
+mod layout;
 mod live;
 mod presets;
 mod record;

@@ -162,7 +162,7 @@ fn runs_spread_over_the_cores_are_the_runs_made_one_at_a_time() {
 /// pending batch in one dispatch); their rows are those of the runs made one at a time.
 #[test]
 fn runs_sharing_the_gpu_in_lockstep_are_the_runs_made_one_at_a_time() {
-    if let Err(e) = coincide_render::FluxBackend::open(coincide_render::BackendChoice::Gpu) {
+    if let Err(e) = coincide_render::FluxBackend::open(coincide_render::Backend::Gpu) {
         eprintln!("\n*** lockstep study skipped: no GPU adapter ({e}) ***\n");
         return;
     }

@@ -47,10 +47,18 @@ __all__ = [
     "BadInput",
     "RunError",
     "CoincideError",
+    "poses_near_the_target",
     "__version__",
 ]
 
 PathLike = Union[str, "os.PathLike[str]"]
+
+
+def poses_near_the_target(n: int) -> np.ndarray:
+    """``n`` poses near the built-in target's outline, an (n, 4) array of x, y, h (mm) and
+    the baseline's azimuth (deg), 0 to 3 mm off the outline, 4 to 12 mm up: the poses the
+    Rust bench ``backends/flux_per_pose`` times, for :meth:`Sensor.flux`."""
+    return _native.poses_near_the_target(int(n))
 
 
 def init(

@@ -14,6 +14,10 @@ EVENT_FIELDS: str
 def version() -> str:
     """The library's version, as ``coincide --version`` prints it."""
 
+def poses_near_the_target(n: int) -> npt.NDArray[np.float64]:
+    """``n`` poses near the built-in target's outline, an (n, 4) array of x, y, h (mm) and
+    azimuth (deg): the poses the Rust bench ``backends/flux_per_pose`` times."""
+
 def init(args: list[str]) -> tuple[str, dict[str, np.ndarray], str]:
     """``coincide init ARGS``: the report (JSON, as ``--format json``), its events
     (column name → array) and the notes the run wrote."""

@@ -11,7 +11,7 @@ use std::sync::Mutex;
 use coincide_cli::CliError;
 use coincide_record::EventRow;
 use coincide_run::study::{Column, Shard};
-use numpy::{PyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyArray1, PyArray2, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -560,6 +560,31 @@ fn replay(py: Python<'_>, path: PathBuf, tolerance_deg: f64) -> PyResult<String>
     raise(py, r.map_err(Failure::from).and_then(|r| json(&r)))
 }
 
+/// `n` poses near the built-in target's outline, as an (n, 4) array (x, y, h in mm,
+/// azimuth in deg): the poses the Rust bench `backends/flux_per_pose` times.
+#[pyfunction]
+fn poses_near_the_target<'py>(py: Python<'py>, n: usize) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let poses = raise(
+        py,
+        coincide_run::flux::poses_near_the_target(n).map_err(Failure::from),
+    )?;
+    let rows: Vec<Vec<f64>> = poses
+        .iter()
+        .map(|p| {
+            vec![
+                p.xy_mm[0],
+                p.xy_mm[1],
+                p.height_mm,
+                p.baseline_rad.to_degrees(),
+            ]
+        })
+        .collect();
+    if rows.is_empty() {
+        return Ok(PyArray2::zeros(py, [0, 4], false));
+    }
+    PyArray2::from_vec2(py, &rows).map_err(|e| Failure::bad_input(e).into_py(py))
+}
+
 /// The version of the library, as `coincide --version` prints it.
 #[pyfunction]
 fn version() -> &'static str {
@@ -577,6 +602,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(recording, m)?)?;
     m.add_function(wrap_pyfunction!(replay, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
+    m.add_function(wrap_pyfunction!(poses_near_the_target, m)?)?;
     m.add_class::<FluxScene>()?;
     m.add("EVENT_FIELDS", EVENT_FIELDS)?;
     Ok(())

@@ -11,32 +11,34 @@ use coincide_sensor::{
 };
 
 use crate::edge::{EdgeScene, GpuInk};
+use crate::fast_cpu::KEPT_CONFIGURATIONS;
+pub use crate::fast_cpu::{FastCpu, FAST_HEIGHTS_MM};
 use crate::{
     AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, LockstepClient, Print, RenderError,
 };
 
-/// `--backend reference|cpu|gpu|auto`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BackendChoice {
-    /// The CPU reference integrator (double precision, adaptive) on all cores:
-    /// accuracy first.
+/// The physical sensor's flux backend (`--backend reference|cpu|gpu|auto`): the one
+/// enum the renderer opens, runs specify and reports name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// The reference integrator (f64, adaptive, all cores): accuracy first, slow.
     Reference,
-    /// The fast method on the CPU (edge integrals of tabulated kernels over the ink's
-    /// outline, [`FastFlux`]; the cell method over artwork that is not two-toned); the
-    /// reference where neither holds (specular print), saying so.
+    /// The fast method on the CPU: edge integrals of kernels tabulated per height over
+    /// the ink's outline (f64), within 0.1 % of the reference's peak flux typically; the
+    /// reference where it does not hold (a specular lobe); the cell method over greyscale
+    /// artwork.
     Cpu,
-    /// The GPU: the fast method's edge integrals in WGSL (f32) where the fast method
-    /// holds (uniform print, edges, two-toned artwork, Lambertian print, its tables'
-    /// heights; the CPU reference beyond them), the cell renderer elsewhere (greyscale
-    /// artwork, specular print); fails when there is no adapter.
+    /// The wgpu renderer (lavapipe where there is no GPU): the same edge integrals in f32,
+    /// the cell method over greyscale or specular print; within 0.5 % of the reference's
+    /// peak flux. Fails when there is no adapter.
     Gpu,
-    /// The fastest available: the fast CPU method (faster per pose than the renderer on
-    /// lavapipe and in the engine's batches of a few hundred poses on a GPU).
+    /// The fastest available: today `cpu` (faster per pose than the renderer on lavapipe,
+    /// and in the engine's batches of a few hundred poses on a GPU).
     Auto,
 }
 
-/// Face heights the fast method's tables cover (mm); beyond them the reference answers.
-pub const FAST_HEIGHTS_MM: (f64, f64) = (1.0, 64.0);
 /// Poses at or above which the fast method spreads a batch over the cores.
 const PARALLEL_BATCH: usize = 1024;
 
@@ -163,48 +165,15 @@ pub enum FluxBackend {
     Lockstep(LockstepClient),
 }
 
-/// The fast CPU method: its tables, built once per sensor configuration it is asked
-/// about (a study's sweep asks about a few).
-#[derive(Default, Clone)]
-pub struct FastCpu {
-    tables: Vec<(SensorConfig, Arc<FastFlux>)>,
-}
-
-impl std::fmt::Debug for FastCpu {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("FastCpu")
-            .field("configurations", &self.tables.len())
-            .finish()
-    }
-}
-
-/// Tables kept for this many sensor configurations at once.
-const KEPT_CONFIGURATIONS: usize = 4;
-
-impl FastCpu {
-    /// The tables for `config`; `None` where the fast method does not hold for it.
-    pub(crate) fn tables(&mut self, config: &SensorConfig) -> Option<Arc<FastFlux>> {
-        if let Some((_, t)) = self.tables.iter().find(|(c, _)| c == config) {
-            return Some(t.clone());
-        }
-        let t = Arc::new(FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1).ok()?);
-        if self.tables.len() == KEPT_CONFIGURATIONS {
-            self.tables.remove(0);
-        }
-        self.tables.push((config.clone(), t.clone()));
-        Some(t)
-    }
-}
-
 impl FluxBackend {
     /// Opens the backend `choice` names; the second value is a line to tell the user
     /// (once) about the choice `auto` made.
-    pub fn open(choice: BackendChoice) -> Result<(Self, Option<String>), RenderError> {
+    pub fn open(choice: Backend) -> Result<(Self, Option<String>), RenderError> {
         match choice {
-            BackendChoice::Reference => Ok((FluxBackend::Reference, None)),
-            BackendChoice::Cpu => Ok((FluxBackend::Cpu(FastCpu::default()), None)),
-            BackendChoice::Gpu => Ok((Self::gpu()?, None)),
-            BackendChoice::Auto => Ok((
+            Backend::Reference => Ok((FluxBackend::Reference, None)),
+            Backend::Cpu => Ok((FluxBackend::Cpu(FastCpu::default()), None)),
+            Backend::Gpu => Ok((Self::gpu()?, None)),
+            Backend::Auto => Ok((
                 FluxBackend::Cpu(FastCpu::default()),
                 Some("--backend auto: cpu (the edge-integral flux on the CPU)".into()),
             )),

@@ -14,7 +14,7 @@ use std::sync::{mpsc, Arc};
 
 use coincide_sensor::{EdgeSurface, FastFlux, InkTile, PreparedInk, SensorConfig, SensorPose};
 
-use crate::backend::FastCpu;
+use crate::fast_cpu::FastCpu;
 use crate::{GpuContext, RenderError};
 
 /// The WGSL source of the edge-integral shader.

@@ -29,15 +29,18 @@
 #![warn(unreachable_pub)]
 
 mod backend;
+mod client;
 mod context;
 mod edge;
+mod fast_cpu;
 mod lockstep;
 mod renderer;
 
-pub use backend::{BackendChoice, FastCpu, FluxBackend, PreparedScene, Scene, FAST_HEIGHTS_MM};
+pub use backend::{Backend, FastCpu, FluxBackend, PreparedScene, Scene, FAST_HEIGHTS_MM};
+pub use client::LockstepClient;
 pub use context::{AdapterSummary, GpuContext};
 pub use edge::{EdgeFlux, EDGE_FLUX_WGSL};
-pub use lockstep::{Lockstep, LockstepClient};
+pub use lockstep::Lockstep;
 pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 
 /// What went wrong on the GPU side.

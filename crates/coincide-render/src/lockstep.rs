@@ -11,6 +11,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 use coincide_sensor::{SensorConfig, SensorPose};
 
+use crate::client::{LockstepClient, Shared};
 use crate::{FluxBackend, PreparedScene, RenderError};
 
 /// The shared backend and its round.
@@ -43,15 +44,6 @@ struct Pending {
     poses: Vec<SensorPose>,
 }
 
-/// One thread's handle on a [`Lockstep`] backend.
-#[derive(Debug)]
-pub struct LockstepClient {
-    shared: Arc<Lockstep>,
-    /// The shared backend's name and adapter.
-    pub(crate) name: &'static str,
-    pub(crate) adapter: Option<crate::AdapterSummary>,
-}
-
 impl Lockstep {
     /// `backend` with its prepared `scenes` shared by `clients` handles.
     pub fn new(
@@ -75,7 +67,7 @@ impl Lockstep {
         });
         let handles = (0..clients)
             .map(|_| LockstepClient {
-                shared: shared.clone(),
+                shared: shared.clone() as Arc<dyn Shared>,
                 name,
                 adapter: adapter.clone(),
             })
@@ -137,16 +129,16 @@ impl State {
     }
 }
 
-impl LockstepClient {
+impl Shared for Lockstep {
     /// The flux at `poses` over scene `scene`, answered in the round that every client
     /// joins.
-    pub fn flux(
+    fn flux(
         &self,
         scene: usize,
         config: &SensorConfig,
         poses: &[SensorPose],
     ) -> Result<Vec<f64>, RenderError> {
-        let shared = &self.shared;
+        let shared = self;
         let mut s = shared.lock();
         let ticket = s.next_ticket;
         s.next_ticket += 1;
@@ -172,8 +164,8 @@ impl LockstepClient {
     }
 
     /// How the shared backend evaluates scene `scene`, in words.
-    pub(crate) fn method(&self, config: &SensorConfig, scene: usize) -> String {
-        let mut s = self.shared.lock();
+    fn method(&self, config: &SensorConfig, scene: usize) -> String {
+        let mut s = self.lock();
         let State {
             backend, scenes, ..
         } = &mut *s;
@@ -182,17 +174,14 @@ impl LockstepClient {
             None => "in lockstep".into(),
         }
     }
-}
 
-impl Drop for LockstepClient {
-    fn drop(&mut self) {
-        let shared = &self.shared;
-        let mut s = shared.lock();
+    /// A client leaves: the round it held up can close now.
+    fn leave(&self) {
+        let mut s = self.lock();
         s.clients -= 1;
-        // The round this client held up can close now.
         if s.clients > 0 && !s.pending.is_empty() && s.pending.len() >= s.clients {
             s.round();
-            shared.answered.notify_all();
+            self.answered.notify_all();
         }
     }
 }

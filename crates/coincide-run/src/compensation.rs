@@ -24,47 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Error, Settings};
 
-/// Where the engine's edge model comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum Compensation {
-    /// Computed from the sensor model for the configured sensor, artwork and paper
-    /// (zero for the ideal sensor, which is the report's).
-    #[default]
-    Model,
-    /// None: the engine assumes the report's ideal sensor.
-    None,
-    /// The settings' `engine.edge_model` as given (`--compensation FILE`).
-    Given,
-}
-
-/// What the engine reads of the sensor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum SignalUse {
-    /// The trigger bit alone: each seek's switch taken half a step back (the report's
-    /// sensor has no more).
-    Bit,
-    /// Where the rig reads the analog signal (a simulated physical sensor, a live
-    /// robot's sensor board): each seek's switch located between the two half-steps
-    /// that bracket it, where the signal crossed the trigger's threshold.
-    #[default]
-    Edges,
-}
-
-impl SignalUse {
-    /// What a description written before the choice existed used: the bit alone.
-    pub fn absent() -> Self {
-        SignalUse::Bit
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            SignalUse::Bit => "bit",
-            SignalUse::Edges => "edges",
-        }
-    }
-}
+pub use crate::kinds::{Compensation, SignalUse};
 
 /// Gives the engine the trigger's thresholds `(on, off)` (V) of a rig that reads the
 /// analog signal, where `signal` asks for it and the edge model is a stepped rig's
@@ -75,22 +35,6 @@ pub fn use_signal(s: &mut Settings, signal: SignalUse, thresholds_v: Option<(f64
         (SignalUse::Edges, Some((on, off))) if m.seek_step_half_steps > 0.0 => Some([on, off]),
         _ => None,
     };
-}
-
-impl Compensation {
-    /// The compensation of a description written before there was one: none (the
-    /// report's procedure, as it ran then).
-    pub fn absent() -> Self {
-        Compensation::None
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Compensation::Model => "model",
-            Compensation::None => "none",
-            Compensation::Given => "file",
-        }
-    }
 }
 
 /// Face heights of the line offsets, relative to where the sensor fires over the paper

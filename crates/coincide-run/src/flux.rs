@@ -141,3 +141,17 @@ impl SensorOver {
         BackendReport::of(&self.backend)
     }
 }
+
+/// `n` poses near the built-in target's outline (rendered at
+/// [`crate::sensor_study::SCAN_TARGET_DPI`]): the poses the `backends` bench times the
+/// flux at ([`coincide_sensor::poses_near_the_outline`]).
+pub fn poses_near_the_target(n: usize) -> Result<Vec<SensorPose>, Error> {
+    let raster = coincide_artwork::render(
+        &coincide_target::TargetDescriptor::teachmover_t(),
+        crate::sensor_study::SCAN_TARGET_DPI,
+    )?;
+    Ok(coincide_sensor::poses_near_the_outline(
+        &raster.ink_outline(),
+        n,
+    ))
+}

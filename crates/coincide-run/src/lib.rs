@@ -15,12 +15,14 @@
 //!   run that failed.
 #![warn(unreachable_pub)]
 
+mod artwork;
 pub mod calibrate;
 pub mod calibration;
 pub mod compensation;
 mod error;
 mod execute;
 pub mod flux;
+mod kinds;
 pub mod options;
 pub mod procedure;
 mod replay;

@@ -9,9 +9,10 @@ use coincide_render::{AdapterSummary, FluxBackend, Scene};
 use coincide_sensor::{Sensor, SensorConfig, SensorPose};
 use serde::{Deserialize, Serialize};
 
+use crate::artwork::ArtworkFile;
 use crate::settings::Settings;
-use crate::spec::{ArtworkFile, Backend};
 use crate::Error;
+use coincide_render::Backend;
 
 /// Margin above the near end of the detection window that step 2 keeps (mm).
 pub const SENSING_MARGIN_MM: f64 = 0.25;
@@ -42,22 +43,11 @@ pub struct PhysicalSpec {
     /// of the untilted calibration.
     pub tilt_deg: Option<[f64; 2]>,
     /// Where the engine's edge model comes from.
-    #[serde(default = "crate::Compensation::absent")]
-    pub compensation: crate::Compensation,
+    #[serde(default = "crate::kinds::Compensation::absent")]
+    pub compensation: crate::kinds::Compensation,
     /// What the engine reads of the sensor: the bit, or the analog signal at the edges.
-    #[serde(default = "crate::SignalUse::absent")]
-    pub signal: crate::SignalUse,
-}
-
-impl PhysicalSpec {
-    /// The defaults of the run options, on `backend`.
-    pub fn defaults(backend: Backend) -> Self {
-        crate::RunSpec {
-            backend,
-            ..crate::RunSpec::default()
-        }
-        .physical()
-    }
+    #[serde(default = "crate::kinds::SignalUse::absent")]
+    pub signal: crate::kinds::SignalUse,
 }
 
 /// The flux backend as reports name it.
@@ -168,7 +158,7 @@ pub fn open_backend(
     verbose: bool,
     notes: &mut dyn Write,
 ) -> Result<FluxBackend, Error> {
-    let (b, note) = FluxBackend::open(backend.choice())?;
+    let (b, note) = FluxBackend::open(backend)?;
     if let Some(note) = note {
         let _ = writeln!(notes, "{note}");
     }

@@ -2,8 +2,6 @@
 //! is built, kept in every recording (`/config` attribute `run_json`) and run again by
 //! [`crate::resimulate`].
 
-use std::path::PathBuf;
-
 use coincide_arm::Joints;
 use coincide_artwork::Inks;
 use coincide_sensor::SensorConfig;
@@ -26,108 +24,9 @@ fn version_1() -> u32 {
     1
 }
 
-/// Which rig answers the engine's requests.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum RigKind {
-    /// The report's model: continuous joints, the ideal sensor, exact crossings.
-    #[default]
-    Analytic,
-    /// A simulated TeachMover: joints in integer half-steps (with --backlash and
-    /// --missed-steps), the physical sensor over the target artwork (or --sensor ideal).
-    Sim,
-    /// A real TeachMover on the serial port --port (or `coincide emulate`'s), the sensor
-    /// on an input bit or on the board at --sensor-port.
-    Live,
-}
-
-impl RigKind {
-    /// `analytic`, `sim` or `live`, as the JSON report and the recording name it.
-    pub fn name(self) -> &'static str {
-        match self {
-            RigKind::Analytic => "analytic",
-            RigKind::Sim => "sim",
-            RigKind::Live => "live",
-        }
-    }
-
-    /// A few words for the text report.
-    pub fn describe(self) -> &'static str {
-        match self {
-            RigKind::Analytic => "analytic rig (continuous joints)",
-            RigKind::Sim => "simulated rig (half-steps)",
-            RigKind::Live => "live TeachMover",
-        }
-    }
-}
-
-/// The sensor a simulated arm carries.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum SensorKind {
-    /// The report's ideal sensor: fires at h over white, releases over black.
-    Ideal,
-    /// The physical IR sensor (coincide-sensor) over the target artwork, calibrated to
-    /// fire at h over the paper.
-    Physical,
-}
-
-impl SensorKind {
-    /// `ideal` or `physical`.
-    pub fn name(self) -> &'static str {
-        match self {
-            SensorKind::Ideal => "ideal",
-            SensorKind::Physical => "physical",
-        }
-    }
-}
-
-/// The physical sensor's flux backend.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
-#[serde(rename_all = "lowercase")]
-pub enum Backend {
-    /// The reference integrator (f64, adaptive, all cores): accuracy first, slow.
-    Reference,
-    /// The fast method on the CPU: edge integrals of kernels tabulated per height over
-    /// the ink's outline (f64), within 0.1 % of the reference's peak flux typically; the
-    /// reference where it does not hold (a specular lobe); the cell method over greyscale
-    /// artwork.
-    Cpu,
-    /// The wgpu renderer (lavapipe where there is no GPU): the same edge integrals in f32,
-    /// the cell method over greyscale or specular print; within 0.5 % of the reference's
-    /// peak flux.
-    Gpu,
-    /// The fastest available: today `cpu`.
-    Auto,
-}
-
-impl Backend {
-    pub(crate) fn choice(self) -> coincide_render::BackendChoice {
-        match self {
-            Backend::Reference => coincide_render::BackendChoice::Reference,
-            Backend::Cpu => coincide_render::BackendChoice::Cpu,
-            Backend::Gpu => coincide_render::BackendChoice::Gpu,
-            Backend::Auto => coincide_render::BackendChoice::Auto,
-        }
-    }
-}
-
-/// Printed artwork from a file (a PNG from `coincide target render`, or a scan), placed
-/// on the work surface.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ArtworkFile {
-    /// The grey-level PNG (0 = full ink, 255 = bare paper).
-    pub png: PathBuf,
-    /// World position of the image's top-left corner (mm).
-    #[serde(deserialize_with = "coincide_arm::exact::array")]
-    pub top_left_mm: [f64; 2],
-    /// Its resolution (dots per inch).
-    pub dpi: f64,
-}
+pub use crate::artwork::ArtworkFile;
+pub use crate::kinds::{RigKind, SensorKind};
+pub use coincide_render::Backend;
 
 /// Everything a run is made from, resolved from the options and files: what `--record`
 /// keeps and [`crate::resimulate`] runs again.
@@ -190,12 +89,12 @@ pub struct RunSpec {
     pub live: Option<LiveSpec>,
     /// Where the engine's edge model comes from (version 4; before it, the settings'
     /// edge model, which did not exist: none).
-    #[serde(default = "crate::Compensation::absent")]
-    pub compensation: crate::Compensation,
+    #[serde(default = "crate::kinds::Compensation::absent")]
+    pub compensation: crate::kinds::Compensation,
     /// What the engine reads of the sensor (version 5; before it, the trigger bit
     /// alone).
-    #[serde(default = "crate::SignalUse::absent")]
-    pub signal: crate::SignalUse,
+    #[serde(default = "crate::kinds::SignalUse::absent")]
+    pub signal: crate::kinds::SignalUse,
     pub settings: Settings,
 }
 
@@ -241,8 +140,8 @@ impl Default for RunSpec {
             true_inks: None,
             dead_sensor: false,
             live: None,
-            compensation: crate::Compensation::Model,
-            signal: crate::SignalUse::Edges,
+            compensation: crate::kinds::Compensation::Model,
+            signal: crate::kinds::SignalUse::Edges,
             settings: Settings::default(),
         }
     }
@@ -280,7 +179,7 @@ impl RunSpec {
     /// centre of the region's box in joint space, the engine's start uncertainty its
     /// half-widths (where no uncertainty was set). `None` where no pose of the region
     /// is within reach.
-    pub fn in_region(mut self, region: &crate::study::tolerance::StartRegion) -> Option<Self> {
+    pub fn in_region(mut self, region: &coincide_engine::StartRegion) -> Option<Self> {
         let (centre, half) = region.joint_box(&self.settings.arm, &self.settings.target)?;
         self.start_deg = centre;
         let e = &mut self.settings.engine;
@@ -401,51 +300,13 @@ pub fn truth_differences(configured: &PhysicalSpec, truth: &PhysicalSpec) -> Vec
     d
 }
 
-impl ArtworkFile {
-    /// `png` placed by `placement`, or by `FILE.placement.toml` beside it. With
-    /// `target`, the run's target's name: a placement rendered from another target is
-    /// refused.
-    pub fn load(
-        png: &std::path::Path,
-        placement: Option<&std::path::Path>,
-        target: Option<&str>,
-    ) -> Result<Self, crate::Error> {
-        let path = placement.map_or_else(|| png.with_extension("placement.toml"), PathBuf::from);
-        let p = coincide_artwork::Placement::from_toml_file(&path)?;
-        if let (Some(theirs), Some(ours)) = (p.target.as_deref(), target) {
-            if theirs != ours {
-                return Err(crate::Error::out_of_range(
-                    format!("{}: target", path.display()),
-                    coincide_arm::escape_text(theirs),
-                    format!(
-                        "this placement is for the target '{}', and the run's target is '{}': render the run's target with `coincide target render`, or give its --target",
-                        coincide_arm::escape_text(theirs),
-                        coincide_arm::escape_text(ours)
-                    ),
-                ));
-            }
+impl crate::sensor::PhysicalSpec {
+    /// The defaults of the run options, on `backend`.
+    pub fn defaults(backend: Backend) -> Self {
+        RunSpec {
+            backend,
+            ..RunSpec::default()
         }
-        if p.width_px.is_some() || p.height_px.is_some() {
-            let (w, h) = coincide_artwork::image_dimensions(png)?;
-            if p.width_px.is_some_and(|pw| pw != w) || p.height_px.is_some_and(|ph| ph != h) {
-                return Err(crate::Error::out_of_range(
-                    format!("{}: width_px, height_px", path.display()),
-                    format!(
-                        "{} × {} px",
-                        p.width_px.map_or("-".into(), |v| v.to_string()),
-                        p.height_px.map_or("-".into(), |v| v.to_string())
-                    ),
-                    format!(
-                        "{} is {w} × {h} px: this placement is for another image (render them together with `coincide target render`)",
-                        png.display()
-                    ),
-                ));
-            }
-        }
-        Ok(Self {
-            png: png.to_path_buf(),
-            top_left_mm: p.top_left_mm,
-            dpi: p.dpi,
-        })
+        .physical()
     }
 }

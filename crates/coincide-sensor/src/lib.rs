@@ -19,6 +19,7 @@ mod fast;
 mod height;
 mod integrate;
 mod pose;
+mod poses;
 mod surface;
 
 pub use coincide_fit::{FitOptions, Status as FitStatus};
@@ -41,4 +42,5 @@ pub use integrate::{
     PreparedPose,
 };
 pub use pose::{Package, SensorPose};
+pub use poses::poses_near_the_outline;
 pub use surface::{EdgeSurface, Surface, Uniform};

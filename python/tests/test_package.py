@@ -53,3 +53,13 @@ def test_every_public_name_has_a_docstring():
             assert obj.__doc__, f"coincide.{name} has no docstring"
     for name in coincide.study.__all__:
         assert getattr(coincide.study, name).__doc__, f"coincide.study.{name}"
+
+
+def test_the_readmes_first_use_line_works():
+    import subprocess
+    import sys
+
+    line = "import coincide; print(coincide.init(rig='sim').final_pose)"
+    p = subprocess.run([sys.executable, "-c", line], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith("Pose(waist_deg=")

@@ -164,7 +164,11 @@ pub fn run(
             } else {
                 format!(
                     "{name}: the simulation differs from the recording:\n  {}",
-                    r.differences.join("\n  ")
+                    r.differences
+                        .iter()
+                        .map(ToString::to_string)
+                        .collect::<Vec<_>>()
+                        .join("\n  ")
                 )
             };
             (ok, text)

@@ -41,8 +41,8 @@ pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
 pub use options::{CompensationChoice, EngineOptions, InitOptions, SimOptions};
 pub use procedure::SensorProcedure;
 pub use replay::{
-    replay_recorded, resimulate, NewRun, RecordedRegisters, RecordedSummary, Replay, ReplayDetail,
-    ReplayStatus, RequestAt, Resimulation, ResimulationTolerance,
+    replay_recorded, resimulate, Difference, NewRun, RecordedSummary, Replay, ReplayDetail,
+    ReplayStatus, RequestAt, Resimulation, ResimulationTolerance, Shown,
 };
 pub use report::{
     FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, RunStatus, TruthReport,

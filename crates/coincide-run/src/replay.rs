@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::PathBuf;
 
-use coincide_arm::{ArmConfig, HalfSteps, Joints};
+use coincide_arm::{ArmConfig, Joints};
 use coincide_engine::{Engine, EngineConfig, Outcome, Phase, Request};
 use coincide_record::{replay as replay_events, Recording, ReplayEnd};
 use coincide_target::TargetDescriptor;
@@ -54,6 +54,82 @@ impl std::fmt::Display for RequestAt {
     }
 }
 
+/// A value a [`Difference`] shows.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Shown {
+    Number(f64),
+    Count(i64),
+    Text(String),
+    /// The recording has the field and the engine none, or the other way round.
+    Absent,
+}
+
+/// Where a replay's result or a re-simulation differs from its recording: the field, the
+/// value recorded, the value now, and the unit both are in.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Difference {
+    /// The field, as a path into the outcome or the report (`pose.waist_rad`,
+    /// `final_pose.elbow_deg`, `edges[3].readings`).
+    pub field: String,
+    pub recorded: Shown,
+    pub now: Shown,
+    /// `rad`, `deg`, `um`, `mm`, `half-steps`, or empty.
+    pub unit: &'static str,
+}
+
+impl Difference {
+    fn number(field: impl Into<String>, recorded: f64, now: f64, unit: &'static str) -> Self {
+        Self {
+            field: field.into(),
+            recorded: Shown::Number(recorded),
+            now: Shown::Number(now),
+            unit,
+        }
+    }
+
+    fn count(field: impl Into<String>, recorded: i64, now: i64, unit: &'static str) -> Self {
+        Self {
+            field: field.into(),
+            recorded: Shown::Count(recorded),
+            now: Shown::Count(now),
+            unit,
+        }
+    }
+
+    fn text(field: impl Into<String>, recorded: impl Into<String>, now: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            recorded: Shown::Text(recorded.into()),
+            now: Shown::Text(now.into()),
+            unit: "",
+        }
+    }
+}
+
+impl std::fmt::Display for Difference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let show = |v: &Shown| match (v, self.unit) {
+            (Shown::Number(x), "rad") => format!("{x:.12} rad"),
+            (Shown::Number(x), "deg") => format!("{x:.9}°"),
+            (Shown::Number(x), "um") => format!("{x:+.3} µm"),
+            (Shown::Number(x), "mm") => format!("{x:.9} mm"),
+            (Shown::Number(x), _) => format!("{x}"),
+            (Shown::Count(n), "") => n.to_string(),
+            (Shown::Count(n), unit) => format!("{n} {unit}"),
+            (Shown::Text(t), _) => format!("{t:?}"),
+            (Shown::Absent, _) => "none".into(),
+        };
+        write!(
+            f,
+            "{}: recorded {}, now {}",
+            self.field,
+            show(&self.recorded),
+            show(&self.now)
+        )
+    }
+}
+
 /// How the engine's run under the replay ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 #[serde(untagged)]
@@ -81,7 +157,7 @@ pub enum ReplayDetail {
     /// The engine finished; `differences` lists where its result differs from the
     /// recorded outcome beyond the tolerance.
     Finished {
-        differences: Vec<String>,
+        differences: Vec<Difference>,
         pose: PoseDeg,
         offsets: PoseDeg,
         /// The recorded run's error, where it stopped instead.
@@ -167,11 +243,8 @@ pub fn replay_recorded(rec: &Recording, tolerance_deg: f64) -> Result<Replay, Er
             )
         }
         ReplayEnd::Finished(outcome) => {
-            let recorded: Option<serde_json::Value> = rec
-                .result
-                .as_ref()
-                .and_then(|r| serde_json::from_str(&r.outcome_json).ok());
-            let differences = compare_outcome(recorded.as_ref(), &outcome, tol);
+            let recorded = rec.result.as_ref().map(|r| r.outcome_json.as_str());
+            let differences = compare_outcome(recorded, &outcome, tol);
             (
                 differences.is_empty() && recorded_error.is_none(),
                 ReplayDetail::Finished {
@@ -243,108 +316,165 @@ fn within(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol
 }
 
-/// The differences between two JSON values: numbers within `tol` (and a relative 1e-12),
-/// everything else equal; keys the recorded value lacks are not compared (a newer
-/// engine may report more).
-fn json_differences(
-    at: &str,
-    old: &serde_json::Value,
-    new: &serde_json::Value,
-    tol: f64,
-    out: &mut Vec<String>,
-) {
-    use serde_json::Value;
-    match (old, new) {
-        (Value::Number(a), Value::Number(b)) => {
-            let (x, y) = (
-                a.as_f64().unwrap_or(f64::NAN),
-                b.as_f64().unwrap_or(f64::NAN),
-            );
-            if !within(x, y, tol + 1e-12 * x.abs().max(y.abs())) {
-                out.push(format!("{at}: recorded {a}, now {b}"));
-            }
-        }
-        (Value::Object(a), Value::Object(b)) => {
-            for (k, x) in a {
-                let here = if at.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{at}.{k}")
-                };
-                match b.get(k) {
-                    Some(y) => json_differences(&here, x, y, tol, out),
-                    None => out.push(format!("{here}: recorded {x}, the engine has none")),
-                }
-            }
-        }
-        (Value::Array(a), Value::Array(b)) => {
-            if a.len() != b.len() {
-                out.push(format!(
-                    "{at}: recorded {} entries, now {}",
-                    a.len(),
-                    b.len()
-                ));
-            } else {
-                for (i, (x, y)) in a.iter().zip(b).enumerate() {
-                    json_differences(&format!("{at}[{i}]"), x, y, tol, out);
-                }
-            }
-        }
-        (a, b) if a == b => {}
-        (a, b) => out.push(format!("{at}: recorded {a}, now {b}")),
-    }
-}
-
-/// The engine's outcome as a recording keeps it (`/result` attribute `outcome_json`).
+/// The engine's outcome as a recording keeps it (`/result` attribute `outcome_json`):
+/// every field the engine reports, those an older engine did not report absent, and any
+/// the engine no longer reports kept by name.
 #[derive(Debug, Deserialize)]
 struct RecordedOutcome {
-    pose: RecordedJoints,
-    offsets: RecordedJoints,
+    pose: Joints,
+    offsets: Joints,
+    #[serde(default)]
+    cycles: Option<u32>,
+    #[serde(default)]
+    wrist: Option<coincide_arm::PlanePoint>,
+    #[serde(default)]
+    registers: Option<Joints>,
+    #[serde(default)]
+    line_b_radial_mm: Option<f64>,
+    #[serde(default)]
+    requests: Option<u32>,
+    #[serde(default)]
+    seeks: Option<u32>,
+    #[serde(default)]
+    edges: Option<Vec<coincide_engine::EdgeReport>>,
+    #[serde(flatten)]
+    other: std::collections::BTreeMap<String, serde::de::IgnoredAny>,
 }
 
-#[derive(Debug, Deserialize)]
-struct RecordedJoints {
-    waist_rad: f64,
-    shoulder_rad: f64,
-    elbow_rad: f64,
-}
-
-/// The differences between a recorded outcome and a new one, beyond `tol` (rad).
-fn compare_outcome(
-    recorded: Option<&serde_json::Value>,
-    outcome: &Outcome,
-    tol: f64,
-) -> Vec<String> {
-    let Some(recorded) = recorded else {
-        return vec!["the recording has no outcome to compare with".into()];
-    };
-    let r: RecordedOutcome = match RecordedOutcome::deserialize(recorded) {
-        Ok(r) => r,
-        Err(e) => return vec![format!("the recorded outcome does not read: {e}")],
-    };
-    let mut differs = Vec::new();
-    for (name, old, new) in [
-        ("pose", &r.pose, &outcome.pose),
-        ("offsets", &r.offsets, &outcome.offsets),
+/// Joints' differences beyond `tol` (rad, and a relative 1e-12).
+fn joint_differences(name: &str, old: &Joints, new: &Joints, tol: f64, out: &mut Vec<Difference>) {
+    for (key, x, v) in [
+        ("waist_rad", old.waist_rad, new.waist_rad),
+        ("shoulder_rad", old.shoulder_rad, new.shoulder_rad),
+        ("elbow_rad", old.elbow_rad, new.elbow_rad),
     ] {
-        for (key, x, v) in [
-            ("waist_rad", old.waist_rad, new.waist_rad),
-            ("shoulder_rad", old.shoulder_rad, new.shoulder_rad),
-            ("elbow_rad", old.elbow_rad, new.elbow_rad),
-        ] {
-            if !within(x, v, tol) {
-                differs.push(format!("{name}.{key}: recorded {x:.12}, now {v:.12} rad"));
+        if !within(x, v, tol + 1e-12 * x.abs().max(v.abs())) {
+            out.push(Difference::number(format!("{name}.{key}"), x, v, "rad"));
+        }
+    }
+}
+
+/// The differences between a recorded outcome and a new one, beyond `tol` (rad; other
+/// numbers within `tol` and a relative 1e-12; counts and names exactly).
+fn compare_outcome(recorded: Option<&str>, outcome: &Outcome, tol: f64) -> Vec<Difference> {
+    let missing = |why: String| {
+        vec![Difference {
+            field: "outcome".into(),
+            recorded: Shown::Text(why),
+            now: Shown::Absent,
+            unit: "",
+        }]
+    };
+    let Some(text) = recorded else {
+        return missing("the recording has no outcome to compare with".into());
+    };
+    let r: RecordedOutcome = match serde_json::from_str(text) {
+        Ok(r) => r,
+        Err(e) => return missing(format!("the recorded outcome does not read: {e}")),
+    };
+    let mut out = Vec::new();
+    joint_differences("pose", &r.pose, &outcome.pose, tol, &mut out);
+    joint_differences("offsets", &r.offsets, &outcome.offsets, tol, &mut out);
+    if !out.is_empty() {
+        return out;
+    }
+    // Every other field of the recorded outcome, as the engine reports it now.
+    let number = |field: &str, x: f64, y: f64, unit, out: &mut Vec<Difference>| {
+        if !within(x, y, tol + 1e-12 * x.abs().max(y.abs())) {
+            out.push(Difference::number(field, x, y, unit));
+        }
+    };
+    let count = |field: &str, x: u32, y: u32, out: &mut Vec<Difference>| {
+        if x != y {
+            out.push(Difference::count(field, x.into(), y.into(), ""));
+        }
+    };
+    if let Some(c) = r.cycles {
+        count("cycles", c, outcome.cycles, &mut out);
+    }
+    if let Some(w) = r.wrist {
+        number(
+            "wrist.radial_mm",
+            w.radial_mm,
+            outcome.wrist.radial_mm,
+            "mm",
+            &mut out,
+        );
+        number(
+            "wrist.height_mm",
+            w.height_mm,
+            outcome.wrist.height_mm,
+            "mm",
+            &mut out,
+        );
+    }
+    if let Some(reg) = &r.registers {
+        joint_differences("registers", reg, &outcome.registers, tol, &mut out);
+    }
+    if let Some(k) = r.line_b_radial_mm {
+        number(
+            "line_b_radial_mm",
+            k,
+            outcome.line_b_radial_mm,
+            "mm",
+            &mut out,
+        );
+    }
+    if let Some(n) = r.requests {
+        count("requests", n, outcome.requests, &mut out);
+    }
+    if let Some(n) = r.seeks {
+        count("seeks", n, outcome.seeks, &mut out);
+    }
+    if let Some(edges) = &r.edges {
+        if edges.len() != outcome.edges.len() {
+            out.push(Difference::count(
+                "edges",
+                edges.len() as i64,
+                outcome.edges.len() as i64,
+                "entries",
+            ));
+        } else {
+            for (i, (a, b)) in edges.iter().zip(&outcome.edges).enumerate() {
+                if a.phase != b.phase {
+                    out.push(Difference::text(
+                        format!("edges[{i}].phase"),
+                        a.phase.to_string(),
+                        b.phase.to_string(),
+                    ));
+                }
+                if a.joint != b.joint {
+                    out.push(Difference::text(
+                        format!("edges[{i}].joint"),
+                        a.joint.to_string(),
+                        b.joint.to_string(),
+                    ));
+                }
+                count(
+                    &format!("edges[{i}].readings"),
+                    a.readings,
+                    b.readings,
+                    &mut out,
+                );
+                number(
+                    &format!("edges[{i}].spread_deg"),
+                    a.spread_deg,
+                    b.spread_deg,
+                    "deg",
+                    &mut out,
+                );
             }
         }
     }
-    // Every other field of the recorded outcome, as the engine reports it now.
-    if differs.is_empty() {
-        match serde_json::to_value(outcome) {
-            Ok(now) => json_differences("", recorded, &now, tol, &mut differs),
-            Err(e) => differs.push(format!("the new outcome does not serialize: {e}")),
-        }
+    for name in r.other.keys() {
+        out.push(Difference {
+            field: name.clone(),
+            recorded: Shown::Text("a value".into()),
+            now: Shown::Absent,
+            unit: "",
+        });
     }
-    differs
+    out
 }
 
 /// What a re-simulation accepts as equal.
@@ -363,17 +493,11 @@ pub struct RecordedSummary {
     #[serde(default)]
     pub error: Option<String>,
     #[serde(default)]
-    pub registers: Option<RecordedRegisters>,
+    pub registers: Option<crate::PoseSteps>,
     #[serde(default)]
     pub final_pose: Option<PoseDeg>,
     #[serde(default)]
     pub error_um: Option<PlaneMm>,
-}
-
-/// The registers of a recorded report.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RecordedRegisters {
-    pub half_steps: HalfSteps,
 }
 
 /// The run made again: its report, or how it stopped.
@@ -390,11 +514,11 @@ pub struct Resimulation {
     pub file: PathBuf,
     pub rig: &'static str,
     pub status: ReplayStatus,
-    pub differences: Vec<String>,
+    pub differences: Vec<Difference>,
     pub tolerance_deg: f64,
     pub tolerance_um: f64,
-    /// The recorded report as the file holds it.
-    pub recorded: serde_json::Value,
+    /// The parts of the recorded report a re-simulation compares.
+    pub recorded: RecordedSummary,
     pub new: NewRun,
 }
 
@@ -436,15 +560,17 @@ pub fn resimulate(
     if let Some(b) = backend {
         spec.backend = b;
     }
-    let recorded_json: serde_json::Value = rec
+    let summary = rec
         .result
         .as_ref()
-        .and_then(|r| serde_json::from_str(&r.summary_json).ok())
+        .map(|r| r.summary_json.as_str())
+        .filter(|t| !t.trim().is_empty())
         .ok_or_else(|| refuse("the recording has no result to compare with (it is incomplete, or has no '/result' summary_json)"))?;
-    let recorded = RecordedSummary::deserialize(&recorded_json).map_err(|e| Error::Recording {
-        path: rec.path.clone(),
-        why: format!("'/result' summary_json is not a run report: {e}"),
-    })?;
+    let recorded: RecordedSummary =
+        serde_json::from_str(summary).map_err(|e| Error::Recording {
+            path: rec.path.clone(),
+            why: format!("'/result' summary_json is not a run report: {e}"),
+        })?;
     let options = RunOptions {
         verbose,
         ..RunOptions::default()
@@ -464,8 +590,11 @@ pub fn resimulate(
                     ("elbow", a.elbow, b.elbow),
                 ] {
                     if x != y {
-                        differs.push(format!(
-                            "final {j} register: recorded {x}, now {y} half-steps"
+                        differs.push(Difference::count(
+                            format!("registers.half_steps.{j}"),
+                            x,
+                            y,
+                            "half-steps",
                         ));
                     }
                 }
@@ -478,36 +607,40 @@ pub fn resimulate(
                     ("elbow", p.elbow_deg, q.elbow_deg),
                 ] {
                     if !within(x, y, tol.pose_deg) {
-                        differs.push(format!("final pose {j}: recorded {x:.9}°, now {y:.9}°"));
+                        differs.push(Difference::number(
+                            format!("final_pose.{j}_deg"),
+                            x,
+                            y,
+                            "deg",
+                        ));
                     }
                 }
             }
             if let (Some(a), Some(b)) = (recorded.error_um, n.error_um) {
                 for (axis, x, y) in [("x", a.x, b.x), ("y", a.y, b.y)] {
                     if !within(x, y, tol.wrist_um) {
-                        differs.push(format!(
-                            "wrist residual {axis}: recorded {x:+.3} µm, now {y:+.3} µm"
-                        ));
+                        differs.push(Difference::number(format!("error_um.{axis}"), x, y, "um"));
                     }
                 }
             }
         }
         (NewRun::Stopped(n), "error") => {
             if recorded.error.as_deref() != Some(n.error.as_str()) {
-                differs.push(format!(
-                    "error: recorded {:?}, now {:?}",
+                differs.push(Difference::text(
+                    "error",
                     recorded.error.as_deref().unwrap_or(""),
-                    n.error
+                    n.error.as_str(),
                 ));
             }
         }
         (NewRun::Finished(_), old) => {
-            differs.push(format!("status: recorded \"{old}\", now \"ok\""));
+            differs.push(Difference::text("status", old, "ok"));
         }
         (NewRun::Stopped(n), old) => {
-            differs.push(format!(
-                "status: recorded \"{old}\", now \"error\" \"{}\"",
-                n.error
+            differs.push(Difference::text(
+                "status",
+                old,
+                format!("error: {}", n.error),
             ));
         }
     }
@@ -522,7 +655,7 @@ pub fn resimulate(
         differences: differs,
         tolerance_deg: tol.pose_deg,
         tolerance_um: tol.wrist_um,
-        recorded: recorded_json,
+        recorded,
         new,
     })
 }
@@ -603,11 +736,91 @@ impl std::fmt::Display for Replay {
             None => format!(
                 "{name}: the requests match ({}) but the result differs: {}",
                 r.matched,
-                differences.join("; ")
+                differences
+                    .iter()
+                    .map(ToString::to_string)
+                    .collect::<Vec<_>>()
+                    .join("; ")
             ),
         },
     }
         };
         f.write_str(&text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn outcome() -> Outcome {
+        coincide_engine::run(
+            &mut Engine::new(
+                ArmConfig::teachmover(),
+                &TargetDescriptor::teachmover_t(),
+                EngineConfig::default(),
+                Joints::from_deg(-8.0, 38.0, 277.0),
+            )
+            .unwrap(),
+            &mut coincide_engine::AnalyticRig::new(
+                ArmConfig::teachmover(),
+                TargetDescriptor::teachmover_t(),
+                coincide_engine::IdealSensor::new(8.0),
+                Joints::from_deg(-8.0, 38.0, 277.0),
+            ),
+            |_| {},
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn a_recorded_outcome_is_compared_field_by_field_typed() {
+        let o = outcome();
+        let text = serde_json::to_string(&o).unwrap();
+        assert_eq!(compare_outcome(Some(&text), &o, 1e-9), vec![]);
+        // A recording made by an engine that read one edge more, and one that reported
+        // a field this engine no longer has.
+        let mut other = o.clone();
+        other.requests += 1;
+        other.line_b_radial_mm += 0.5;
+        let mut v: serde_json::Map<String, serde_json::Value> =
+            serde_json::from_str(&serde_json::to_string(&other).unwrap()).unwrap();
+        v.insert("retired_field".into(), 1.into());
+        let text = serde_json::to_string(&v).unwrap();
+        let d = compare_outcome(Some(&text), &o, 1e-9);
+        assert_eq!(
+            d,
+            vec![
+                Difference::number(
+                    "line_b_radial_mm",
+                    other.line_b_radial_mm,
+                    o.line_b_radial_mm,
+                    "mm"
+                ),
+                Difference::count("requests", other.requests.into(), o.requests.into(), ""),
+                Difference {
+                    field: "retired_field".into(),
+                    recorded: Shown::Text("a value".into()),
+                    now: Shown::Absent,
+                    unit: "",
+                },
+            ]
+        );
+        assert_eq!(
+            d[1].to_string(),
+            format!("requests: recorded {}, now {}", other.requests, o.requests)
+        );
+        // A pose beyond the tolerance is named first, and alone.
+        let mut moved = o.clone();
+        moved.pose.elbow_rad += 1e-6;
+        let text = serde_json::to_string(&moved).unwrap();
+        let d = compare_outcome(Some(&text), &o, 1e-9);
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].field, "pose.elbow_rad");
+        assert!(d[0].to_string().ends_with(" rad"), "{}", d[0]);
+        // No outcome, or one that does not read.
+        assert_eq!(compare_outcome(None, &o, 1e-9)[0].field, "outcome");
+        assert_eq!(compare_outcome(Some("[1]"), &o, 1e-9)[0].now, Shown::Absent);
     }
 }

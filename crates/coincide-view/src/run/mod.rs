@@ -632,7 +632,14 @@ impl RunView {
                 if differences.is_empty() {
                     "the engine finished with the recorded result".to_owned()
                 } else {
-                    format!("the result differs: {}", differences.join("; "))
+                    format!(
+                        "the result differs: {}",
+                        differences
+                            .iter()
+                            .map(ToString::to_string)
+                            .collect::<Vec<_>>()
+                            .join("; ")
+                    )
                 },
                 None,
                 None,

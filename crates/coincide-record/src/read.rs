@@ -155,8 +155,11 @@ fn optional<T>(
 }
 
 fn json_object(path: &Path, place: &str, text: &str) -> Result<(), RecordError> {
-    match serde_json::from_str::<serde_json::Value>(text) {
-        Ok(serde_json::Value::Object(_)) => Ok(()),
+    type Object = std::collections::BTreeMap<String, serde::de::IgnoredAny>;
+    if serde_json::from_str::<Object>(text).is_ok() {
+        return Ok(());
+    }
+    match serde_json::from_str::<serde::de::IgnoredAny>(text) {
         Ok(_) => Err(RecordError::malformed(
             path,
             format!("{place} is JSON but not an object"),

@@ -84,6 +84,10 @@ class FluxScene:
     def flux(self, poses: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """The flux (W) at each row of an (N, 4) array: x, y, h (mm), azimuth (deg)."""
 
+    def time_rust_flux(self, n: int, repeats: int) -> list[float]:
+        """Seconds the flux at ``n`` of the benches' poses takes in Rust alone, each of
+        ``repeats`` times: the yardstick of the binding's own cost."""
+
     def signal(self, flux_w: list[float]) -> npt.NDArray[np.float64]:
         """The noiseless signal (V) of each flux (W)."""
 

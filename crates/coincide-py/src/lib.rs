@@ -504,6 +504,26 @@ impl FluxScene {
         Ok(PyArray1::from_vec(py, flux))
     }
 
+    /// Seconds the flux at `n` of the benches' poses takes in Rust alone, each of
+    /// `repeats` times (no conversion to or from numpy): the yardstick of the binding's
+    /// own cost, measured in the same process as the calls from Python.
+    fn time_rust_flux(&self, py: Python<'_>, n: usize, repeats: usize) -> PyResult<Vec<f64>> {
+        let poses = raise(
+            py,
+            coincide_run::flux::poses_near_the_target(n).map_err(Failure::from),
+        )?;
+        let out = py.detach(|| {
+            let mut s = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+            (0..repeats)
+                .map(|_| {
+                    let t0 = std::time::Instant::now();
+                    s.flux(&poses).map(|_| t0.elapsed().as_secs_f64())
+                })
+                .collect::<Result<Vec<f64>, _>>()
+        });
+        raise(py, out.map_err(Failure::from))
+    }
+
     /// The noiseless signal (V) of each flux (W).
     fn signal<'py>(&self, py: Python<'py>, flux_w: Vec<f64>) -> Bound<'py, PyArray1<f64>> {
         let s = self.inner.lock().unwrap_or_else(|p| p.into_inner());

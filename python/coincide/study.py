@@ -215,13 +215,17 @@ def merge(*shards: Union[Study, PathLike]) -> Study:
             else:
                 paths.append(os.fspath(s))
         out = _native.merge(paths)
-    kind = next((s.kind for s in shards if isinstance(s, Study)), None)
-    return Study(kind or _kind_of(out), out)
+        kind = next((s.kind for s in shards if isinstance(s, Study)), None) or _kind_of(paths)
+    return Study(kind, out)
 
 
-def _kind_of(out: tuple) -> str:
-    summary = json.loads(out[0])
-    for kind in ("repeatability", "sweep", "tolerance"):
-        if kind in summary.get("study", kind if "study" not in summary else ""):
-            return kind
-    return str(summary.get("study", "study"))
+def _kind_of(paths: Sequence[str]) -> str:
+    """The study the (merged, so valid) shard files hold, from the first one's header."""
+    import glob
+
+    for p in paths:
+        files = [p] if os.path.isfile(p) else sorted(glob.glob(os.path.join(p, "*.jsonl")))
+        for f in files:
+            with open(f, encoding="utf-8") as fh:
+                return str(json.loads(fh.readline())["spec"]["study"])
+    return "study"

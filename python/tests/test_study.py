@@ -62,7 +62,9 @@ def test_shards_merge_into_the_unsharded_study(tmp_path):
     # Saved shard files merge the same, and `coincide study merge` reads them.
     files = [p.save(tmp_path) for p in parts]
     assert timeless(study.merge(files).summary) == timeless(whole.summary)
-    assert timeless(study.merge(tmp_path).summary) == timeless(whole.summary)
+    from_folder = study.merge(tmp_path)
+    assert timeless(from_folder.summary) == timeless(whole.summary)
+    assert from_folder.kind == "repeatability" and len(from_folder) == 5
     # A shard missing is refused.
     with pytest.raises(coincide.BadInput):
         study.merge(parts[0])
@@ -92,12 +94,14 @@ def test_to_pandas_is_one_row_per_run():
     assert (df["status"] == "ok").all()
 
 
-def test_sweep_and_tolerance_are_the_clis(cli):
+def test_sweep_and_tolerance_are_the_clis(cli, tmp_path):
     s = study.sweep("trigger-height", (7.0, 9.0, 1.0), runs=1, progress=False)
     c = cli("study", "sweep", "--param", "trigger-height", "--values", "7.0:9.0:1.0", "--runs", "1", "--format", "json")
     assert c.code == 0, c.stderr
     assert timeless(s.summary) == timeless(c.json())
     assert sorted(set(s["value"])) == [7.0, 8.0, 9.0]
+    # Merged from its file, a sweep is still a sweep.
+    assert study.merge(s.save(tmp_path)).kind == "sweep"
     t = study.tolerance(runs=4, progress=False)
     c = cli("study", "tolerance", "--runs", "4", "--format", "json")
     assert timeless(t.summary) == timeless(c.json())

@@ -224,6 +224,13 @@ class Sensor:
 
         Keywords ``reflectance``, ``placement``, ``ink``, ``paper``, ``surface`` choose the
         print (see :meth:`scene`)."""
+        unknown = sorted(set(print_) - {"reflectance", "placement", "ink", "paper", "surface"})
+        if unknown:
+            raise BadInput(
+                f"Sensor.flux: unknown keyword {unknown[0]!r}; the print is chosen by "
+                "artwork, reflectance, placement, ink, paper and surface",
+                kind="conflict",
+            )
         try:
             a = np.ascontiguousarray(poses, dtype=np.float64)
         except (TypeError, ValueError) as e:

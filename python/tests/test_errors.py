@@ -84,6 +84,7 @@ def test_the_sensor_and_the_studies_refuse_bad_input_too():
     refused(lambda: s.flux([[0.0, 0.0, math.nan, 0.0]]))
     refused(lambda: s.flux([[0.0, 0.0, -1.0, 0.0]]))
     refused(lambda: s.flux("poses"))
+    refused(lambda: s.flux(np.zeros((1, 4)) + [0, 0, 8, 0], colour="red"))
     refused(lambda: s.curve([8.0], reflectance=1.5))
     refused(lambda: s.curve(["high"]))
     refused(lambda: s.edge([0.0], height="8"))

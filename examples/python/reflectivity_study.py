@@ -87,7 +87,9 @@ def main() -> int:
         ex, ey = mean_abs_error_um(s)
         return math.hypot(ex, ey)
 
-    best = minimize_scalar(cost, bounds=(6.0, 12.0), method="bounded",
+    # The reference sensor can be calibrated to fire from 7.72 to 19.18 mm over paper 0.75
+    # to 0.95 (a height outside that raises coincide.BadInput, naming the range).
+    best = minimize_scalar(cost, bounds=(7.8, 14.0), method="bounded",
                            options={"maxiter": 3 if a.quick else 15, "xatol": 0.1})
     print(f"trigger height minimising the uncompensated error: {best.x:.2f} mm ({best.fun:.1f} µm)")
     return 0

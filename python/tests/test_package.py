@@ -63,3 +63,19 @@ def test_the_readmes_first_use_line_works():
     p = subprocess.run([sys.executable, "-c", line], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.startswith("Pose(waist_deg=")
+
+
+def test_the_example_runs(root, tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "reflectivity.png"
+    p = subprocess.run(
+        [sys.executable, str(root / "examples" / "python" / "reflectivity_study.py"), "--quick", "--out", str(out)],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert p.returncode == 0, p.stderr
+    assert "paper reflectance:" in p.stdout and "ink reflectance:" in p.stdout
+    # The optional steps ran, or said why not.
+    assert (f"wrote {out}" in p.stdout and out.stat().st_size > 0) or "matplotlib is not installed" in p.stdout
+    assert "trigger height minimising" in p.stdout or "scipy is not installed" in p.stdout

@@ -3,8 +3,9 @@
 #   make run    the main job: a full simulated initialization (half-steps, the physical
 #               sensor on the wgpu renderer, lavapipe without a GPU) on the default robot,
 #               sensor and target (installs missing Debian packages first)
-#   make test   every check: formatting, clippy with warnings denied, the tests, and a
-#               one-shot smoke run of every criterion bench
+#   make test   every check: formatting, clippy with warnings denied, the tests, a
+#               one-shot smoke run of every criterion bench, and the library built
+#               without its optional features
 #
 # Both install the Debian packages coincide needs where they are missing
 # (scripts/setup-system.sh: HDF5, libudev, Mesa's Vulkan driver).
@@ -17,7 +18,7 @@ export XDG_RUNTIME_DIR ?= /tmp
 run: setup
 	$(CARGO) run --quiet --bin coincide -- init --rig sim
 
-test: setup fmt clippy unit
+test: setup fmt clippy unit features
 
 setup:
 	@bash scripts/setup-system.sh
@@ -32,6 +33,13 @@ clippy:
 unit:
 	$(CARGO) test --workspace --all-targets
 	$(CARGO) test --workspace --doc
+
+# The library without its heavy parts: coincide-run with no HDF5, serial line or wgpu
+# (its features hdf5, live and gpu off), and the renderer's CPU backends alone.
+.PHONY: features
+features:
+	$(CARGO) build --quiet -p coincide-run --no-default-features
+	$(CARGO) test --quiet -p coincide-render --no-default-features --lib
 
 # Full benchmark runs (numbers for the README).
 bench:

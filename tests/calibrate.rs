@@ -50,6 +50,9 @@ fn calibrating_a_robot_whose_emitter_is_not_the_model_brings_its_bias_within_30_
     ]);
     assert_eq!(code, 0, "{err}");
     let cal = json(&out);
+    // The printed calibration reads back as its type.
+    let _: coincide_run::calibrate::Calibration =
+        crate::roundtrip::round_trips("calibrate", cal.clone());
     // The plan came first, on stderr, and its motion is within two minutes.
     assert!(
         err.contains("calibration plan (before anything moves)"),

@@ -13,7 +13,7 @@ use coincide_tests::{coincide, coincide_json, scratch_dir};
 fn reference_sensor() -> Sensor {
     let mut c = SensorConfig::default();
     c.calibration.trigger_height_mm = 8.0;
-    c.calibration.background_reflectance = 0.85;
+    c.calibration.paper_reflectance = 0.85;
     Sensor::new(c).unwrap()
 }
 

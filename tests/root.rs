@@ -15,6 +15,7 @@ mod presets;
 mod record;
 mod record_robust;
 mod report;
+mod roundtrip;
 mod safe_output;
 mod sensor_cli;
 mod sim;

@@ -132,8 +132,8 @@ fn sensor_config_round_trips_and_bad_optics_are_exit_2() {
             "sensor.receiver.acceptance_deg = 120",
         ),
         (
-            "[calibration]\nbackground_reflectance = 1.2\n",
-            "background_reflectance = 1.2",
+            "[calibration]\npaper_reflectance = 1.2\n",
+            "paper_reflectance = 1.2",
         ),
         ("[emitter\n", "is not a valid sensor file"),
     ] {

@@ -85,8 +85,9 @@ pub fn study_call(kind: &str, args: &[String]) -> Result<StudyCall, CliError> {
 
 /// A study's summary as `coincide study ... --format json` prints it, and as text.
 pub fn study_summary(runs: &StudyRuns) -> Result<(String, String), CliError> {
-    let (text, json) = crate::study::summary(runs)?;
-    let json = serde_json::to_string(&json)
+    let summary = runs.summary()?;
+    let text = summary.to_string();
+    let json = serde_json::to_string(&summary)
         .map_err(|e| CliError::failed(format!("cannot render the summary: {e}")))?;
     Ok((text, json))
 }

@@ -22,7 +22,7 @@ pub enum SensorCommand {
     Curve(CurveArgs),
     /// Flux and trigger state as the package crosses a straight dark/light edge.
     Edge(EdgeArgs),
-    /// Trigger height vs background reflectance (0.05 to 0.95) and vs sensor tilt.
+    /// Trigger height vs paper reflectance (0.05 to 0.95) and vs sensor tilt.
     TriggerHeight(StudyArgs),
     /// Flux and trigger state along a straight path over printed artwork (a PNG from
     /// `coincide target render`, or the built-in target rendered at 300 dpi).

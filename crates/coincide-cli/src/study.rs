@@ -441,26 +441,6 @@ pub(crate) fn parse_shard(text: &str) -> Result<Shard, CliError> {
     Ok(shard)
 }
 
-/// A whole (or merged) study's summary as text and as `--format json` prints it.
-pub(crate) fn summary(runs: &StudyRuns) -> Result<(String, serde_json::Value), CliError> {
-    let (text, json) = match &runs.spec {
-        StudySpec::Repeatability(_) => {
-            let s = coincide_run::study::repeatability::summarize(runs)?;
-            (s.to_string(), serde_json::to_value(&s))
-        }
-        StudySpec::Tolerance(_) => {
-            let s = coincide_run::study::tolerance::summarize(runs)?;
-            (s.to_string(), serde_json::to_value(&s))
-        }
-        StudySpec::Sweep(_) => {
-            let s = coincide_run::study::sweep::summarize(runs)?;
-            (s.to_string(), serde_json::to_value(&s))
-        }
-    };
-    let json = json.map_err(|e| CliError::failed(format!("cannot render the summary: {e}")))?;
-    Ok((text, json))
-}
-
 /// Renders a whole (or merged) study's summary, and writes its files to `dir`.
 fn report(
     runs: &StudyRuns,
@@ -470,7 +450,7 @@ fn report(
     err: &mut dyn Write,
 ) -> Result<(), CliError> {
     let csv = runs_csv(&runs.rows);
-    let (text, json) = summary(runs)?;
+    let summary = runs.summary()?;
     let (figures, stem, histograms) = match &runs.spec {
         StudySpec::Repeatability(_) => (
             Vec::new(),
@@ -491,16 +471,16 @@ fn report(
         ),
     };
     match format {
-        Format::Json => write_json(out, &json)?,
+        Format::Json => write_json(out, &summary)?,
         Format::Text => out
-            .write_all(text.as_bytes())
+            .write_all(summary.to_string().as_bytes())
             .map_err(CliError::io("standard output"))?,
         Format::Csv => out
             .write_all(csv.as_bytes())
             .map_err(CliError::io("standard output"))?,
     }
     if let Some(dir) = dir {
-        let mut written = write_outputs(dir, stem, &figures, &csv, &json)?;
+        let mut written = write_outputs(dir, stem, &figures, &csv, &summary)?;
         for h in &histograms {
             written.push(crate::output::write_histogram(h, dir)?);
         }

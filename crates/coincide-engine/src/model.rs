@@ -6,7 +6,7 @@
 //! B ← B_g(B) + B_r, and A_r drops out of the result.
 
 use coincide_arm::ArmConfig;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
 pub(crate) use coincide_arm::lowest_sin;
@@ -28,7 +28,7 @@ pub enum ModelError {
 }
 
 /// The geometry the map depends on: link lengths, shoulder height, K and D.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Geometry {
     pub l1_mm: f64,
     pub l2_mm: f64,
@@ -41,7 +41,7 @@ pub struct Geometry {
 }
 
 /// The arm at the end of one cycle's step 2.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CycleState {
     /// B at the start of the cycle's step 1 (B_i, or B_g + B_r of the cycle before).
     pub b_start_rad: f64,

@@ -83,7 +83,7 @@ pub trait Rig {
 }
 
 /// A simulated rig's counts of one run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct RigStats {
     pub half_steps_moved: u64,
     pub seeks: u64,

@@ -11,7 +11,7 @@
 #![warn(unreachable_pub)]
 
 use nalgebra::{DMatrix, DVector};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// One parameter of a fit.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,7 +86,7 @@ impl Default for FitOptions {
 }
 
 /// What became of a parameter.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Status {
     /// Fitted inside its bounds.
@@ -100,7 +100,7 @@ pub enum Status {
 }
 
 /// One parameter after the fit.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FittedParameter {
     pub name: String,
     pub value: f64,
@@ -111,7 +111,7 @@ pub struct FittedParameter {
 }
 
 /// The result of [`fit`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FitReport {
     /// Every parameter, in the order given.
     pub parameters: Vec<FittedParameter>,

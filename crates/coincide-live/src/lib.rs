@@ -12,13 +12,19 @@
 #![warn(unreachable_pub)]
 
 mod config;
+#[cfg(feature = "serial")]
 mod emulator;
+#[cfg(feature = "serial")]
 mod protocol;
+#[cfg(feature = "serial")]
 mod rig;
 
 pub use config::LiveConfig;
+#[cfg(feature = "serial")]
 pub use emulator::{
     pty, Emulator, EmulatorReport, Faults, Hostile, HostileBoard, Pty, BOARD_FLOOD_LINES,
 };
+#[cfg(feature = "serial")]
 pub use protocol::{LinkError, Reading, SensorBoard, TeachMover, STUCK_EPSILON_V};
+#[cfg(feature = "serial")]
 pub use rig::{LiveRig, Readout};

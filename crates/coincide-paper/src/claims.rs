@@ -1,12 +1,12 @@
 use coincide_arm::ArmConfig;
 use coincide_engine::Geometry;
 use coincide_target::TargetDescriptor;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{matches_printed, table, TableParams, REPORT_TABLE_2_1_UM};
 
 /// How the model's number compares with the report's claim.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
     Agrees,
@@ -26,9 +26,9 @@ impl Verdict {
 }
 
 /// One of the report's claims with the model's number beside it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Claim {
-    pub section: &'static str,
+    pub section: String,
     pub report: String,
     pub model: String,
     pub verdict: Verdict,
@@ -63,7 +63,7 @@ pub fn claims() -> Vec<Claim> {
             .clone()
             .all(|(c, r, d)| matches_printed(t.cycles[*c as usize].error_um, *r, *d));
         out.push(Claim {
-            section: "2, Table 2-1",
+            section: "2, Table 2-1".into(),
             report: "errors −10138, 178.2, −5.635, 0.1766, −5.5e-3, 1.7e-4, −5.6e-6 µm".into(),
             model: format!(
                 "{} µm; worst relative difference at cycles 0–5: {:.2} % (cycle 5 is printed \
@@ -84,7 +84,7 @@ pub fn claims() -> Vec<Claim> {
         });
         let lowest = t.cycles[0].step2_lowest_sensor_mm;
         out.push(Claim {
-            section: "2, Table 2-1 vs 6",
+            section: "2, Table 2-1 vs 6".into(),
             report: "Table 2-1 starts from B_1 = 290°; section 6 gives the tolerance B_o = 17°15' \
                      on the start's elbow angle from vertical"
                 .into(),
@@ -99,7 +99,7 @@ pub fn claims() -> Vec<Claim> {
     let b_o = Geometry::elbow_tolerance_rad(arm.l2_mm, 8.0).to_degrees();
     let minutes = (b_o.fract() * 60.0).round();
     out.push(Claim {
-        section: "6",
+        section: "6".into(),
         report: "B_o = cos⁻¹((L2 − h)/L2) = 17°15'".into(),
         model: format!(
             "{b_o:.3}° = {}°{minutes:.0}' (L2 = 177.8 mm, h = 8 mm)",
@@ -116,7 +116,7 @@ pub fn claims() -> Vec<Claim> {
         .abs()
         .to_degrees();
     out.push(Claim {
-        section: "4 (waist)",
+        section: "4 (waist)".into(),
         report: "R_1 = 140 mm, R_2 = 180 mm, e < 1 mm: ΔC < 0.1°".into(),
         model: format!("ΔC = {dc:.3}° at e = 1 mm"),
         verdict: if dc < 0.1 {
@@ -133,7 +133,7 @@ pub fn claims() -> Vec<Claim> {
     let worst_wide = worst_three_cycle_error_um(280..=360, with_b1);
     let worst_safe = worst_three_cycle_error_um(280..=287, with_b1);
     out.push(Claim {
-        section: "5, Figure 7",
+        section: "5, Figure 7".into(),
         report: "any B_1 from 280° to 360° gives negligible error after three cycles".into(),
         model: format!(
             "largest |δ^(3)| over 280–360°: {worst_wide:.2} µm (over the collision-free 280–287°: \
@@ -151,7 +151,7 @@ pub fn claims() -> Vec<Claim> {
     let d2 = p.error_um_after(2).unwrap_or(f64::NAN);
     let d3 = p.error_um_after(3).unwrap_or(f64::NAN);
     out.push(Claim {
-        section: "3.3.2, 7",
+        section: "3.3.2, 7".into(),
         report: "two or three cycles suffice to reach an error limited by the mechanics".into(),
         model: format!(
             "B_1 = 290°: |δ^(2)| = {:.3} µm, |δ^(3)| = {:.4} µm; one half-step moves the hand \
@@ -185,7 +185,7 @@ pub fn claims() -> Vec<Claim> {
             .map_or(f64::NAN, |(_, e)| *e)
     };
     out.push(Claim {
-        section: "5, Figure 8",
+        section: "5, Figure 8".into(),
         report: "the best B_r is under 10°; B_r = 5° chosen".into(),
         model: format!(
             "|δ^(3)| = {:.3} µm at 2°, {:.3} µm at 5°, {:.2} µm at 10°, {:.1} µm at 20°: it grows \
@@ -208,7 +208,7 @@ pub fn claims() -> Vec<Claim> {
             .unwrap_or(f64::NAN)
     };
     out.push(Claim {
-        section: "5, Figure 9",
+        section: "5, Figure 9".into(),
         report: "a target too close to or too far from the base increases the error; K = 140 mm"
             .into(),
         model: format!(
@@ -227,7 +227,7 @@ pub fn claims() -> Vec<Claim> {
 
     let worst_d = worst_three_cycle_error_um(104..=119, |d| TableParams { d_mm: d, ..p });
     out.push(Claim {
-        section: "5, Figure 10",
+        section: "5, Figure 10".into(),
         report: "D between 104 and 119 mm is a good range; D = 117 mm".into(),
         model: format!("largest |δ^(3)| for D in 104–119 mm: {worst_d:.3} µm"),
         verdict: if worst_d < 1.0 {
@@ -247,7 +247,7 @@ pub fn claims() -> Vec<Claim> {
     };
     let d44 = y2(285.1).zip(y2(285.0)).map(|(a, b)| 1000.0 * (a - b));
     out.push(Claim {
-        section: "4.4",
+        section: "4.4".into(),
         report: "B_r = 5°, B_i = −75°, ΔB_i = 0.1°: Y^(2)(B_i + ΔB_i) − Y^(2)(B_i) = 0.6 µm".into(),
         model: format!(
             "{} µm with the printed parameters (K = 140, D = 117 mm)",
@@ -273,7 +273,7 @@ pub fn claims() -> Vec<Claim> {
         .zip(y2d(117.0 - dd_read / 1000.0))
         .map(|(a, b)| 1000.0 * (a - b));
     out.push(Claim {
-        section: "4.5",
+        section: "4.5".into(),
         report: "wrist 1° from vertical: ΔD = L3(cos Q − cos(Q + ΔQ)) = 3 µm, and \
                  Y_Gg^(2)(D) − Y_Gg^(2)(D − ΔD) = 4 µm"
             .into(),

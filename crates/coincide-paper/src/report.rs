@@ -151,7 +151,7 @@ pub fn report_markdown(p: &TableParams, generated_by: &str) -> Result<String, Mo
         let _ = writeln!(
             s,
             "| {} | {} | {} | **{}** |",
-            cell(c.section),
+            cell(&c.section),
             cell(&c.report),
             cell(&c.model),
             c.verdict.label()

@@ -1,6 +1,6 @@
 use coincide_arm::ConfigError;
 use coincide_engine::{Geometry, ModelError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Table 2-1 as printed: cycle, error (µm), and the unit of its last printed digit.
 pub const REPORT_TABLE_2_1_UM: [(u32, f64, f64); 7] = [
@@ -20,7 +20,7 @@ pub fn matches_printed(value: f64, printed: f64, last_digit: f64) -> bool {
 }
 
 /// The parameters of a table: those of Table 2-1 by default.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TableParams {
     pub b_initial_deg: f64,
     pub back_rotation_deg: f64,
@@ -157,7 +157,7 @@ impl TableParams {
 }
 
 /// One row: the wrist height after cycle `cycle`'s step 2 and its error.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TableRow {
     pub cycle: u32,
     pub y_mm: f64,
@@ -169,7 +169,7 @@ pub struct TableRow {
 }
 
 /// A computed Table 2-1.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Table {
     pub params: TableParams,
     pub y_inf_mm: f64,

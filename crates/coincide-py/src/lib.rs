@@ -328,7 +328,7 @@ fn sensor_config(path: Option<&str>) -> Native<Option<coincide_sensor::SensorCon
 }
 
 fn backend(name: &str) -> Native<coincide_run::Backend> {
-    serde_json::from_value(serde_json::Value::String(name.to_string())).map_err(|_| {
+    name.parse().map_err(|_| {
         Failure::bad_input(format!(
             "backend '{}': give reference, cpu, gpu or auto",
             coincide_arm::escape_text(name)

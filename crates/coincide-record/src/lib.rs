@@ -77,7 +77,7 @@ impl RecordError {
 }
 
 /// The configuration of a run, as the recording keeps it.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Header {
     /// The writer, e.g. `coincide 0.1.0`.
     pub software: String,
@@ -108,7 +108,7 @@ pub struct Header {
 }
 
 /// How a recorded run ended.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunResult {
     /// `ok` or `error`.
     pub status: String,

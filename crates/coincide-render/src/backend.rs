@@ -1,21 +1,19 @@
 //! The flux backend a command runs on: the CPU reference, the fast CPU method, or the
 //! GPU (the edge-integral method where the fast method holds, the cell renderer
-//! elsewhere).
+//! elsewhere; only with the `gpu` feature).
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
-use coincide_artwork::{ArtworkSurface, SummedArtwork};
-use coincide_sensor::{
-    flux_many, EdgeSurface, FastFlux, InkOutline, PreparedInk, SensorConfig, SensorPose, Surface,
-    Uniform,
-};
+use coincide_sensor::{flux_many, FastFlux, SensorConfig, SensorPose};
 
-use crate::edge::{EdgeScene, GpuInk};
-use crate::fast_cpu::KEPT_CONFIGURATIONS;
 pub use crate::fast_cpu::{FastCpu, FAST_HEIGHTS_MM};
-use crate::{
-    AdapterSummary, FluxRenderer, GpuArtwork, GpuContext, LockstepClient, Print, RenderError,
-};
+#[cfg(feature = "gpu")]
+use crate::gpu_scene::GpuScene;
+pub use crate::scene::Scene;
+use crate::scene::{CpuScene, CpuSurface};
+#[cfg(feature = "gpu")]
+use crate::FluxRenderer;
+use crate::{AdapterSummary, LockstepClient, RenderError};
 
 /// The physical sensor's flux backend (`--backend reference|cpu|gpu|auto`): the one
 /// enum the renderer opens, runs specify and reports name.
@@ -32,29 +30,43 @@ pub enum Backend {
     Cpu,
     /// The wgpu renderer (lavapipe where there is no GPU): the same edge integrals in f32,
     /// the cell method over greyscale or specular print; within 0.5 % of the reference's
-    /// peak flux. Fails when there is no adapter.
+    /// peak flux. Fails when there is no adapter, or when coincide was built without
+    /// its `gpu` feature.
     Gpu,
     /// The fastest available: today `cpu` (faster per pose than the renderer on lavapipe,
     /// and in the engine's batches of a few hundred poses on a GPU).
     Auto,
 }
 
-/// Poses at or above which the fast method spreads a batch over the cores.
-const PARALLEL_BATCH: usize = 1024;
+impl Backend {
+    /// Every backend, in the order `--backend` lists them.
+    pub const ALL: [Self; 4] = [Self::Reference, Self::Cpu, Self::Gpu, Self::Auto];
 
-/// What a backend evaluates the sensor over.
-#[derive(Debug, Clone)]
-pub enum Scene {
-    Uniform(f64),
-    Edge(EdgeSurface),
-    Artwork(Arc<ArtworkSurface>),
+    /// The name `--backend`, the TOML and JSON files give it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Reference => "reference",
+            Self::Cpu => "cpu",
+            Self::Gpu => "gpu",
+            Self::Auto => "auto",
+        }
+    }
+}
+
+impl std::str::FromStr for Backend {
+    type Err = String;
+
+    /// A backend by its name; the error says which names there are.
+    fn from_str(name: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|b| b.name() == name)
+            .ok_or_else(|| format!("backend '{name}': give reference, cpu, gpu or auto"))
+    }
 }
 
 /// Heights a GPU refinement round evaluates in one dispatch.
 const GPU_WIDTH: usize = 63;
-/// Half the side of the texels that stand for the two half-planes of an edge (mm).
-const EDGE_TEXEL_MM: f64 = 1000.0;
-
 /// A scene made ready for a backend: on the GPU, its artwork uploaded once; for the
 /// fast CPU method, its ink outline traced once.
 #[derive(Debug)]
@@ -66,43 +78,10 @@ pub struct PreparedScene {
     lockstep: Option<usize>,
 }
 
-/// A scene as the fast CPU method sees it.
+/// Without the `gpu` feature no scene is on a GPU.
+#[cfg(not(feature = "gpu"))]
 #[derive(Debug)]
-enum CpuScene {
-    Uniform(f64),
-    /// The dark half-plane of an edge, as one large square (unprepared).
-    Edge {
-        dark_side: InkOutline,
-        dark: f64,
-        light: f64,
-    },
-    /// Greyscale artwork (not two-toned): the cell method over its summed-area table.
-    Cells(SummedArtwork),
-    /// Two-toned artwork: its outline, and the outline prepared per sensor's tables.
-    Print {
-        outline: InkOutline,
-        ink: f64,
-        paper: f64,
-        prepared: Mutex<Vec<(Arc<FastFlux>, Arc<PreparedInk>)>>,
-    },
-}
-
-/// Half the side of the square that stands for an edge's dark half-plane (mm).
-const HALF_PLANE_MM: f64 = 1.0e4;
-
-#[derive(Debug)]
-struct GpuScene {
-    artwork: GpuArtwork,
-    print: Print,
-    /// For an edge: the point on it and its normal's azimuth; poses are taken into the
-    /// frame where the edge is the line x = 0 with the light side toward +x.
-    edge_frame: Option<([f64; 2], f64)>,
-    /// The scene as the fast method sees it: the edge-integral method where it holds,
-    /// the cells where it says the reference (why).
-    fast: CpuScene,
-    /// The print's ink on the device, per prepared outline (per sensor's tables).
-    inks: Mutex<Vec<(Arc<PreparedInk>, GpuInk)>>,
-}
+enum GpuScene {}
 
 impl PreparedScene {
     pub fn scene(&self) -> &Scene {
@@ -131,27 +110,7 @@ impl PreparedScene {
     }
 
     fn surface(&self) -> CpuSurface<'_> {
-        match &self.scene {
-            Scene::Uniform(r) => CpuSurface::Uniform(Uniform(*r)),
-            Scene::Edge(e) => CpuSurface::Edge(*e),
-            Scene::Artwork(a) => CpuSurface::Artwork(a),
-        }
-    }
-}
-
-enum CpuSurface<'a> {
-    Uniform(Uniform),
-    Edge(EdgeSurface),
-    Artwork(&'a ArtworkSurface),
-}
-
-impl CpuSurface<'_> {
-    fn as_surface(&self) -> &(dyn Surface + Sync) {
-        match self {
-            CpuSurface::Uniform(u) => u,
-            CpuSurface::Edge(e) => e,
-            CpuSurface::Artwork(a) => *a,
-        }
+        self.scene.surface()
     }
 }
 
@@ -160,6 +119,7 @@ impl CpuSurface<'_> {
 pub enum FluxBackend {
     Reference,
     Cpu(FastCpu),
+    #[cfg(feature = "gpu")]
     Gpu(Box<FluxRenderer>),
     /// A handle on a backend shared by a study's threads in lockstep.
     Lockstep(LockstepClient),
@@ -172,7 +132,16 @@ impl FluxBackend {
         match choice {
             Backend::Reference => Ok((FluxBackend::Reference, None)),
             Backend::Cpu => Ok((FluxBackend::Cpu(FastCpu::default()), None)),
-            Backend::Gpu => Ok((Self::gpu()?, None)),
+            #[cfg(feature = "gpu")]
+            Backend::Gpu => Ok((
+                FluxBackend::Gpu(Box::new(FluxRenderer::new(crate::GpuContext::new()?)?)),
+                None,
+            )),
+            #[cfg(not(feature = "gpu"))]
+            Backend::Gpu => Err(RenderError::NotBuilt {
+                backend: "gpu",
+                feature: "gpu",
+            }),
             Backend::Auto => Ok((
                 FluxBackend::Cpu(FastCpu::default()),
                 Some("--backend auto: cpu (the edge-integral flux on the CPU)".into()),
@@ -180,18 +149,14 @@ impl FluxBackend {
         }
     }
 
-    fn gpu() -> Result<Self, RenderError> {
-        Ok(FluxBackend::Gpu(Box::new(FluxRenderer::new(
-            GpuContext::new()?,
-        )?)))
-    }
-
     /// A copy for another thread (the fast method's tables shared); `None` on the GPU.
     pub fn try_clone(&self) -> Option<Self> {
         match self {
             FluxBackend::Reference => Some(FluxBackend::Reference),
             FluxBackend::Cpu(fast) => Some(FluxBackend::Cpu(fast.clone())),
-            FluxBackend::Gpu(_) | FluxBackend::Lockstep(_) => None,
+            #[cfg(feature = "gpu")]
+            FluxBackend::Gpu(_) => None,
+            FluxBackend::Lockstep(_) => None,
         }
     }
 
@@ -200,15 +165,27 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference => "reference",
             FluxBackend::Cpu(_) => "cpu",
+            #[cfg(feature = "gpu")]
             FluxBackend::Gpu(_) => "gpu",
             FluxBackend::Lockstep(c) => c.name,
         }
+    }
+
+    /// Whether this is the GPU itself (not a lockstep handle on it): the backend many
+    /// threads share in lockstep.
+    pub fn is_gpu(&self) -> bool {
+        #[cfg(feature = "gpu")]
+        if let FluxBackend::Gpu(_) = self {
+            return true;
+        }
+        false
     }
 
     /// The adapter in use, on the GPU.
     pub fn adapter(&self) -> Option<&AdapterSummary> {
         match self {
             FluxBackend::Reference | FluxBackend::Cpu(_) => None,
+            #[cfg(feature = "gpu")]
             FluxBackend::Gpu(r) => Some(&r.context().adapter),
             FluxBackend::Lockstep(c) => c.adapter.as_ref(),
         }
@@ -220,7 +197,9 @@ impl FluxBackend {
         match self {
             FluxBackend::Reference => std::thread::available_parallelism().map_or(1, |n| n.get()),
             FluxBackend::Cpu(_) => 32,
-            FluxBackend::Gpu(_) | FluxBackend::Lockstep(_) => GPU_WIDTH,
+            #[cfg(feature = "gpu")]
+            FluxBackend::Gpu(_) => GPU_WIDTH,
+            FluxBackend::Lockstep(_) => GPU_WIDTH,
         }
     }
 
@@ -236,73 +215,25 @@ impl FluxBackend {
                 lockstep: None,
             });
         }
-        let FluxBackend::Gpu(r) = self else {
-            if let FluxBackend::Lockstep(_) = self {
-                return Err(RenderError::Gpu {
-                    during: "preparing a scene".into(),
-                    message: "a lockstep backend takes its scenes when it is made".into(),
-                });
-            }
-            return Ok(PreparedScene {
+        match self {
+            #[cfg(feature = "gpu")]
+            FluxBackend::Gpu(r) => Ok(PreparedScene {
+                gpu: Some(GpuScene::prepare(r, &scene)?),
+                scene,
+                cpu: None,
+                lockstep: None,
+            }),
+            FluxBackend::Lockstep(_) => Err(RenderError::Gpu {
+                during: "preparing a scene".into(),
+                message: "a lockstep backend takes its scenes when it is made".into(),
+            }),
+            _ => Ok(PreparedScene {
                 scene,
                 gpu: None,
                 cpu: None,
                 lockstep: None,
-            });
-        };
-        let fast = CpuScene::of(&scene);
-        let inks = Mutex::new(Vec::new());
-        let gpu = match &scene {
-            Scene::Uniform(rho) => GpuScene {
-                artwork: r.blank()?,
-                print: Print::uniform(*rho),
-                edge_frame: None,
-                fast,
-                inks,
-            },
-            Scene::Edge(e) => GpuScene {
-                // Two columns of huge texels: dark for x < 0, light for x ≥ 0, exactly
-                // as the edge surface reads (light on the line itself).
-                artwork: r.upload(
-                    2,
-                    2,
-                    &[0, 255, 0, 255],
-                    [-EDGE_TEXEL_MM, EDGE_TEXEL_MM],
-                    EDGE_TEXEL_MM,
-                )?,
-                print: Print {
-                    ink: e.dark,
-                    paper: e.light,
-                    outside: e.light,
-                },
-                edge_frame: Some((e.point, e.normal_deg.to_radians())),
-                fast,
-                inks,
-            },
-            Scene::Artwork(a) => GpuScene {
-                artwork: r.upload(
-                    a.raster.width,
-                    a.raster.height,
-                    &a.raster.grey,
-                    a.raster.top_left_mm,
-                    a.raster.mm_per_px,
-                )?,
-                print: Print {
-                    ink: a.ink,
-                    paper: a.paper,
-                    outside: a.outside,
-                },
-                edge_frame: None,
-                fast,
-                inks,
-            },
-        };
-        Ok(PreparedScene {
-            scene,
-            gpu: Some(gpu),
-            cpu: None,
-            lockstep: None,
-        })
+            }),
+        }
     }
 
     /// The flux (W) at every pose over `scene`, in order.
@@ -313,12 +244,9 @@ impl FluxBackend {
         poses: &[SensorPose],
     ) -> Result<Vec<f64>, RenderError> {
         match (self, &scene.gpu) {
-            (FluxBackend::Gpu(r), Some(g)) => {
-                if let Some(flux) = g.edge_flux(r, config, scene, poses)? {
-                    return Ok(flux);
-                }
-                g.cell_flux(r, config, poses)
-            }
+            #[cfg(feature = "gpu")]
+            (FluxBackend::Gpu(r), Some(g)) => g.flux(r, config, &scene.scene, poses),
+            #[cfg(feature = "gpu")]
             (FluxBackend::Gpu(_), None) => Err(RenderError::Gpu {
                 during: "a batch".into(),
                 message: "the scene was prepared for another backend".into(),
@@ -352,28 +280,8 @@ impl FluxBackend {
     pub fn method(&mut self, config: &SensorConfig, scene: &PreparedScene) -> String {
         match self {
             FluxBackend::Reference => "the reference integrator (f64, adaptive)".into(),
-            FluxBackend::Gpu(r) => {
-                let cells = |why: &str| format!("the wgpu renderer (f32 cells: {why})");
-                match scene.gpu.as_ref().map(|g| &g.fast) {
-                    None => "the wgpu renderer (f32 cells)".into(),
-                    Some(CpuScene::Cells(_)) => {
-                        cells("the artwork is not two-toned print on its paper")
-                    }
-                    Some(_) => match r.edge_method() {
-                        Err(e) => cells(&e.to_string()),
-                        Ok((_, edge)) => match edge.tables(config) {
-                            Some(_) => {
-                                "edge integrals of tabulated kernels (f32, on the GPU)".into()
-                            }
-                            None => cells(
-                                &FastFlux::new(config, FAST_HEIGHTS_MM.0, FAST_HEIGHTS_MM.1)
-                                    .err()
-                                    .map_or_else(String::new, |e| e.to_string()),
-                            ),
-                        },
-                    },
-                }
-            }
+            #[cfg(feature = "gpu")]
+            FluxBackend::Gpu(r) => GpuScene::method(r, config, scene.gpu.as_ref()),
             FluxBackend::Lockstep(c) => c.method(config, scene.lockstep.unwrap_or(usize::MAX)),
             FluxBackend::Cpu(fast) => match (scene.cpu.as_deref(), fast.tables(config)) {
                 (_, None) => format!(
@@ -391,213 +299,67 @@ impl FluxBackend {
     }
 }
 
-impl GpuScene {
-    /// The cell renderer's flux (an edge's poses moved into its frame).
-    fn cell_flux(
-        &self,
-        r: &mut FluxRenderer,
-        config: &SensorConfig,
-        poses: &[SensorPose],
-    ) -> Result<Vec<f64>, RenderError> {
-        match self.edge_frame {
-            None => r.flux(config, &self.artwork, self.print, poses),
-            Some((point, normal)) => {
-                let (s, c) = normal.sin_cos();
-                let moved: Vec<SensorPose> = poses
-                    .iter()
-                    .map(|p| {
-                        let (dx, dy) = (p.xy_mm[0] - point[0], p.xy_mm[1] - point[1]);
-                        SensorPose {
-                            xy_mm: [c * dx + s * dy, -s * dx + c * dy],
-                            height_mm: p.height_mm,
-                            baseline_rad: p.baseline_rad - normal,
-                        }
-                    })
-                    .collect();
-                r.flux(config, &self.artwork, self.print, &moved)
-            }
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    #[test]
+    fn backends_read_back_from_their_names_as_in_json() {
+        for b in Backend::ALL {
+            assert_eq!(b.name().parse::<Backend>(), Ok(b));
+            assert_eq!(
+                serde_json::to_string(&b).ok(),
+                Some(format!("\"{}\"", b.name()))
+            );
         }
+        let e = "fast".parse::<Backend>().unwrap_err();
+        assert_eq!(e, "backend 'fast': give reference, cpu, gpu or auto");
     }
 
-    /// The edge-integral method's flux, the reference beyond its tables' heights;
-    /// `None` where the method does not hold (the cells answer).
-    fn edge_flux(
-        &self,
-        r: &mut FluxRenderer,
-        config: &SensorConfig,
-        scene: &PreparedScene,
-        poses: &[SensorPose],
-    ) -> Result<Option<Vec<f64>>, RenderError> {
-        if let CpuScene::Cells(_) = self.fast {
-            return Ok(None);
-        }
-        let (ctx, edge) = r.edge_method()?;
-        let Some(tables) = edge.tables(config) else {
-            return Ok(None);
-        };
-        let got = match (&self.fast, &scene.scene) {
-            (CpuScene::Uniform(rho), _) => {
-                edge.flux(ctx, &tables, EdgeScene::Uniform(*rho), poses)?
-            }
-            (CpuScene::Edge { .. }, Scene::Edge(e)) => {
-                edge.flux(ctx, &tables, EdgeScene::Edge(*e), poses)?
-            }
-            (CpuScene::Print { ink, paper, .. }, _) => {
-                let Some(prepared) = self.fast.prepared(&tables) else {
-                    return Ok(None);
-                };
-                let mut inks = self.inks.lock().unwrap_or_else(|e| e.into_inner());
-                let i = match inks.iter().position(|(p, _)| Arc::ptr_eq(p, &prepared)) {
-                    Some(i) => i,
-                    None => {
-                        if inks.len() == KEPT_CONFIGURATIONS {
-                            inks.remove(0);
-                        }
-                        inks.push((prepared.clone(), GpuInk::default()));
-                        inks.len() - 1
-                    }
-                };
-                let print = EdgeScene::Print {
-                    ink: &prepared,
-                    gpu: &mut inks[i].1,
-                    rho_ink: *ink,
-                    rho_paper: *paper,
-                };
-                edge.flux(ctx, &tables, print, poses)?
-            }
-            _ => return Ok(None),
-        };
-        // Beyond the tables' heights: the reference, in one batch.
-        let beyond: Vec<SensorPose> = poses
+    /// The fast method against the reference integrator over uniform paper and across
+    /// an edge, within 0.1 % of the peak flux (the bound the fast method is built to).
+    #[test]
+    fn the_fast_method_agrees_with_the_reference() {
+        let config = SensorConfig::default();
+        let poses: Vec<SensorPose> = [3.0, 6.0, 8.0, 12.0, 20.0]
             .iter()
-            .zip(&got)
-            .filter(|(_, o)| o.is_none())
-            .map(|(p, _)| *p)
+            .flat_map(|h| {
+                [-2.0, 0.0, 1.5].map(|x| SensorPose {
+                    xy_mm: [x, 0.3],
+                    ..SensorPose::at_height(*h)
+                })
+            })
             .collect();
-        let mut rest = flux_many(config, &beyond, scene.surface().as_surface()).into_iter();
-        Ok(Some(
-            got.into_iter()
-                .map(|o| o.unwrap_or_else(|| rest.next().unwrap_or(0.0)))
-                .collect(),
-        ))
-    }
-}
-
-impl CpuScene {
-    fn of(scene: &Scene) -> Self {
-        match scene {
-            Scene::Uniform(rho) => CpuScene::Uniform(*rho),
-            Scene::Edge(e) => {
-                // The dark side x < 0 of the edge's frame, counter-clockwise in the world.
-                let (s, c) = e.normal_deg.to_radians().sin_cos();
-                let at = |x: f64, y: f64| [e.point[0] + c * x - s * y, e.point[1] + s * x + c * y];
-                let l = HALF_PLANE_MM;
-                CpuScene::Edge {
-                    dark_side: InkOutline {
-                        loops: vec![vec![
-                            at(-2.0 * l, -l),
-                            at(0.0, -l),
-                            at(0.0, l),
-                            at(-2.0 * l, l),
-                        ]],
-                    },
-                    dark: e.dark,
-                    light: e.light,
-                }
-            }
-            Scene::Artwork(a) => {
-                // Two-toned print on a sheet that reaches beyond it: edge integrals; any
-                // other artwork: the cell method.
-                if a.outside != a.paper || !a.raster.is_two_toned() {
-                    CpuScene::Cells(SummedArtwork::new(a))
-                } else {
-                    CpuScene::Print {
-                        outline: a.raster.ink_outline(),
-                        ink: a.ink,
-                        paper: a.paper,
-                        prepared: Mutex::new(Vec::new()),
-                    }
-                }
-            }
-        }
-    }
-
-    /// The outline prepared for `tables` (made once per tables).
-    fn prepared(&self, tables: &Arc<FastFlux>) -> Option<Arc<PreparedInk>> {
-        let CpuScene::Print {
-            outline, prepared, ..
-        } = self
-        else {
-            return None;
+        let edge = coincide_sensor::EdgeSurface {
+            point: [0.0, 0.0],
+            normal_deg: 30.0,
+            dark: 0.05,
+            light: 0.85,
         };
-        let mut kept = prepared.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((_, p)) = kept.iter().find(|(t, _)| Arc::ptr_eq(t, tables)) {
-            return Some(p.clone());
+        for scene in [Scene::Uniform(0.85), Scene::Edge(edge)] {
+            let flux = |choice: Backend| {
+                let (mut b, _) = FluxBackend::open(choice).unwrap();
+                let prepared = b.prepare(scene.clone()).unwrap();
+                b.flux(&config, &prepared, &poses).unwrap()
+            };
+            let (fast, reference) = (flux(Backend::Cpu), flux(Backend::Reference));
+            let peak = reference.iter().cloned().fold(0.0, f64::max);
+            assert!(peak > 0.0);
+            for (f, r) in fast.iter().zip(&reference) {
+                assert!((f - r).abs() <= 1e-3 * peak, "{scene:?}: {f} vs {r}");
+            }
         }
-        let p = Arc::new(tables.prepare(outline));
-        if kept.len() == KEPT_CONFIGURATIONS {
-            kept.remove(0);
-        }
-        kept.push((tables.clone(), p.clone()));
-        Some(p)
     }
 
-    /// The flux at every pose: the fast method within its tables' heights, the
-    /// reference (over `surface`, the same scene) beyond them; big batches on all cores.
-    fn flux(
-        &self,
-        config: &SensorConfig,
-        tables: &Arc<FastFlux>,
-        poses: &[SensorPose],
-        surface: &(dyn Surface + Sync),
-    ) -> Vec<f64> {
-        let prepared = self.prepared(tables);
-        let one = |p: &SensorPose| -> Option<f64> {
-            match self {
-                CpuScene::Uniform(rho) => Some(tables.uniform_w(p.height_mm)? * rho),
-                CpuScene::Edge {
-                    dark_side,
-                    dark,
-                    light,
-                } => {
-                    let f = tables.ink_fraction_of(p, dark_side)?;
-                    Some(tables.uniform_w(p.height_mm)? * (light + (dark - light) * f))
-                }
-                CpuScene::Print { ink, paper, .. } => {
-                    tables.flux_w(p, prepared.as_deref()?, *ink, *paper)
-                }
-                CpuScene::Cells(summed) => tables.flux_over_cells(p, summed),
-            }
-        };
-        let mut out: Vec<Option<f64>> = vec![None; poses.len()];
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-        if poses.len() >= PARALLEL_BATCH && threads > 1 {
-            let chunk = poses.len().div_ceil(threads);
-            std::thread::scope(|scope| {
-                for (o, p) in out.chunks_mut(chunk).zip(poses.chunks(chunk)) {
-                    let one = &one;
-                    scope.spawn(move || {
-                        for (o, p) in o.iter_mut().zip(p) {
-                            *o = one(p);
-                        }
-                    });
-                }
-            });
-        } else {
-            for (o, p) in out.iter_mut().zip(poses) {
-                *o = one(p);
-            }
-        }
-        // Beyond the tables' heights: the reference, in one batch.
-        let beyond: Vec<SensorPose> = poses
-            .iter()
-            .zip(&out)
-            .filter(|(_, o)| o.is_none())
-            .map(|(p, _)| *p)
-            .collect();
-        let mut rest = flux_many(config, &beyond, surface).into_iter();
-        out.into_iter()
-            .map(|o| o.unwrap_or_else(|| rest.next().unwrap_or(0.0)))
-            .collect()
+    /// Without the `gpu` feature, `--backend gpu` is refused by name and says how to get
+    /// it; `auto` is the CPU's.
+    #[cfg(not(feature = "gpu"))]
+    #[test]
+    fn without_the_gpu_feature_the_gpu_backend_is_refused_by_name() {
+        let e = FluxBackend::open(Backend::Gpu).unwrap_err();
+        assert!(matches!(e, RenderError::NotBuilt { feature: "gpu", .. }));
+        assert!(e.to_string().contains("--features gpu"), "{e}");
+        assert_eq!(FluxBackend::open(Backend::Auto).unwrap().0.name(), "cpu");
     }
 }

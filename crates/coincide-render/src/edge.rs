@@ -42,8 +42,8 @@ pub(crate) enum EdgeScene<'a> {
     Print {
         ink: &'a PreparedInk,
         gpu: &'a mut GpuInk,
-        rho_ink: f64,
-        rho_paper: f64,
+        ink_reflectance: f64,
+        paper_reflectance: f64,
     },
 }
 
@@ -302,12 +302,12 @@ impl EdgeFlux {
             }
             EdgeScene::Print {
                 gpu,
-                rho_ink,
-                rho_paper,
+                ink_reflectance,
+                paper_reflectance,
                 ..
             } => {
                 gpu.upload(ctx);
-                (2, [*rho_ink, *rho_paper], [0, 0])
+                (2, [*ink_reflectance, *paper_reflectance], [0, 0])
             }
         };
 

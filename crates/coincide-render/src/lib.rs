@@ -28,19 +28,30 @@
 //! method a scene gets.
 #![warn(unreachable_pub)]
 
+mod adapter;
 mod backend;
 mod client;
+#[cfg(feature = "gpu")]
 mod context;
+#[cfg(feature = "gpu")]
 mod edge;
 mod fast_cpu;
+#[cfg(feature = "gpu")]
+mod gpu_scene;
 mod lockstep;
+#[cfg(feature = "gpu")]
 mod renderer;
+mod scene;
 
+pub use adapter::AdapterSummary;
 pub use backend::{Backend, FastCpu, FluxBackend, PreparedScene, Scene, FAST_HEIGHTS_MM};
 pub use client::LockstepClient;
-pub use context::{AdapterSummary, GpuContext};
+#[cfg(feature = "gpu")]
+pub use context::GpuContext;
+#[cfg(feature = "gpu")]
 pub use edge::{EdgeFlux, EDGE_FLUX_WGSL};
 pub use lockstep::Lockstep;
+#[cfg(feature = "gpu")]
 pub use renderer::{FluxRenderer, GpuArtwork, Print, RenderSettings, FLUX_WGSL};
 
 /// What went wrong on the GPU side.
@@ -74,6 +85,12 @@ pub enum RenderError {
     /// Any other error the device reported.
     #[error("GPU error {during}: {message}")]
     Gpu { during: String, message: String },
+    /// A backend this build left out (a Cargo feature turned off).
+    #[error("--backend {backend}: this coincide was built without its `{feature}` feature; rebuild with it (cargo build --features {feature}), or use --backend cpu")]
+    NotBuilt {
+        backend: &'static str,
+        feature: &'static str,
+    },
 }
 
 fn bad_artwork_text(bytes: &usize, max: &u32, mm_per_px: &f64, w: &u32, h: &u32) -> String {

@@ -132,6 +132,16 @@ pub fn sensor_sha256(sensor: Option<&SensorConfig>) -> String {
     crate::sha256_hex(sensor.unwrap_or(&default).to_toml().as_bytes())
 }
 
+/// The hash [`sensor_sha256`] gave before 0.1.0, when the canonical TOML spelled the
+/// paper's reflectance `background_reflectance`: a calibration file measured then
+/// still names the same sensor.
+fn legacy_sensor_sha256(sensor: Option<&SensorConfig>) -> String {
+    let default = SensorConfig::default();
+    let text = sensor.unwrap_or(&default).to_toml();
+    let old = text.replacen("\npaper_reflectance = ", "\nbackground_reflectance = ", 1);
+    crate::sha256_hex(old.as_bytes())
+}
+
 /// SHA-256 (hex) of a target descriptor's JSON: the hash a recording's header keeps as
 /// `target_sha256`.
 pub fn target_sha256(target: &TargetDescriptor) -> String {
@@ -319,7 +329,8 @@ impl CalibrationFile {
         let bad =
             |why: String| Error::Conflict(format!("--compensation {}: {why}", path.display()));
         let ours = sensor_sha256(sensor);
-        if !id.sensor_sha256.eq_ignore_ascii_case(&ours) {
+        let same = |hash: &str| id.sensor_sha256.eq_ignore_ascii_case(hash);
+        if !same(&ours) && !same(&legacy_sensor_sha256(sensor)) {
             return Err(bad(format!(
                 "measured for another sensor ({}sensor_sha256 {}…) than this run's, {sensor_text} (sensor_sha256 {}…): calibrate this sensor (`coincide calibrate`), or give the sensor file the calibration was measured for (--sensor-file)",
                 if id.sensor.is_empty() {
@@ -458,6 +469,26 @@ mod tests {
         assert_eq!(sensor_sha256(Some(&spelled)), sensor_sha256(Some(&set)));
         assert_ne!(sensor_sha256(Some(&set)), sensor_sha256(None));
         assert_eq!(sensor_sha256(None).len(), 64);
+    }
+
+    /// A file measured when the canonical TOML spelled the paper's reflectance
+    /// `background_reflectance` names the same sensor; another sensor's old hash does not.
+    #[test]
+    fn a_calibration_hashed_under_the_old_key_still_names_its_sensor() {
+        let old_text = SensorConfig::default()
+            .to_toml()
+            .replace("paper_reflectance", "background_reflectance");
+        assert!(old_text.contains("background_reflectance = 0.85"));
+        let mut f = file();
+        if let Some(id) = f.identity.as_mut() {
+            id.sensor_sha256 = crate::sha256_hex(old_text.as_bytes());
+        }
+        let t = TargetDescriptor::teachmover_t();
+        let p = Path::new("cal.toml");
+        f.check_for(p, None, "the reference sensor", &t).unwrap();
+        let mut other = SensorConfig::default();
+        other.calibration.paper_reflectance = 0.8;
+        assert!(f.check_for(p, Some(&other), "x", &t).is_err());
     }
 
     /// A future version is refused by its number, whatever else the file holds; a

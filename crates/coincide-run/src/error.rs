@@ -64,8 +64,15 @@ pub enum Error {
     #[error("connecting to the TeachMover on {port}: {message}; nothing was moved")]
     Connect { port: String, message: String },
     /// A recording could not be created, written or read.
+    #[cfg(feature = "hdf5")]
     #[error(transparent)]
     Record(#[from] coincide_record::RecordError),
+    /// What was asked for needs a part this build left out (a Cargo feature off).
+    #[error("{what}: this coincide was built without its `{feature}` feature; rebuild with it (cargo build --features {feature})")]
+    NotBuilt {
+        what: &'static str,
+        feature: &'static str,
+    },
     /// A recording's configuration does not describe a run this library can make again.
     #[error("{path}: {why}")]
     Recording { path: PathBuf, why: String },
@@ -106,9 +113,14 @@ impl Error {
             | Error::Refused(_)
             | Error::Recording { .. }
             | Error::Shards(_)
-            | Error::NotATerminal { .. } => true,
-            Error::Render(e) => matches!(e, RenderError::BadArtwork { .. }),
+            | Error::NotATerminal { .. }
+            | Error::NotBuilt { .. } => true,
+            Error::Render(e) => matches!(
+                e,
+                RenderError::BadArtwork { .. } | RenderError::NotBuilt { .. }
+            ),
             Error::Run { source, .. } => run_error_is_bad_input(source),
+            #[cfg(feature = "hdf5")]
             Error::Record(e) => !matches!(e, coincide_record::RecordError::Write { .. }),
             Error::Port { .. }
             | Error::Connect { .. }

@@ -12,10 +12,11 @@ use coincide_engine::{
 };
 
 use crate::error::check_probability;
+use crate::recording::{json, RunRecording};
 use crate::report::{offsets, pose_steps, FailureReport, FixedPoint, PlaneMm, RunReport};
-use crate::sensor::{physical_sensor, sha256_hex, SensorReport};
+use crate::sensor::{physical_sensor, SensorReport};
 use crate::settings::Settings;
-use crate::spec::{LiveSpec, RigKind, RunSpec, SensorKind};
+use crate::spec::{RigKind, RunSpec, SensorKind};
 use crate::Error;
 
 /// How a run is carried out (none of it changes what the run is).
@@ -243,8 +244,8 @@ pub fn build_rig(
                 let t = live.config.board_v_on.zip(live.config.board_v_off);
                 crate::compensation::use_signal(&mut s, spec.signal, t);
             }
-            let (rig, report) = live_rig(&live, &s, spec.start(), stop)?;
-            (Box::new(rig), report, s)
+            let (rig, report) = crate::live::live_rig(&live, &s, spec.start(), stop)?;
+            (rig, report, s)
         }
     };
     Ok(BuiltRig {
@@ -253,103 +254,6 @@ pub fn build_rig(
         settings,
         truth,
     })
-}
-
-/// The live rig on its ports: connected (the registers and the sensor read before any
-/// motion), and its description.
-fn live_rig(
-    live: &LiveSpec,
-    s: &Settings,
-    start: Joints,
-    stop: Arc<AtomicBool>,
-) -> Result<(coincide_live::LiveRig, SensorReport), Error> {
-    use coincide_live::{LiveRig, Readout, SensorBoard, TeachMover};
-    live.config.validate()?;
-    let port_error = |what: &'static str, e: coincide_live::LinkError| match e.is_bad_input() {
-        true => Error::NotATerminal {
-            what,
-            message: e.to_string(),
-        },
-        false => Error::Port {
-            what,
-            message: e.to_string(),
-        },
-    };
-    let robot =
-        TeachMover::open(&live.port, live.config.clone()).map_err(|e| port_error("--port", e))?;
-    let readout = match &live.sensor_port {
-        Some(p) => Readout::Board(
-            SensorBoard::open(p, live.config.clone())
-                .map_err(|e| port_error("--sensor-port", e))?,
-        ),
-        None => Readout::InputBit,
-    };
-    let report = SensorReport::Live {
-        trigger_height_mm: s.engine.trigger_height_mm,
-        d_mm: s.arm.l3_mm + s.engine.trigger_height_mm,
-        port: live.port.clone(),
-        sensor_port: live.sensor_port.clone(),
-        readout: match &live.sensor_port {
-            Some(p) => format!("sensor board on {p}"),
-            None => format!(
-                "@READ input bit {} ({})",
-                live.config.sensor_bit,
-                if live.config.sensor_active_high {
-                    "high = fired"
-                } else {
-                    "low = fired"
-                }
-            ),
-        },
-        live: Box::new(live.config.clone()),
-    };
-    let mut rig = LiveRig::connect(
-        s.arm.clone(),
-        live.config.clone(),
-        robot,
-        readout,
-        start,
-        stop,
-    )
-    .map_err(|e| Error::Connect {
-        port: live.port.clone(),
-        message: e.to_string(),
-    })?;
-    let u = s.engine.start_uncertainty_deg;
-    rig.set_start_uncertainty(Joints::from_deg(u[0], u[1], u[2]));
-    Ok((rig, report))
-}
-
-/// The recording's header of a run.
-fn record_header(spec: &RunSpec, s: &Settings, sensor: &SensorReport) -> coincide_record::Header {
-    let json = |v: &dyn erased::Json| v.to_json();
-    let target_json = json(&s.target);
-    coincide_record::Header {
-        software: format!("coincide {}", env!("CARGO_PKG_VERSION")),
-        rig: spec.rig.name().into(),
-        sensor: spec.sensor.name().into(),
-        seed: spec.seed,
-        start_deg: spec.start_deg,
-        arm_json: json(&s.arm),
-        target_sha256: sha256_hex(target_json.as_bytes()),
-        target_json,
-        engine_json: json(&s.engine),
-        sensor_json: json(sensor),
-        run_json: json(spec),
-        artwork_sha256: sensor.artwork_sha256().to_owned(),
-    }
-}
-
-/// JSON texts of the header's parts (their types cannot fail to serialize).
-mod erased {
-    pub(super) trait Json {
-        fn to_json(&self) -> String;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn to_json(&self) -> String {
-            serde_json::to_string(self).unwrap_or_default()
-        }
-    }
 }
 
 /// Runs `spec`: builds its rig, runs the engine from the start estimate, records it
@@ -364,10 +268,7 @@ pub fn execute(
 ) -> Result<RunReport, Error> {
     // The recording's path is taken before any work: a second run recording to it is
     // refused here, not after calibrating or moving.
-    let lock = options
-        .record
-        .map(coincide_record::RecordingLock::acquire)
-        .transpose()?;
+    let lock = RunRecording::lock(options.record)?;
     let BuiltRig {
         mut rig,
         sensor,
@@ -378,25 +279,20 @@ pub fn execute(
     let mut engine =
         Engine::new(s.arm.clone(), &s.target, s.engine.clone(), start).map_err(Error::Refused)?;
     let mut recorder = match lock {
-        Some(lock) => Some(coincide_record::Recorder::create_locked(
-            lock,
-            &record_header(spec, &s, &sensor),
-            &s.arm,
-        )?),
+        Some(lock) => Some(RunRecording::create(lock, spec, &s, &sensor)?),
         None => None,
     };
-    let mut record_error: Option<coincide_record::RecordError> = None;
     let mut events: Vec<Event> = Vec::new();
     let clock = std::time::Instant::now();
     let result = run_engine(&mut engine, rig.as_mut(), |ev| {
-        if let (Some(r), None) = (recorder.as_mut(), &record_error) {
-            record_error = r.record(ev).err();
+        if let Some(r) = recorder.as_mut() {
+            r.record(ev);
         }
         on_event(ev);
         events.push(ev.clone());
     });
-    if let Some(e) = record_error {
-        return Err(e.into());
+    if let Some(r) = recorder.as_mut() {
+        r.check()?;
     }
     let outcome = match result {
         Ok(o) => o,
@@ -407,12 +303,7 @@ pub fn execute(
             };
             if let Some(r) = recorder {
                 let summary = FailureReport::of(&e);
-                r.finish(&coincide_record::RunResult {
-                    status: "error".into(),
-                    error: summary.error.clone(),
-                    outcome_json: "{}".into(),
-                    summary_json: serde_json::to_string(&summary).unwrap_or_default(),
-                })?;
+                r.finish("error", &summary.error, "{}", &json(&summary))?;
             }
             return Err(e);
         }
@@ -478,12 +369,7 @@ pub fn execute(
         truth: truth_report,
     };
     if let Some(r) = recorder {
-        r.finish(&coincide_record::RunResult {
-            status: "ok".into(),
-            error: String::new(),
-            outcome_json: serde_json::to_string(&outcome).unwrap_or_default(),
-            summary_json: serde_json::to_string(&report).unwrap_or_default(),
-        })?;
+        r.finish("ok", "", &json(&outcome), &json(&report))?;
     }
     Ok(report)
 }

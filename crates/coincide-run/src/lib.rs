@@ -23,8 +23,11 @@ mod error;
 mod execute;
 pub mod flux;
 mod kinds;
+mod live;
 pub mod options;
 pub mod procedure;
+mod recording;
+#[cfg(feature = "hdf5")]
 mod replay;
 mod report;
 mod sensor;
@@ -40,12 +43,14 @@ pub use error::Error;
 pub use execute::{build_rig, check, execute, stepped_rig, BuiltRig, RunOptions};
 pub use options::{CompensationChoice, EngineOptions, InitOptions, SimOptions};
 pub use procedure::SensorProcedure;
+#[cfg(feature = "hdf5")]
 pub use replay::{
     replay_recorded, resimulate, Difference, NewRun, RecordedSummary, Replay, ReplayDetail,
     ReplayStatus, RequestAt, Resimulation, ResimulationTolerance, Shown,
 };
 pub use report::{
-    FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, RunStatus, TruthReport,
+    FailureReport, FixedPoint, PlaneMm, PoseDeg, PoseSteps, RunReport, RunStatus, StoppedStatus,
+    TruthReport,
 };
 pub use sensor::{
     open_backend, physical_sensor, raster_sha256, sha256_hex, BackendReport, BuiltSensor,

@@ -17,7 +17,7 @@
 //! set for 8 mm and degrades the lower the trigger (see the README's sensor section).
 
 use coincide_sensor::{uniform_card_flux_w, CurveQuadrature, SensorConfig};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use std::path::Path;
 
@@ -34,7 +34,7 @@ pub const RISE_MARGIN: f64 = 1.5;
 pub const INK_MARGIN: f64 = 2.0;
 
 /// What a sensor allows.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorProcedure {
     /// The face height of the curve's peak over uniform paper (mm).
     pub peak_mm: f64,

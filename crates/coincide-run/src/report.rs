@@ -64,6 +64,13 @@ pub enum RunStatus {
     Ok,
 }
 
+/// A stopped run's status in its report: always `error`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StoppedStatus {
+    Error,
+}
+
 /// A finished run. It deserializes from what it serializes to (`init --format json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunReport {
@@ -136,9 +143,10 @@ impl RunReport {
 }
 
 /// What `init --format json` prints for a run that stopped.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FailureReport {
-    pub status: &'static str,
+    /// Always `error`.
+    pub status: StoppedStatus,
     pub error: String,
     pub bad_input: bool,
     /// The rig's true pose where the run stopped, where it is known.
@@ -148,7 +156,7 @@ pub struct FailureReport {
 impl FailureReport {
     pub fn of(e: &crate::Error) -> Self {
         Self {
-            status: "error",
+            status: StoppedStatus::Error,
             error: match e {
                 crate::Error::Run { source, .. } => source.to_string(),
                 other => other.to_string(),

@@ -210,7 +210,7 @@ pub(crate) fn trigger_thresholds(spec: &PhysicalSpec, s: &Settings) -> Result<(f
     let mut config = spec.sensor_config.clone().unwrap_or_default();
     let inks = spec.inks.clone().unwrap_or_default();
     config.calibration.trigger_height_mm = s.engine.trigger_height_mm;
-    config.calibration.background_reflectance = inks.get("paper")?;
+    config.calibration.paper_reflectance = inks.get("paper")?;
     let sensor = Sensor::new(config)?;
     Ok((sensor.v_on(), sensor.v_off()))
 }
@@ -233,7 +233,7 @@ pub fn physical_sensor(
     let standard = inks.get("paper")?;
     let paper = spec.paper_reflectance.unwrap_or(standard);
     config.calibration.trigger_height_mm = s.engine.trigger_height_mm;
-    config.calibration.background_reflectance = standard;
+    config.calibration.paper_reflectance = standard;
     let mut sensor = Sensor::new(config)?;
     if let Some(tilt) = spec.tilt_deg {
         let mut c = sensor.config().clone();

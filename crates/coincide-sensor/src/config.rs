@@ -182,11 +182,14 @@ impl Default for Electronics {
 }
 
 /// The report's variable resistor: the on threshold set so that the sensor fires at
-/// `trigger_height_mm` above a background of `background_reflectance`.
+/// `trigger_height_mm` above paper of `paper_reflectance`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Calibration {
-    pub background_reflectance: f64,
+    /// The reflectance of the paper the threshold is set over, in [0, 1]. Spelled
+    /// `background_reflectance` before 0.1.0; that key is still read.
+    #[serde(alias = "background_reflectance")]
+    pub paper_reflectance: f64,
     pub trigger_height_mm: f64,
     /// V_off = V_on (1 − hysteresis).
     pub hysteresis: f64,
@@ -195,7 +198,7 @@ pub struct Calibration {
 impl Default for Calibration {
     fn default() -> Self {
         Self {
-            background_reflectance: 0.85,
+            paper_reflectance: 0.85,
             trigger_height_mm: 8.0,
             hysteresis: 0.1,
         }
@@ -376,8 +379,8 @@ impl SensorConfig {
         }
         let c = &self.calibration;
         range(
-            "sensor.calibration.background_reflectance",
-            c.background_reflectance,
+            "sensor.calibration.paper_reflectance",
+            c.paper_reflectance,
             0.0,
             1.0,
             true,
@@ -405,5 +408,27 @@ impl SensorConfig {
             .powf(1.0 / self.emitter.exponent.max(1e-12))
             .acos()
             .to_degrees()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SensorConfig;
+
+    #[test]
+    fn the_paper_reflectance_keeps_its_old_key_as_an_alias() {
+        let dir = std::env::temp_dir().join(format!("coincide-alias-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let read = |key: &str| {
+            let p = dir.join(format!("{key}.toml"));
+            std::fs::write(&p, format!("[calibration]\n{key} = 0.7\n")).unwrap();
+            SensorConfig::from_toml_file(&p).unwrap()
+        };
+        let (old, new) = (read("background_reflectance"), read("paper_reflectance"));
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(old.calibration.paper_reflectance, 0.7);
+        assert_eq!(old, new);
+        assert!(new.to_toml().contains("paper_reflectance = 0.7"));
+        assert!(!new.to_toml().contains("background_reflectance"));
     }
 }

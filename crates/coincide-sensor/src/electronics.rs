@@ -50,7 +50,7 @@ const WINDOW_SCAN: (f64, f64, f64) = (0.2, 40.0, 0.4);
 
 impl Sensor {
     /// Validates the configuration and sets the thresholds: explicit ones, or the
-    /// calibration's (fire at `trigger_height_mm` over `background_reflectance`).
+    /// calibration's (fire at `trigger_height_mm` over `paper_reflectance`).
     pub fn new(config: SensorConfig) -> Result<Self, ConfigError> {
         config.validate()?;
         let e = &config.electronics;
@@ -74,7 +74,7 @@ impl Sensor {
         let c = s.config.calibration.clone();
         let v_on = match s.config.electronics.v_on {
             Some(v) => v,
-            None => s.signal_v(s.uniform_flux_w(c.trigger_height_mm, c.background_reflectance)),
+            None => s.signal_v(s.uniform_flux_w(c.trigger_height_mm, c.paper_reflectance)),
         };
         s.v_on = v_on;
         s.v_off = s

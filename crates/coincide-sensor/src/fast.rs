@@ -372,11 +372,14 @@ impl FastFlux {
         &self,
         pose: &SensorPose,
         ink: &PreparedInk,
-        rho_ink: f64,
-        rho_paper: f64,
+        ink_reflectance: f64,
+        paper_reflectance: f64,
     ) -> Option<f64> {
         let f = self.ink_fraction(pose, ink)?;
-        Some(self.uniform_w(pose.height_mm)? * (rho_paper + (rho_ink - rho_paper) * f))
+        Some(
+            self.uniform_w(pose.height_mm)?
+                * (paper_reflectance + (ink_reflectance - paper_reflectance) * f),
+        )
     }
 }
 

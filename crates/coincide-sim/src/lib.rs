@@ -391,7 +391,7 @@ impl PathSensor for PhysicalSensor {
         self: Box<Self>,
         clients: usize,
     ) -> Result<Vec<Box<dyn PathSensor>>, Box<dyn PathSensor>> {
-        if !matches!(self.backend, FluxBackend::Gpu(_)) || clients < 2 {
+        if !self.backend.is_gpu() || clients < 2 {
             return Err(self);
         }
         let me = *self;

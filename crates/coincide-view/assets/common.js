@@ -263,6 +263,17 @@ function jsonDetails(name, value, open = false) {
   return el("details", { open }, el("summary", {}, name), el("pre", {}, JSON.stringify(value, null, 2)));
 }
 
+/** A <details> holding a recorded text as written: pretty where it is JSON. */
+function textDetails(name, text, open = false) {
+  let shown = text.trim() === "" ? "— (empty)" : text;
+  try {
+    shown = JSON.stringify(JSON.parse(text), null, 2);
+  } catch (_) {
+    // Not JSON: the text itself.
+  }
+  return el("details", { open }, el("summary", {}, name), el("pre", {}, shown));
+}
+
 /** Shows a script error on the page itself, so that a broken page says so. */
 window.addEventListener("error", (ev) => {
   const app = document.getElementById("app");

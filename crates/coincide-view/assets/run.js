@@ -439,7 +439,17 @@ function configSection() {
     table(["", ""], rows.map(([k, v]) => el("tr", {}, el("th", {}, k), el("td", { class: k.startsWith("SHA") ? "hash" : null }, v))), { id: "hash-table" })));
   sec.append(g);
   sec.append(el("h3", {}, "Configuration as recorded (JSON)"));
-  for (const [name, value] of D.config) sec.append(jsonDetails(name, value));
+  // Each part as read; a text that did not read as its type (an older or foreign
+  // writer's) is shown as written, and a part the recording lacks says so.
+  for (const [name, value] of Object.entries(D.config)) {
+    if (value === null) {
+      sec.append(el("details", {}, el("summary", {}, name), el("p", {}, "— (the recording has no result: its writer did not finish)")));
+    } else if (typeof value === "string") {
+      sec.append(textDetails(name, value));
+    } else {
+      sec.append(jsonDetails(name, value));
+    }
+  }
   return sec;
 }
 app.append(configSection());

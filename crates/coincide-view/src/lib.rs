@@ -19,8 +19,9 @@ mod run;
 mod study;
 
 pub use run::{
-    ArmGeometry, CycleView, Drawn, FileInfo, FixView, Frame, Hashes, Pose, ReplayRow, ReplayView,
-    RequestView, RunView, SummaryItem, TargetDrawing, Trigger, MAX_DRAWN_FIXES, MAX_DRAWN_REQUESTS,
+    ArmGeometry, ConfigText, CycleView, Drawn, FileInfo, FixView, Frame, Hashes, Pose,
+    RecordedConfig, RecordedOutcome, RecordedReport, ReplayRow, ReplayView, RequestView, RunView,
+    StoppedReport, SummaryItem, TargetDrawing, Trigger, MAX_DRAWN_FIXES, MAX_DRAWN_REQUESTS,
     MAX_REPLAY_ROWS, PAGE_CAP_BYTES,
 };
 pub use study::{shell_quote, Curve, CurveSeries, FailureView, StudyView};
@@ -111,26 +112,44 @@ pub fn study_page(view: &StudyView) -> Result<String, ViewError> {
     Ok(page("study", &title, &script_json(view)?, STUDY_JS))
 }
 
-/// The data embedded in a page, parsed back (for tests and tools).
-pub fn page_data(html: &str) -> Option<serde_json::Value> {
+/// The JSON text of the data embedded in a page, as the page holds it.
+pub fn page_data_text(html: &str) -> Option<&str> {
     let open = format!("<script type=\"application/json\" id=\"{DATA_ELEMENT_ID}\">");
     let start = html.find(&open)? + open.len();
     let end = start + html[start..].find("</script>")?;
-    serde_json::from_str(&html[start..end]).ok()
+    Some(&html[start..end])
+}
+
+/// The data embedded in a page, read back as `T` (for tests and tools): any type that
+/// deserializes from the view's JSON, e.g. a struct of the fields a tool wants; `None`
+/// where the page has no data or it does not read as `T`.
+pub fn page_data<T: serde::de::DeserializeOwned>(html: &str) -> Option<T> {
+    serde_json::from_str(page_data_text(html)?).ok()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    #[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+    struct Probe {
+        error: String,
+    }
+
     #[test]
     fn data_cannot_close_its_script_element() {
-        let text = script_json(&serde_json::json!({"error": "</script><script>alert(1)"}))
-            .unwrap_or_default();
+        let hostile = Probe {
+            error: "</script><script>alert(1)".into(),
+        };
+        let text = script_json(&hostile).unwrap_or_default();
         assert!(!text.contains('<'), "{text}");
+        assert!(text.contains("\\u003c/script>"), "{text}");
         let html = page("run", "a <b> & \"c\"", &text, "");
         assert!(html.contains("<title>a &lt;b&gt; &amp; &quot;c&quot;</title>"));
-        let data = page_data(&html).unwrap_or_default();
-        assert_eq!(data["error"], "</script><script>alert(1)");
+        assert_eq!(page_data_text(&html), Some(text.as_str()));
+        assert_eq!(page_data::<Probe>(&html), Some(hostile));
+        // Data of another shape is not read as it.
+        assert!(page_data::<Vec<f64>>(&html).is_none());
+        assert!(page_data::<Probe>("<html>no data</html>").is_none());
     }
 }

@@ -39,8 +39,8 @@ pub struct StudyView {
     pub rerun_note: String,
     /// The files in the folder the page links to (PNG plots, CSV, JSON).
     pub files: Vec<String>,
-    /// The study's specification as JSON.
-    pub spec: serde_json::Value,
+    /// The study's specification.
+    pub spec: StudySpec,
 }
 
 /// A figure's curves, for drawing.
@@ -160,9 +160,7 @@ fn shared_options(sim: &SimStudy, notes: &mut Vec<String>) -> Vec<String> {
     opt(&mut o, "--sensor", sim.sensor.name().to_owned());
     if sim.sensor == SensorKind::Physical {
         let p = &sim.physical;
-        if let Ok(serde_json::Value::String(b)) = serde_json::to_value(p.backend) {
-            opt(&mut o, "--backend", b);
-        }
+        opt(&mut o, "--backend", p.backend.name().to_owned());
         if p.dpi != 300.0 {
             opt(&mut o, "--dpi", p.dpi.to_string());
         }
@@ -276,7 +274,7 @@ fn command(
             }
             SweepParam::StartElbow => None,
             SweepParam::K => file(&mut opt, "--target", format!("with line_b.k_mm = {v}")),
-            SweepParam::Background => file(&mut opt, "--inks", format!("with paper = {v}")),
+            SweepParam::Paper => file(&mut opt, "--inks", format!("with paper = {v}")),
             SweepParam::Ink => file(&mut opt, "--inks", format!("with carbon-black = {v}")),
             SweepParam::Tilt => file(
                 &mut opt,
@@ -367,15 +365,15 @@ impl StudyView {
         let lowest: Vec<f64> = runs.rows.iter().filter_map(|r| r.lowest_face_mm).collect();
         let mut curves = Vec::new();
         let mut estimate = None;
-        let (text, spec_json, succeeded) = match &runs.spec {
+        let (text, succeeded) = match &runs.spec {
             StudySpec::Repeatability(_) => {
                 let s = repeatability::summarize(runs).map_err(bad)?;
-                (s.to_string(), serde_json::to_value(&s.config), s.succeeded)
+                (s.to_string(), s.succeeded)
             }
             StudySpec::Sweep(_) => {
                 let s = sweep::summarize(runs).map_err(bad)?;
                 curves.extend(s.figures().iter().map(|f| Curve::of(f, false)));
-                (s.to_string(), serde_json::to_value(&s.config), n)
+                (s.to_string(), n)
             }
             StudySpec::Tolerance(_) => {
                 let s = tolerance::summarize(runs).map_err(bad)?;
@@ -395,7 +393,7 @@ impl StudyView {
                         .map(|f| Curve::of(f, true)),
                 );
                 estimate = Some((s.estimate_deg, s.uncertainty_deg));
-                (s.to_string(), serde_json::to_value(&s.config), s.succeeded)
+                (s.to_string(), s.succeeded)
             }
         };
         let sim = match &runs.spec {
@@ -443,9 +441,7 @@ impl StudyView {
             failures,
             rerun_note: notes.join("; "),
             files,
-            spec: spec_json.map_err(|e| {
-                ViewError::new(format!("cannot render the study's specification: {e}"))
-            })?,
+            spec: runs.spec.clone(),
         })
     }
 }
@@ -508,6 +504,26 @@ mod tests {
                 model_only: None,
             }],
         }
+    }
+
+    #[test]
+    fn the_page_holds_the_studys_specification() {
+        let runs = study("art.png", "carbon-black");
+        let view = StudyView::new(&runs, "study", vec![]).unwrap();
+        assert_eq!(view.spec, runs.spec);
+        let html = crate::study_page(&view).unwrap();
+        let spec: StudySpec = crate::page_data::<SpecOnly>(&html).unwrap().spec;
+        assert_eq!(spec, runs.spec);
+        let text = crate::page_data_text(&html).unwrap();
+        assert!(
+            text.contains("\"spec\":{\"study\":\"repeatability\",\"sim\":{"),
+            "{text}"
+        );
+    }
+
+    #[derive(serde::Deserialize)]
+    struct SpecOnly {
+        spec: StudySpec,
     }
 
     #[test]
@@ -576,6 +592,7 @@ mod tests {
                 assert_eq!(after("--ink"), ink, "{line}");
             }
             assert_eq!(after("--seed"), "7", "{line}");
+            assert_eq!(after("--backend"), "cpu", "{line}");
             let made: Vec<_> = std::fs::read_dir(&work).unwrap().collect();
             assert!(made.is_empty(), "{line} created {made:?}");
         }

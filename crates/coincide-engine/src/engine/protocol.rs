@@ -163,7 +163,7 @@ pub enum Action {
 }
 
 /// The result of a completed initialization.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Outcome {
     /// Cycles after the first step 2.
     pub cycles: u32,

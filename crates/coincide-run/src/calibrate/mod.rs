@@ -37,7 +37,7 @@
 use coincide_arm::{ArmConfig, Joint, Joints};
 use coincide_engine::{run as run_engine, EdgeModel, Engine, Outcome, Request};
 use coincide_fit::{FitOptions, FitReport, Parameter};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::calibration::{
     CalibrationFile, CalibrationIdentity, Measured, Measurement, CALIBRATION_FORMAT_VERSION,
@@ -96,7 +96,7 @@ pub use scanner::{Profile, Reading};
 /// One line and face height measured from its two rolls' scans, in millimetres of W's
 /// motion by the initialization's pose estimate (differences only: the estimate's error
 /// scales them by a few parts in 10⁴).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct EdgePoint {
     pub line: Line,
     /// The face's height at the bit's release (mm; the estimate's, which puts the
@@ -112,7 +112,7 @@ pub struct EdgePoint {
 }
 
 /// The calibration as measured and fitted.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Calibration {
     pub plan: Plan,
     /// Every line and height measured.

@@ -1,7 +1,7 @@
 //! The calibration's plan: the scans, computed before anything moves.
 
 use coincide_arm::Joint;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{
     span_mm, LINE_A_OUTSIDE_MM, NOISE_READINGS, POSE_MARGIN_MM, ROLL_TAKEUP_DEG, TABLE_HEIGHTS_MM,
@@ -10,7 +10,7 @@ use super::{
 use crate::settings::Settings;
 
 /// Which line a scan crosses, and with which joint.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Line {
     /// Line A, the waist turning toward the body.
@@ -20,7 +20,7 @@ pub enum Line {
 }
 
 /// One scan of the plan: a line crossed at one face height, at one roll.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Scan {
     pub line: Line,
     /// The face height aimed at, by the initialization's estimate (mm).
@@ -30,7 +30,7 @@ pub struct Scan {
 }
 
 /// The plan, before anything moves.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
     pub scans: Vec<Scan>,
     /// The initialization's motion and the way back to the start at the end

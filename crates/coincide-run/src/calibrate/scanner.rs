@@ -2,13 +2,13 @@
 
 use coincide_arm::{ArmConfig, Joint, Joints};
 use coincide_engine::{Observation, Request, Rig, RigError};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{Scan, FLAT_ENDS, POSE_MARGIN_MM, TAKEUP_HALF_STEPS};
 use crate::Error;
 
 /// One reading of a scan: the registers (rad) and the signal (V).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Reading {
     pub registers: Joints,
     pub signal_v: f64,
@@ -28,7 +28,7 @@ fn falling_crossing(readings: &[Reading], level: f64) -> Option<Joints> {
 }
 
 /// A scan as measured.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Profile {
     pub scan: Scan,
     pub readings: Vec<Reading>,

@@ -27,7 +27,7 @@ pub struct CurveSpec {
 }
 
 /// One height of a [`CurveStudy`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurvePoint {
     pub height_mm: f64,
     pub flux_w: f64,
@@ -38,7 +38,7 @@ pub struct CurvePoint {
 }
 
 /// What [`CurveSpec::run`] found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurveStudy {
     pub reflectance: f64,
     /// The calibrated thresholds (V).

@@ -54,7 +54,7 @@ pub struct EdgeSpec {
 }
 
 /// One position of an [`EdgeStudy`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EdgePoint {
     pub position_mm: f64,
     pub flux_w: f64,
@@ -68,7 +68,7 @@ pub struct EdgePoint {
 }
 
 /// Where the trigger switches (mm along the baseline), `None` where it never does.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SwitchPoints {
     /// Travelling dark to light, the signal reaches V_on.
     pub dark_to_light: Option<f64>,
@@ -77,7 +77,7 @@ pub struct SwitchPoints {
 }
 
 /// What [`EdgeSpec::run`] found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EdgeStudy {
     pub height_mm: f64,
     pub dark: f64,

@@ -61,7 +61,7 @@ pub struct ScanSpec {
 }
 
 /// One sample of a [`ScanStudy`].
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScanPoint {
     /// Along the path from its start.
     pub distance_mm: f64,
@@ -74,7 +74,7 @@ pub struct ScanPoint {
 }
 
 /// What [`ScanSpec::run`] found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScanStudy {
     pub height_mm: f64,
     pub ink: String,

@@ -1,4 +1,4 @@
-//! The trigger height against background reflectance and tilt.
+//! The trigger height against paper reflectance and tilt.
 
 use std::fmt;
 use std::io::Write;
@@ -13,13 +13,13 @@ use crate::sensor::{open_backend, BackendReport};
 use crate::spec::Backend;
 use crate::Error;
 
-/// The height at which the sensor fires coming down, against the background's
-/// reflectance and against a tilt of the package (over the calibration background,
+/// The height at which the sensor fires coming down, against the paper's
+/// reflectance and against a tilt of the package (over the calibration paper,
 /// with the untilted thresholds).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TriggerHeightSpec {
-    /// Background reflectances, each in [0, 1].
+    /// Paper reflectances, each in [0, 1].
     pub reflectances: Vec<f64>,
     /// Tilts (deg), each applied about and, separately, across the baseline.
     pub tilts_deg: Vec<f64>,
@@ -27,8 +27,8 @@ pub struct TriggerHeightSpec {
     pub backend: Backend,
 }
 
-/// One background of a [`TriggerHeightStudy`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// One paper reflectance of a [`TriggerHeightStudy`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ByReflectance {
     pub reflectance: f64,
     /// `None`: it never fires.
@@ -36,7 +36,7 @@ pub struct ByReflectance {
 }
 
 /// One tilt of a [`TriggerHeightStudy`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ByTilt {
     pub tilt_deg: f64,
     /// Tilted about the baseline; `None`: it never fires.
@@ -46,7 +46,7 @@ pub struct ByTilt {
 }
 
 /// What [`TriggerHeightSpec::run`] found.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TriggerHeightStudy {
     pub calibration: Calibration,
     pub backend: BackendReport,
@@ -98,7 +98,7 @@ impl TriggerHeightSpec {
     ) -> Result<TriggerHeightStudy, Error> {
         self.validate()?;
         let s = sensor(self.sensor.as_ref())?;
-        let background = s.config().calibration.background_reflectance;
+        let paper = s.config().calibration.paper_reflectance;
         // One search per job, each a few batches on the backend.
         let mut jobs: Vec<(Option<usize>, f64)> =
             self.reflectances.iter().map(|r| (None, *r)).collect();
@@ -117,7 +117,7 @@ impl TriggerHeightSpec {
                     // The same thresholds: the sensor was calibrated untilted.
                     c.electronics.v_on = Some(s.v_on());
                     c.electronics.v_off = Some(s.v_off());
-                    (Sensor::new(c)?, background)
+                    (Sensor::new(c)?, paper)
                 }
             };
             let scene = b.prepare(Scene::Uniform(rho))?;
@@ -155,20 +155,20 @@ fn fires_at(h: Option<f64>) -> String {
     h.map_or("never fires".to_string(), |v| format!("{v:.3}"))
 }
 
-/// The text of `coincide sensor trigger-height`: the heights against background, then
+/// The text of `coincide sensor trigger-height`: the heights against paper reflectance, then
 /// against tilt.
 impl fmt::Display for TriggerHeightStudy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let c = &self.calibration;
-        let (background, calibrated) = (c.background_reflectance, c.trigger_height_mm);
-        write!(f, "trigger height (mm) of the sensor calibrated to fire at {calibrated} mm over ρ = {background}\n\n  background ρ   trigger height (mm)\n")?;
+        let (paper, calibrated) = (c.paper_reflectance, c.trigger_height_mm);
+        write!(f, "trigger height (mm) of the sensor calibrated to fire at {calibrated} mm over ρ = {paper}\n\n  paper ρ        trigger height (mm)\n")?;
         for r in &self.vs_reflectance {
             let h = fires_at(r.trigger_height_mm);
             writeln!(f, "  {:>12.2}   {h}", r.reflectance)?;
         }
         writeln!(
             f,
-            "\n  tilt (deg)   about the baseline   across the baseline   (over ρ = {background})"
+            "\n  tilt (deg)   about the baseline   across the baseline   (over ρ = {paper})"
         )?;
         for r in &self.vs_tilt {
             let (a, c) = (
@@ -182,7 +182,7 @@ impl fmt::Display for TriggerHeightStudy {
 }
 
 impl TriggerHeightStudy {
-    /// A row per background (`reflectance`) and per tilt (`tilt`), with a header; an
+    /// A row per paper reflectance (`reflectance`) and per tilt (`tilt`), with a header; an
     /// empty cell where the sensor never fires.
     pub fn to_csv(&self) -> String {
         let cell = |h: Option<f64>| h.map_or(String::new(), |v| format!("{v}"));
@@ -204,10 +204,10 @@ impl TriggerHeightStudy {
         s
     }
 
-    /// The trigger height against background and against tilt (no point: never fires).
+    /// The trigger height against paper reflectance and against tilt (no point: never fires).
     pub fn figures(&self) -> Vec<Figure> {
         let c = &self.calibration;
-        let (background, calibrated) = (c.background_reflectance, c.trigger_height_mm);
+        let (paper, calibrated) = (c.paper_reflectance, c.trigger_height_mm);
         let figure = |id, title, x_label, series: Vec<Series>| Figure {
             id,
             title,
@@ -224,8 +224,8 @@ impl TriggerHeightStudy {
         vec![
             figure(
                 "trigger-height-vs-reflectance",
-                "Trigger height vs background reflectance (no point: never fires)".into(),
-                "background reflectance ρ",
+                "Trigger height vs paper reflectance (no point: never fires)".into(),
+                "paper reflectance ρ",
                 vec![Series {
                     name: "fires coming down at".into(),
                     points: (self.vs_reflectance.iter())
@@ -235,7 +235,7 @@ impl TriggerHeightStudy {
             ),
             figure(
                 "trigger-height-vs-tilt",
-                format!("Trigger height vs sensor tilt, ρ = {background}"),
+                format!("Trigger height vs sensor tilt, ρ = {paper}"),
                 "tilt (deg)",
                 vec![
                     tilt("about the baseline", |r| r.about_baseline_mm),

@@ -91,7 +91,40 @@ impl StudySpec {
     }
 }
 
+/// A whole (or merged) study's summary, of whichever study it is: what `coincide study
+/// ... --format json` prints (the summary itself, untagged) and, as `Display`, its text.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum StudySummary {
+    Repeatability(Box<repeatability::RepeatabilitySummary>),
+    Sweep(Box<sweep::SweepSummary>),
+    Tolerance(Box<tolerance::ToleranceSummary>),
+}
+
+impl std::fmt::Display for StudySummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Repeatability(s) => s.fmt(f),
+            Self::Sweep(s) => s.fmt(f),
+            Self::Tolerance(s) => s.fmt(f),
+        }
+    }
+}
+
 impl StudyRuns {
+    /// The study's summary, by its kind.
+    pub fn summary(&self) -> Result<StudySummary, crate::Error> {
+        Ok(match &self.spec {
+            StudySpec::Repeatability(_) => {
+                StudySummary::Repeatability(Box::new(repeatability::summarize(self)?))
+            }
+            StudySpec::Sweep(_) => StudySummary::Sweep(Box::new(sweep::summarize(self)?)),
+            StudySpec::Tolerance(_) => {
+                StudySummary::Tolerance(Box::new(tolerance::summarize(self)?))
+            }
+        })
+    }
+
     /// The final wrist error's summaries (x, y) over the runs that finished, in index
     /// order.
     pub fn error_summary(&self) -> repeatability::XySummary {

@@ -76,7 +76,7 @@ pub struct JointSummary {
 }
 
 /// A repeatability study's result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RepeatabilitySummary {
     /// Runs in the study, finished or not.
     pub runs: usize,
@@ -103,7 +103,7 @@ pub struct RepeatabilitySummary {
 }
 
 /// The summaries of one way of running the draws (with or without compensation).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Side {
     pub succeeded: usize,
     pub failed: usize,

@@ -8,14 +8,14 @@
 use coincide_engine::StartRegion;
 use coincide_plot::{Figure, Series};
 use coincide_sensor::{uniform_card_flux_w, CurveQuadrature, DistanceCurve, SensorConfig};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::draws::SimStudy;
 use crate::procedure::{SensorProcedure, PAPER_RANGE};
 use crate::Error;
 
 /// One sensor's row.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorRow {
     pub name: String,
     /// The face height of the curve's peak over uniform paper (mm).
@@ -51,7 +51,7 @@ pub struct SensorRow {
 }
 
 /// The study.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SensorsStudy {
     pub rows: Vec<SensorRow>,
     pub wall_time_s: f64,

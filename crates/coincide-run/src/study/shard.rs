@@ -377,45 +377,67 @@ pub fn merge(paths: &[PathBuf]) -> Result<StudyRuns, Error> {
     Ok(merged)
 }
 
-/// The first key path at which two specifications differ, for the message.
+/// The first key path at which two specifications differ, for the message
+/// (`sim.seed: 1 vs 2`): their pretty JSON renderings compared line by line, the path
+/// read off the keys that open the enclosing objects and arrays.
 fn first_difference(a: &StudySpec, b: &StudySpec) -> String {
-    fn walk(a: &serde_json::Value, b: &serde_json::Value, path: &str) -> Option<String> {
-        use serde_json::Value::Object;
-        match (a, b) {
-            (Object(x), Object(y)) => {
-                for (k, v) in x {
-                    let p = if path.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{path}.{k}")
-                    };
-                    match y.get(k) {
-                        Some(w) => {
-                            if let Some(d) = walk(v, w, &p) {
-                                return Some(d);
-                            }
-                        }
-                        None => return Some(format!("{p} only in the first")),
-                    }
-                }
-                y.keys()
-                    .find(|k| !x.contains_key(*k))
-                    .map(|k| format!("{path}.{k} only in the second"))
-            }
-            _ if a != b => Some(format!("{path}: {a} vs {b}")),
-            _ => None,
+    let text = |s: &StudySpec| serde_json::to_string_pretty(s).unwrap_or_default();
+    let (a, b) = (text(a), text(b));
+    let (mut a_lines, mut b_lines) = (a.lines(), b.lines());
+    // The keys open at each depth of indentation.
+    let mut open: Vec<(usize, String)> = Vec::new();
+    loop {
+        let (x, y) = (a_lines.next(), b_lines.next());
+        let Some(line) = x.or(y) else {
+            return "in a value that prints alike".into();
+        };
+        let indent = line.len() - line.trim_start().len();
+        open.retain(|(i, _)| *i < indent);
+        if x != y {
+            let path: Vec<&str> = open
+                .iter()
+                .map(|(_, k)| k.as_str())
+                .chain(json_key(line))
+                .collect();
+            let (x, y) = (
+                x.map_or("(nothing)", json_value),
+                y.map_or("(nothing)", json_value),
+            );
+            return format!("{}: {x} vs {y}", path.join("."));
+        }
+        if let Some(k) = json_key(line).filter(|_| line.ends_with('{') || line.ends_with('[')) {
+            open.push((indent, k.to_owned()));
         }
     }
-    let (a, b) = (
-        serde_json::to_value(a).unwrap_or_default(),
-        serde_json::to_value(b).unwrap_or_default(),
-    );
-    walk(&a, &b, "").unwrap_or_else(|| "in a value that prints alike".into())
+}
+
+/// The key of a line of pretty JSON (`"seed": 1,` → `seed`).
+fn json_key(line: &str) -> Option<&str> {
+    let rest = line.trim_start().strip_prefix('"')?;
+    rest.split_once("\": ").map(|(k, _)| k)
+}
+
+/// The value of a line of pretty JSON (`"seed": 1,` → `1`).
+fn json_value(line: &str) -> &str {
+    let v = match json_key(line) {
+        Some(k) => &line.trim_start()[k.len() + 4..],
+        None => line.trim_start(),
+    };
+    v.strip_suffix(',').unwrap_or(v)
 }
 
 #[cfg(test)]
 mod tests {
     use super::Shard;
+
+    #[test]
+    fn a_line_of_pretty_json_splits_into_key_and_value() {
+        assert_eq!(super::json_key(r#"    "seed": 1,"#), Some("seed"));
+        assert_eq!(super::json_value(r#"    "seed": 1,"#), "1");
+        assert_eq!(super::json_value(r#"  "name": "a, b""#), r#""a, b""#);
+        assert_eq!(super::json_key("      0.5,"), None);
+        assert_eq!(super::json_value("      0.5,"), "0.5");
+    }
 
     #[test]
     fn shards_cover_every_index_once() {

@@ -23,7 +23,10 @@ pub enum SweepParam {
     /// The trigger height h (mm); the sensor is recalibrated to it.
     TriggerHeight,
     /// The paper's reflectance (the sensor stays calibrated on the standard white).
-    Background,
+    /// Spelled `background` before 0.1.0; that name is still read.
+    #[serde(alias = "background")]
+    #[cfg_attr(feature = "clap", value(alias = "background"))]
+    Paper,
     /// The ink's reflectance.
     Ink,
     /// The package's tilt about its baseline (deg), thresholds of the untilted sensor.
@@ -59,7 +62,7 @@ impl SweepParam {
             SweepParam::BackRotation => "elbow back rotation B_r (deg)",
             SweepParam::K => "line B distance K (mm)",
             SweepParam::TriggerHeight => "trigger height h (mm)",
-            SweepParam::Background => "paper reflectance",
+            SweepParam::Paper => "paper reflectance",
             SweepParam::Ink => "ink reflectance",
             SweepParam::Tilt => "sensor tilt about the baseline (deg)",
             SweepParam::StartElbow => "start elbow angle B_1 (deg)",
@@ -171,7 +174,7 @@ impl SweepSpec {
             SweepParam::BackRotation => settings.engine.back_rotation_elbow_deg = v,
             SweepParam::K => settings.target.line_b.k_mm = v,
             SweepParam::TriggerHeight => settings.engine.trigger_height_mm = v,
-            SweepParam::Background => world(&|p| p.paper_reflectance = Some(v)),
+            SweepParam::Paper => world(&|p| p.paper_reflectance = Some(v)),
             SweepParam::Ink => world(&|p| p.ink_reflectance = Some(v)),
             SweepParam::Tilt => world(&|p| p.tilt_deg = Some([v, 0.0])),
             SweepParam::StartElbow => start.elbow_rad = v.to_radians(),
@@ -206,7 +209,7 @@ impl SweepSpec {
             })
         };
         let reflectance = match self.param {
-            SweepParam::Background => coincide_artwork::check_reflectance("paper reflectance", v),
+            SweepParam::Paper => coincide_artwork::check_reflectance("paper reflectance", v),
             SweepParam::Ink => coincide_artwork::check_reflectance("ink reflectance", v),
             SweepParam::TruePaper => {
                 coincide_artwork::check_reflectance("true paper reflectance", v)
@@ -356,7 +359,7 @@ pub struct ModelError {
 }
 
 /// One value of a sweep.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepPoint {
     pub value: f64,
     /// Runs at this value that finished, and that stopped.
@@ -376,10 +379,10 @@ pub struct SweepPoint {
 }
 
 /// A sweep's result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepSummary {
-    /// The parameter with its unit.
-    pub param: &'static str,
+    /// The parameter with its unit (as [`SweepParam::label`] writes it).
+    pub param: String,
     pub points: Vec<SweepPoint>,
     pub wall_time_s: f64,
     pub config: SweepSpec,
@@ -427,7 +430,7 @@ pub fn summarize(runs: &StudyRuns) -> Result<SweepSummary, Error> {
         })
         .collect();
     Ok(SweepSummary {
-        param: spec.param.label(),
+        param: spec.param.label().to_owned(),
         points,
         wall_time_s: runs.wall_time_s,
         config: spec.clone(),
@@ -530,7 +533,7 @@ impl SweepSummary {
             Figure {
                 id,
                 title: format!("Final wrist error {name} vs {}", s.param),
-                x_label: s.param,
+                x_label: s.config.param.label(),
                 y_label: "wrist error (µm)",
                 series: [
                     Some(Series {

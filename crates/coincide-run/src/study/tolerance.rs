@@ -206,7 +206,7 @@ impl ToleranceSpec {
 }
 
 /// A tolerance study's result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ToleranceSummary {
     pub runs: usize,
     pub succeeded: usize,

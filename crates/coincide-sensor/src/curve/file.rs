@@ -1,9 +1,9 @@
 //! A measured distance curve, as read from its file.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// The unit of a curve's current column.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CurveUnit {
     /// Relative to the curve's own scale (a datasheet's "relative collector current").
@@ -13,7 +13,7 @@ pub enum CurveUnit {
 }
 
 /// One measured point of a curve.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CurvePoint {
     /// Line of the file it came from (1-based).
     pub line: usize,
@@ -24,7 +24,7 @@ pub struct CurvePoint {
 }
 
 /// A measured distance curve.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DistanceCurve {
     /// The current column's name in the header.
     pub column: String,

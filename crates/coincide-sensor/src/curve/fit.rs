@@ -1,13 +1,13 @@
 //! The fit of the optical model to a measured curve.
 
 use coincide_fit::{FitOptions, FitReport, Parameter};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{uniform_card_flux_w, CurveQuadrature, CurveUnit, DistanceCurve};
 use crate::SensorConfig;
 
 /// A parameter of the optical model a fit can free.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ModelParameter {
     /// `emitter.exponent` m (cos^m θ).
@@ -128,7 +128,7 @@ pub struct CurveFitSpec {
 }
 
 /// One point of a fit.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitPoint {
     pub line: usize,
     pub distance_mm: f64,
@@ -139,18 +139,18 @@ pub struct FitPoint {
 }
 
 /// One parameter's outcome, in the settings' terms.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FittedModelParameter {
     pub parameter: ModelParameter,
-    pub key: &'static str,
-    pub unit: &'static str,
+    pub key: String,
+    pub unit: String,
     pub value: f64,
     pub std_error: Option<f64>,
     pub status: coincide_fit::Status,
 }
 
 /// The fitted sensor and how well it fits.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CurveFit {
     /// The start with the fitted values (and, for a curve in mA, the responsivity).
     #[serde(skip)]
@@ -161,10 +161,10 @@ pub struct CurveFit {
     /// Every free parameter, and the gain.
     pub parameters: Vec<FittedModelParameter>,
     /// Names (`--free` names) the correlations are over.
-    pub correlated: Vec<&'static str>,
+    pub correlated: Vec<String>,
     pub correlations: Vec<Vec<f64>>,
     /// Free parameters the curve cannot determine (held at their given values).
-    pub undetermined: Vec<&'static str>,
+    pub undetermined: Vec<String>,
     pub converged: bool,
     pub iterations: usize,
     /// RMS of the weighted residuals.
@@ -356,15 +356,19 @@ pub fn fit_curve(curve: &DistanceCurve, spec: &CurveFitSpec) -> Result<CurveFit,
             let (key, unit) = p.key();
             FittedModelParameter {
                 parameter: *p,
-                key,
-                unit,
+                key: key.to_owned(),
+                unit: unit.to_owned(),
                 value: f.value,
                 std_error: f.std_error,
                 status: f.status,
             }
         })
         .collect();
-    let name_of = |s: &str| ModelParameter::parse(s).map_or("gain", ModelParameter::name);
+    let name_of = |s: &str| {
+        ModelParameter::parse(s)
+            .map_or("gain", ModelParameter::name)
+            .to_owned()
+    };
     Ok(CurveFit {
         config,
         card: spec.card,

@@ -20,16 +20,16 @@ fn t_outline() -> InkOutline {
 
 struct Print<'a> {
     ink: &'a InkOutline,
-    rho_ink: f64,
-    rho_paper: f64,
+    ink_reflectance: f64,
+    paper_reflectance: f64,
 }
 
 impl Surface for Print<'_> {
     fn reflectance(&self, xy: [f64; 2]) -> f64 {
         if self.ink.contains(xy) {
-            self.rho_ink
+            self.ink_reflectance
         } else {
-            self.rho_paper
+            self.paper_reflectance
         }
     }
 }
@@ -54,8 +54,8 @@ fn the_edge_integrals_match_the_reference_within_the_stated_bound() {
     let prepared = fast.prepare(&ink);
     let print = Print {
         ink: &ink,
-        rho_ink: 0.05,
-        rho_paper: 0.85,
+        ink_reflectance: 0.05,
+        paper_reflectance: 0.85,
     };
     let peak = (20..=160)
         .map(|k| fast.uniform_w(0.1 * f64::from(k)).unwrap())

@@ -1,14 +1,12 @@
-//! What a page draws, read out of the recording: the rows drawn, the pose estimates,
-//! the target's ink and the run's summary.
+//! What a page draws, read out of the recording: the rows drawn, the pose estimates
+//! and the target's ink.
 
 use coincide_arm::{ArmConfig, Joint, Joints};
 use coincide_engine::{Action, Engine, EngineConfig};
 use coincide_record::{EventRow, Recording, PHASE_CODES};
 use coincide_target::TargetDescriptor;
 
-use super::{
-    Pose, SummaryItem, TargetDrawing, FRAME_STEP_DEG, MAX_DRAWN_REQUESTS, PICKS_PER_STRETCH,
-};
+use super::{Pose, TargetDrawing, FRAME_STEP_DEG, MAX_DRAWN_REQUESTS, PICKS_PER_STRETCH};
 use crate::ViewError;
 
 /// The rows a page draws: all of them up to [`MAX_DRAWN_REQUESTS`]; beyond, in each equal
@@ -108,10 +106,6 @@ pub(super) fn parse<T: serde::de::DeserializeOwned>(
             rec.path.display()
         ))
     })
-}
-
-pub(super) fn json_value(text: &str) -> serde_json::Value {
-    serde_json::from_str(text).unwrap_or_else(|_| serde_json::Value::String(text.to_owned()))
 }
 
 pub(super) fn phase_name(row: &EventRow) -> String {
@@ -273,110 +267,4 @@ pub(super) fn drawing(
             "the descriptor's T, as the artwork the sensor saw was rendered from it".into()
         },
     }
-}
-
-pub(super) fn number(v: &serde_json::Value, path: &[&str]) -> Option<f64> {
-    path.iter().try_fold(v, |v, k| v.get(k))?.as_f64()
-}
-
-pub(super) fn summary_items(
-    rec: &Recording,
-    has_truth: bool,
-    summary: &serde_json::Value,
-    outcome: &serde_json::Value,
-) -> Vec<SummaryItem> {
-    let mut items = Vec::new();
-    let mut push = |label: &str, value: String| {
-        items.push(SummaryItem {
-            label: label.into(),
-            value,
-        });
-    };
-    let status = rec
-        .result
-        .as_ref()
-        .map_or("running (incomplete)", |r| r.status.as_str());
-    push("status", status.to_owned());
-    if let Some(r) = rec.result.as_ref().filter(|r| !r.error.is_empty()) {
-        push("error", r.error.clone());
-    }
-    let pose = |v: &serde_json::Value, key: &str| -> Option<String> {
-        let p = v.get(key)?;
-        Some(format!(
-            "waist {:.3}°  shoulder {:.3}°  elbow {:.3}°",
-            p.get("waist_deg")?.as_f64()?,
-            p.get("shoulder_deg")?.as_f64()?,
-            p.get("elbow_deg")?.as_f64()?
-        ))
-    };
-    let by = if has_truth {
-        "true"
-    } else {
-        "by the rig's registers and offsets"
-    };
-    if let Some(p) = pose(summary, "final_pose") {
-        push(&format!("final pose ({by})"), p);
-    }
-    if let (Some(x), Some(y)) = (
-        number(summary, &["wrist_mm", "x"]),
-        number(summary, &["wrist_mm", "y"]),
-    ) {
-        push(
-            &format!("wrist W ({by})"),
-            format!("X = {x:.4} mm  Y = {y:.4} mm"),
-        );
-    }
-    if let (Some(x), Some(y)) = (
-        number(summary, &["fixed_point", "wrist_mm", "x"]),
-        number(summary, &["fixed_point", "wrist_mm", "y"]),
-    ) {
-        push("fixed point", format!("X = {x:.4} mm  Y = {y:.4} mm"));
-    } else if let (Some(x), Some(y)) = (
-        number(outcome, &["wrist", "radial_mm"]),
-        number(outcome, &["wrist", "height_mm"]),
-    ) {
-        push("fixed point", format!("X = {x:.4} mm  Y = {y:.4} mm"));
-    }
-    if let (Some(x), Some(y)) = (
-        number(summary, &["error_um", "x"]),
-        number(summary, &["error_um", "y"]),
-    ) {
-        push(
-            &format!("residual (W {by} − fixed point)"),
-            format!("x = {x:+.4} µm  y = {y:+.4} µm"),
-        );
-    }
-    if let (Some(w), Some(s), Some(e)) = (
-        number(outcome, &["offsets", "waist_rad"]),
-        number(outcome, &["offsets", "shoulder_rad"]),
-        number(outcome, &["offsets", "elbow_rad"]),
-    ) {
-        push(
-            "offsets to apply (registers + offsets = work-space angles)",
-            format!(
-                "waist {:+.4}°  shoulder {:+.4}°  elbow {:+.4}°",
-                w.to_degrees(),
-                s.to_degrees(),
-                e.to_degrees()
-            ),
-        );
-    }
-    for (label, key, unit) in [
-        ("cycles after the first step 2", "cycles", ""),
-        ("requests", "requests", ""),
-        ("seeks", "seeks", ""),
-        ("half-steps moved", "half_steps_moved", ""),
-        ("sensor evaluations", "sensor_evaluations", ""),
-        ("wall time", "wall_time_s", " s"),
-    ] {
-        let v = summary.get(key).or_else(|| outcome.get(key));
-        if let Some(v) = v.filter(|v| v.is_number()) {
-            push(label, format!("{v}{unit}"));
-        }
-    }
-    items.push(SummaryItem {
-        label: "events recorded".into(),
-        value: rec.events.len().to_string(),
-    });
-    items
 }

@@ -6,20 +6,20 @@ use coincide_engine::{EngineConfig, Phase, Request, SeekOutcome, Until};
 use coincide_record::{events_sha256, Recording};
 use coincide_run::{Replay, ReplayDetail, ReplayStatus};
 use coincide_target::TargetDescriptor;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::ViewError;
 
 mod extract;
 #[cfg(test)]
 mod long_tests;
+mod recorded;
 #[cfg(test)]
 mod tests;
 
-use extract::{
-    drawing, drawn_rows, estimates, interpolate, joint_name, json_value, number, parse, phase_name,
-    spread, summary_items,
-};
+use extract::{drawing, drawn_rows, estimates, interpolate, joint_name, parse, phase_name, spread};
+use recorded::{summary_items, ReportReading};
+pub use recorded::{ConfigText, RecordedConfig, RecordedOutcome, RecordedReport, StoppedReport};
 
 /// The most poses drawn along one request's motion.
 const MAX_FRAMES_PER_REQUEST: usize = 40;
@@ -88,9 +88,9 @@ pub struct RunView {
     pub line_b_radial_mm: Option<f64>,
     /// The result in a few labelled numbers.
     pub summary: Vec<SummaryItem>,
-    /// The recording's configuration texts, parsed (`arm`, `target`, `engine`, `sensor`,
-    /// `run`, `outcome`, `summary`); text that is not JSON stays a string.
-    pub config: Vec<(String, serde_json::Value)>,
+    /// The recording's configuration and result, read as their types; a text that does
+    /// not read as its type (an older or foreign writer's) stays as it was written.
+    pub config: RecordedConfig,
     /// With `--replay`: the current engine against the recording.
     pub replay: Option<ReplayView>,
     /// What the page draws of the recording, where it is long.
@@ -173,7 +173,7 @@ pub struct TargetDrawing {
 }
 
 /// The trigger's settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Trigger {
     /// The sensor face height at which it fires over white paper, h (mm).
     pub height_mm: Option<f64>,
@@ -289,7 +289,7 @@ pub struct CycleView {
 }
 
 /// A labelled number or text of the result.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SummaryItem {
     pub label: String,
     pub value: String,
@@ -331,26 +331,17 @@ impl RunView {
         let arm: ArmConfig = parse(rec, "arm_json", &h.arm_json)?;
         let target: TargetDescriptor = parse(rec, "target_json", &h.target_json)?;
         let engine: EngineConfig = parse(rec, "engine_json", &h.engine_json)?;
-        let sensor = json_value(&h.sensor_json);
-        let run = json_value(&h.run_json);
-        let (outcome, summary) = match &rec.result {
-            Some(r) => (json_value(&r.outcome_json), json_value(&r.summary_json)),
-            None => (serde_json::json!({}), serde_json::json!({})),
-        };
         let estimates = estimates(rec, &arm, &target, engine.clone());
         let estimate_complete = estimates.iter().all(Option::is_some);
-        let fixed_point_mm = match (
-            number(&outcome, &["wrist", "radial_mm"]),
-            number(&outcome, &["wrist", "height_mm"]),
-        ) {
-            (Some(x), Some(y)) => Some([x, y]),
-            _ => None,
-        };
+        let config = RecordedConfig::read(rec, arm, target, engine);
+        let (arm, target) = (&config.arm, &config.target);
+        let report = ReportReading::of(rec);
+        let fixed_point_mm = config.fixed_point_mm(&report);
 
         let mut requests = Vec::with_capacity(rec.events.len());
         let mut fixes = Vec::new();
         let mut cycles = Vec::new();
-        let keep = drawn_rows(rec, &arm);
+        let keep = drawn_rows(rec, arm);
         let drawn_requests = keep.iter().filter(|k| **k).count();
         // A long recording's drawn requests are not one motion apart: one pose each.
         let per_request = if drawn_requests < rec.events.len() {
@@ -375,15 +366,15 @@ impl RunView {
             // before this request's fix, then where the fix put it.
             let truth_path = truth
                 .filter(|_| drawn)
-                .map(|t| interpolate(&arm, previous_truth, t, per_request));
+                .map(|t| interpolate(arm, previous_truth, t, per_request));
             let estimate_path = estimate.filter(|_| drawn).map(|e| {
                 let mut path = match previous_estimate {
                     Some((pe, pr)) => {
-                        interpolate(&arm, Some(pe), registers + (pe - pr), per_request - 1)
+                        interpolate(arm, Some(pe), registers + (pe - pr), per_request - 1)
                     }
                     None => vec![],
                 };
-                let end = Pose::of(&arm, &e);
+                let end = Pose::of(arm, &e);
                 if path.last() != Some(&end) {
                     path.push(end);
                 }
@@ -423,8 +414,8 @@ impl RunView {
             let obs = row
                 .observation()
                 .map_err(|e| ViewError::new(format!("row {i}: {e}")))?;
-            let truth_pose = truth.map(|t| Pose::of(&arm, &t));
-            let estimate_pose = estimate.map(|e| Pose::of(&arm, &e));
+            let truth_pose = truth.map(|t| Pose::of(arm, &t));
+            let estimate_pose = estimate.map(|e| Pose::of(arm, &e));
             let found = matches!(obs.seek, Some(SeekOutcome::Found { .. }));
             let fix = match phase {
                 Phase::WaistFindLineA => Some(("line A".to_owned(), None)),
@@ -526,10 +517,6 @@ impl RunView {
         let fixes = spread(fixes, MAX_DRAWN_FIXES);
         let cycles = spread(cycles, MAX_DRAWN_FIXES);
         let has_truth = rec.events.iter().any(|r| r.truth().is_some());
-        let misplace_e_mm = number(&summary, &["misplace_e_mm"])
-            .or_else(|| number(&run, &["misplace_e_mm"]))
-            .unwrap_or(0.0);
-        let artwork_file = run.get("artwork").is_some_and(|a| !a.is_null());
         let result = rec.result.as_ref();
         Ok(Self {
             file,
@@ -555,30 +542,17 @@ impl RunView {
                 l3_mm: arm.l3_mm,
                 h_mm: arm.h_mm,
             },
-            target: drawing(&target, misplace_e_mm, artwork_file),
-            trigger: Trigger {
-                height_mm: number(&sensor, &["trigger_height_mm"])
-                    .or(Some(engine.trigger_height_mm)),
-                v_on: number(&sensor, &["v_on"]),
-                v_off: number(&sensor, &["v_off"]),
-            },
+            target: drawing(target, config.misplace_e_mm(&report), config.artwork_file()),
+            trigger: config.trigger(),
             has_truth,
             estimate_complete,
             requests,
             fixes,
             cycles,
             fixed_point_mm,
-            line_b_radial_mm: number(&outcome, &["line_b_radial_mm"]),
-            summary: summary_items(rec, has_truth, &summary, &outcome),
-            config: vec![
-                ("arm".into(), json_value(&h.arm_json)),
-                ("target".into(), json_value(&h.target_json)),
-                ("engine".into(), json_value(&h.engine_json)),
-                ("sensor".into(), sensor),
-                ("run".into(), run),
-                ("outcome".into(), outcome),
-                ("summary".into(), summary),
-            ],
+            line_b_radial_mm: config.line_b_radial_mm(&report),
+            summary: summary_items(rec, has_truth, &config, &report),
+            config,
             replay: None,
             drawn,
         })

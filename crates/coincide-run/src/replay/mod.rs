@@ -25,7 +25,7 @@ fn parse<T: serde::de::DeserializeOwned>(
 }
 
 /// Whether a replay or a re-simulation agrees with its recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ReplayStatus {
     Matches,
@@ -36,7 +36,7 @@ pub enum ReplayStatus {
 }
 
 /// A request and the phase it was made in.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RequestAt {
     pub phase: Phase,
     pub request: Request,
@@ -55,7 +55,7 @@ impl std::fmt::Display for RequestAt {
 }
 
 /// A value a [`Difference`] shows.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Shown {
     Number(f64),
@@ -67,7 +67,7 @@ pub enum Shown {
 
 /// Where a replay's result or a re-simulation differs from its recording: the field, the
 /// value recorded, the value now, and the unit both are in.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Difference {
     /// The field, as a path into the outcome or the report (`pose.waist_rad`,
     /// `final_pose.elbow_deg`, `edges[3].readings`).
@@ -75,7 +75,7 @@ pub struct Difference {
     pub recorded: Shown,
     pub now: Shown,
     /// `rad`, `deg`, `um`, `mm`, `half-steps`, or empty.
-    pub unit: &'static str,
+    pub unit: String,
 }
 
 impl Difference {
@@ -84,7 +84,7 @@ impl Difference {
             field: field.into(),
             recorded: Shown::Number(recorded),
             now: Shown::Number(now),
-            unit,
+            unit: unit.to_owned(),
         }
     }
 
@@ -93,7 +93,7 @@ impl Difference {
             field: field.into(),
             recorded: Shown::Count(recorded),
             now: Shown::Count(now),
-            unit,
+            unit: unit.to_owned(),
         }
     }
 
@@ -102,14 +102,14 @@ impl Difference {
             field: field.into(),
             recorded: Shown::Text(recorded.into()),
             now: Shown::Text(now.into()),
-            unit: "",
+            unit: String::new(),
         }
     }
 }
 
 impl std::fmt::Display for Difference {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let show = |v: &Shown| match (v, self.unit) {
+        let show = |v: &Shown| match (v, self.unit.as_str()) {
             (Shown::Number(x), "rad") => format!("{x:.12} rad"),
             (Shown::Number(x), "deg") => format!("{x:.9}°"),
             (Shown::Number(x), "um") => format!("{x:+.3} µm"),
@@ -131,7 +131,7 @@ impl std::fmt::Display for Difference {
 }
 
 /// How the engine's run under the replay ended.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum ReplayDetail {
     /// The engine's request `index` parted from the recorded one.
@@ -167,7 +167,7 @@ pub enum ReplayDetail {
 }
 
 /// The replay of a recording's observations.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Replay {
     pub file: PathBuf,
     pub software: String,
@@ -362,7 +362,7 @@ fn compare_outcome(recorded: Option<&str>, outcome: &Outcome, tol: f64) -> Vec<D
             field: "outcome".into(),
             recorded: Shown::Text(why),
             now: Shown::Absent,
-            unit: "",
+            unit: String::new(),
         }]
     };
     let Some(text) = recorded else {
@@ -471,7 +471,7 @@ fn compare_outcome(recorded: Option<&str>, outcome: &Outcome, tol: f64) -> Vec<D
             field: name.clone(),
             recorded: Shown::Text("a value".into()),
             now: Shown::Absent,
-            unit: "",
+            unit: String::new(),
         });
     }
     out
@@ -501,7 +501,7 @@ pub struct RecordedSummary {
 }
 
 /// The run made again: its report, or how it stopped.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum NewRun {
     Finished(Box<RunReport>),
@@ -509,10 +509,10 @@ pub enum NewRun {
 }
 
 /// A recorded configuration simulated again, compared with its recorded report.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Resimulation {
     pub file: PathBuf,
-    pub rig: &'static str,
+    pub rig: String,
     pub status: ReplayStatus,
     pub differences: Vec<Difference>,
     pub tolerance_deg: f64,
@@ -646,7 +646,7 @@ pub fn resimulate(
     }
     Ok(Resimulation {
         file: rec.path.clone(),
-        rig: "sim",
+        rig: "sim".into(),
         status: if differs.is_empty() {
             ReplayStatus::Matches
         } else {
@@ -750,77 +750,4 @@ impl std::fmt::Display for Replay {
 }
 
 #[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)]
-    use super::*;
-
-    fn outcome() -> Outcome {
-        coincide_engine::run(
-            &mut Engine::new(
-                ArmConfig::teachmover(),
-                &TargetDescriptor::teachmover_t(),
-                EngineConfig::default(),
-                Joints::from_deg(-8.0, 38.0, 277.0),
-            )
-            .unwrap(),
-            &mut coincide_engine::AnalyticRig::new(
-                ArmConfig::teachmover(),
-                TargetDescriptor::teachmover_t(),
-                coincide_engine::IdealSensor::new(8.0),
-                Joints::from_deg(-8.0, 38.0, 277.0),
-            ),
-            |_| {},
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn a_recorded_outcome_is_compared_field_by_field_typed() {
-        let o = outcome();
-        let text = serde_json::to_string(&o).unwrap();
-        assert_eq!(compare_outcome(Some(&text), &o, 1e-9), vec![]);
-        // A recording made by an engine that read one edge more, and one that reported
-        // a field this engine no longer has.
-        let mut other = o.clone();
-        other.requests += 1;
-        other.line_b_radial_mm += 0.5;
-        let mut v: serde_json::Map<String, serde_json::Value> =
-            serde_json::from_str(&serde_json::to_string(&other).unwrap()).unwrap();
-        v.insert("retired_field".into(), 1.into());
-        let text = serde_json::to_string(&v).unwrap();
-        let d = compare_outcome(Some(&text), &o, 1e-9);
-        assert_eq!(
-            d,
-            vec![
-                Difference::number(
-                    "line_b_radial_mm",
-                    other.line_b_radial_mm,
-                    o.line_b_radial_mm,
-                    "mm"
-                ),
-                Difference::count("requests", other.requests.into(), o.requests.into(), ""),
-                Difference {
-                    field: "retired_field".into(),
-                    recorded: Shown::Text("a value".into()),
-                    now: Shown::Absent,
-                    unit: "",
-                },
-            ]
-        );
-        assert_eq!(
-            d[1].to_string(),
-            format!("requests: recorded {}, now {}", other.requests, o.requests)
-        );
-        // A pose beyond the tolerance is named first, and alone.
-        let mut moved = o.clone();
-        moved.pose.elbow_rad += 1e-6;
-        let text = serde_json::to_string(&moved).unwrap();
-        let d = compare_outcome(Some(&text), &o, 1e-9);
-        assert_eq!(d.len(), 1);
-        assert_eq!(d[0].field, "pose.elbow_rad");
-        assert!(d[0].to_string().ends_with(" rad"), "{}", d[0]);
-        // No outcome, or one that does not read.
-        assert_eq!(compare_outcome(None, &o, 1e-9)[0].field, "outcome");
-        assert_eq!(compare_outcome(Some("[1]"), &o, 1e-9)[0].now, Shown::Absent);
-    }
-}
+mod tests;

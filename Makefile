@@ -39,7 +39,7 @@ unit:
 .PHONY: features
 features:
 	$(CARGO) build --quiet -p coincide-run --no-default-features
-	$(CARGO) test --quiet -p coincide-render --no-default-features --lib
+	$(CARGO) test --quiet -p coincide-render --no-default-features
 
 # Full benchmark runs (numbers for the README).
 bench:

@@ -1,6 +1,7 @@
 //! Every WGSL shader in `src/shaders/` parses and validates with naga: no GPU needed,
 //! so a broken shader fails here on any machine before it reaches a device.
 
+#![cfg(feature = "gpu")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use naga::valid::{Capabilities, ValidationFlags, Validator};

@@ -439,16 +439,11 @@ function configSection() {
     table(["", ""], rows.map(([k, v]) => el("tr", {}, el("th", {}, k), el("td", { class: k.startsWith("SHA") ? "hash" : null }, v))), { id: "hash-table" })));
   sec.append(g);
   sec.append(el("h3", {}, "Configuration as recorded (JSON)"));
-  // Each part as read; a text that did not read as its type (an older or foreign
-  // writer's) is shown as written, and a part the recording lacks says so.
-  for (const [name, value] of Object.entries(D.config)) {
-    if (value === null) {
-      sec.append(el("details", {}, el("summary", {}, name), el("p", {}, "— (the recording has no result: its writer did not finish)")));
-    } else if (typeof value === "string") {
-      sec.append(textDetails(name, value));
-    } else {
-      sec.append(jsonDetails(name, value));
-    }
+  // Each text exactly as the recording holds it (pretty where it is JSON); the result's
+  // texts are absent where the writer did not finish.
+  for (const t of D.texts) sec.append(textDetails(t.name, t.text));
+  if (!D.texts.some((t) => t.name === "summary")) {
+    sec.append(el("details", {}, el("summary", {}, "outcome, summary"), el("p", {}, "— (the recording has no result: its writer did not finish)")));
   }
   return sec;
 }

@@ -20,9 +20,9 @@ mod study;
 
 pub use run::{
     ArmGeometry, ConfigText, CycleView, Drawn, FileInfo, FixView, Frame, Hashes, Pose,
-    RecordedConfig, RecordedOutcome, RecordedReport, ReplayRow, ReplayView, RequestView, RunView,
-    StoppedReport, SummaryItem, TargetDrawing, Trigger, MAX_DRAWN_FIXES, MAX_DRAWN_REQUESTS,
-    MAX_REPLAY_ROWS, PAGE_CAP_BYTES,
+    RecordedConfig, RecordedOutcome, RecordedReport, RecordedText, ReplayRow, ReplayView,
+    RequestView, RunView, StoppedReport, SummaryItem, TargetDrawing, Trigger, MAX_DRAWN_FIXES,
+    MAX_DRAWN_REQUESTS, MAX_REPLAY_ROWS, PAGE_CAP_BYTES,
 };
 pub use study::{shell_quote, Curve, CurveSeries, FailureView, StudyView};
 

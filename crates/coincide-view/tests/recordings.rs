@@ -10,8 +10,8 @@ use coincide_run::{
     SensorReport,
 };
 use coincide_view::{
-    page_data, run_page, ConfigText, FileInfo, RecordedConfig, RecordedReport, RunView,
-    SummaryItem, Trigger,
+    page_data, run_page, ConfigText, FileInfo, RecordedConfig, RecordedReport, RecordedText,
+    RunView, SummaryItem, Trigger,
 };
 use serde::Deserialize;
 
@@ -55,6 +55,7 @@ fn item<'a>(v: &'a RunView, label: &str) -> Option<&'a str> {
 struct Page {
     status: String,
     config: RecordedConfig,
+    texts: Vec<RecordedText>,
     summary: Vec<SummaryItem>,
     trigger: Trigger,
 }
@@ -237,6 +238,25 @@ fn every_fixture_opens_with_its_texts_read_as_their_types() {
         let page: Page = page_data(&html).unwrap_or_else(|| panic!("{name}: no page data"));
         assert_eq!(page.status, result.status, "{name}");
         assert_eq!(&page.config, c, "{name}");
+        // The texts as written, each one: what the page shows as recorded.
+        let h = &rec.header;
+        let mut written = vec![
+            ("arm", &h.arm_json),
+            ("target", &h.target_json),
+            ("engine", &h.engine_json),
+            ("sensor", &h.sensor_json),
+            ("run", &h.run_json),
+        ];
+        written.extend([
+            ("outcome", &result.outcome_json),
+            ("summary", &result.summary_json),
+        ]);
+        let texts: Vec<(&str, &String)> = page
+            .texts
+            .iter()
+            .map(|t| (t.name.as_str(), &t.text))
+            .collect();
+        assert_eq!(texts, written, "{name}");
         assert_eq!(page.summary, v.summary, "{name}");
         assert_eq!(page.trigger, v.trigger, "{name}");
     }
@@ -400,6 +420,38 @@ fn an_older_or_partial_recording_still_opens_its_unread_texts_as_written() {
     let html = run_page(&v).unwrap();
     let text = coincide_view::page_data_text(&html).unwrap();
     assert!(text.contains(r#""outcome":null,"summary":null"#), "{text}");
+}
+
+/// A foreign writer's report with one field of an unexpected type loses that field
+/// only; a sensor text of another shape still gives its trigger.
+#[test]
+fn one_unreadable_field_loses_that_field_only() {
+    let mut rec = fixture("ideal-sim-backlash-rereads.h5");
+    rec.header.sensor_json =
+        r#"{"kind":"foreign","trigger_height_mm":9.5,"v_on":"high","v_off":0.25}"#.into();
+    let r = rec.result.as_mut().unwrap();
+    r.summary_json = r#"{"final_pose":{"waist_deg":1.5,"shoulder_deg":-2.25,"elbow_deg":270.125},"wrist_mm":null,"requests":"many","half_steps_moved":120,"wall_time_s":0.5}"#.into();
+    let v = view(&rec);
+    assert_eq!(
+        item(&v, "final pose (true)"),
+        Some("waist 1.500°  shoulder -2.250°  elbow 270.125°")
+    );
+    assert_eq!(item(&v, "half-steps moved"), Some("120"));
+    assert_eq!(item(&v, "wall time"), Some("0.5 s"));
+    assert_eq!(item(&v, "wrist W (true)"), None);
+    // `requests` did not read from the report: the outcome's count stands in.
+    let outcome_requests = v.config.outcome().and_then(|o| o.requests);
+    assert_eq!(
+        item(&v, "requests").map(str::to_owned),
+        outcome_requests.map(|n| n.to_string())
+    );
+    assert_eq!(v.trigger.height_mm, Some(9.5));
+    assert_eq!((v.trigger.v_on, v.trigger.v_off), (None, Some(0.25)));
+    // The page shows the texts exactly as written.
+    let html = run_page(&v).unwrap();
+    let page: Page = page_data(&html).unwrap();
+    let sensor = page.texts.iter().find(|t| t.name == "sensor").unwrap();
+    assert_eq!(sensor.text, rec.header.sensor_json);
 }
 
 #[test]

@@ -58,8 +58,10 @@ impl std::fmt::Display for RequestAt {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum Shown {
-    Number(f64),
+    /// First: an integer reads back as a count, not as a number (every `f64` prints
+    /// with a decimal point, which an `i64` refuses).
     Count(i64),
+    Number(f64),
     Text(String),
     /// The recording has the field and the engine none, or the other way round.
     Absent,

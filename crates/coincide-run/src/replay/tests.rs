@@ -72,3 +72,18 @@ fn a_recorded_outcome_is_compared_field_by_field_typed() {
     assert_eq!(compare_outcome(None, &o, 1e-9)[0].field, "outcome");
     assert_eq!(compare_outcome(Some("[1]"), &o, 1e-9)[0].now, Shown::Absent);
 }
+
+#[test]
+fn differences_read_back_as_they_were_written() {
+    let diffs = vec![
+        Difference::count("requests", 39, 40, ""),
+        Difference::count("registers.elbow", -3, 2, "half-steps"),
+        Difference::number("final_pose.elbow_deg", 270.0, 270.5, "deg"),
+        Difference::text("status", "ok", "error"),
+    ];
+    let text = serde_json::to_string(&diffs).unwrap();
+    let back: Vec<Difference> = serde_json::from_str(&text).unwrap();
+    assert_eq!(back, diffs, "{text}");
+    assert_eq!(back[1].to_string(), diffs[1].to_string());
+    assert!(back[1].to_string().contains("half-steps"), "{}", back[1]);
+}

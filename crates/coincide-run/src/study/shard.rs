@@ -378,37 +378,71 @@ pub fn merge(paths: &[PathBuf]) -> Result<StudyRuns, Error> {
 }
 
 /// The first key path at which two specifications differ, for the message
-/// (`sim.seed: 1 vs 2`): their pretty JSON renderings compared line by line, the path
-/// read off the keys that open the enclosing objects and arrays.
+/// (`sim.seed: 1 vs 2`, or `sim.true_physical only in the first`): their pretty JSON
+/// renderings compared line by line, the path read off the keys that open the
+/// enclosing objects and arrays.
 fn first_difference(a: &StudySpec, b: &StudySpec) -> String {
     let text = |s: &StudySpec| serde_json::to_string_pretty(s).unwrap_or_default();
     let (a, b) = (text(a), text(b));
-    let (mut a_lines, mut b_lines) = (a.lines(), b.lines());
+    lines_difference(&a, &b)
+}
+
+/// [`first_difference`] over two pretty JSON texts.
+fn lines_difference(a: &str, b: &str) -> String {
+    let (a_lines, b_lines): (Vec<&str>, Vec<&str>) = (a.lines().collect(), b.lines().collect());
     // The keys open at each depth of indentation.
     let mut open: Vec<(usize, String)> = Vec::new();
-    loop {
-        let (x, y) = (a_lines.next(), b_lines.next());
+    for k in 0.. {
+        let (x, y) = (a_lines.get(k).copied(), b_lines.get(k).copied());
         let Some(line) = x.or(y) else {
             return "in a value that prints alike".into();
         };
-        let indent = line.len() - line.trim_start().len();
+        // Where the lines differ, the deeper one's enclosing keys name the path.
+        let depth = |l: Option<&str>| l.map_or(0, |l| l.len() - l.trim_start().len());
+        let indent = depth(x).max(depth(y));
         open.retain(|(i, _)| *i < indent);
-        if x != y {
-            let path: Vec<&str> = open
-                .iter()
-                .map(|(_, k)| k.as_str())
-                .chain(json_key(line))
-                .collect();
-            let (x, y) = (
+        // A value followed by another prints with a comma: the comma is not the value.
+        let bare = |l: &str| l.trim_end().trim_end_matches(',').to_owned();
+        if x.map(bare) != y.map(bare) {
+            let path = |key: Option<&str>| -> String {
+                let keys: Vec<&str> = open.iter().map(|(_, k)| k.as_str()).chain(key).collect();
+                keys.join(".")
+            };
+            let (kx, ky) = (x.and_then(json_key), y.and_then(json_key));
+            if kx != ky {
+                // A key on one side only: the one the other side's object lacks.
+                if let Some(kx) = kx.filter(|kx| !has_key(&b_lines[k..], indent, kx)) {
+                    return format!("{} only in the first", path(Some(kx)));
+                }
+                if let Some(ky) = ky.filter(|ky| !has_key(&a_lines[k..], indent, ky)) {
+                    return format!("{} only in the second", path(Some(ky)));
+                }
+            }
+            let (vx, vy) = (
                 x.map_or("(nothing)", json_value),
                 y.map_or("(nothing)", json_value),
             );
-            return format!("{}: {x} vs {y}", path.join("."));
+            return format!("{}: {vx} vs {vy}", path(kx.or(ky)));
         }
         if let Some(k) = json_key(line).filter(|_| line.ends_with('{') || line.ends_with('[')) {
             open.push((indent, k.to_owned()));
         }
     }
+    "in a value that prints alike".into()
+}
+
+/// Whether `key` is a key at `indent` among `lines` before the enclosing object closes.
+fn has_key(lines: &[&str], indent: usize, key: &str) -> bool {
+    for l in lines {
+        let at = l.len() - l.trim_start().len();
+        if at < indent {
+            return false;
+        }
+        if at == indent && json_key(l) == Some(key) {
+            return true;
+        }
+    }
+    false
 }
 
 /// The key of a line of pretty JSON (`"seed": 1,` → `seed`).
@@ -437,6 +471,27 @@ mod tests {
         assert_eq!(super::json_value(r#"  "name": "a, b""#), r#""a, b""#);
         assert_eq!(super::json_key("      0.5,"), None);
         assert_eq!(super::json_value("      0.5,"), "0.5");
+    }
+
+    #[test]
+    fn a_difference_is_named_by_its_path_and_a_key_on_one_side_only_says_so() {
+        let a = "{\n  \"sim\": {\n    \"seed\": 7,\n    \"spread\": 2.0\n  },\n  \"runs\": 4\n}";
+        let b = "{\n  \"sim\": {\n    \"seed\": 8,\n    \"spread\": 2.0\n  },\n  \"runs\": 4\n}";
+        assert_eq!(super::lines_difference(a, b), "sim.seed: 7 vs 8");
+        // One side has an optional field after `seed`: the comma after `seed` is not a
+        // difference, the field is.
+        let c = "{\n  \"sim\": {\n    \"seed\": 7,\n    \"spread\": 2.0,\n    \"mount\": [\n      1.0\n    ]\n  },\n  \"runs\": 4\n}";
+        assert_eq!(super::lines_difference(c, a), "sim.mount only in the first");
+        assert_eq!(
+            super::lines_difference(a, c),
+            "sim.mount only in the second"
+        );
+        let d = "{\n  \"sim\": {\n    \"seed\": 7,\n    \"extra\": 1,\n    \"spread\": 2.0\n  },\n  \"runs\": 4\n}";
+        assert_eq!(super::lines_difference(d, a), "sim.extra only in the first");
+        assert_eq!(
+            super::lines_difference(a, a),
+            "in a value that prints alike"
+        );
     }
 
     #[test]

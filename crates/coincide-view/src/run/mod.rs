@@ -19,7 +19,9 @@ mod tests;
 
 use extract::{drawing, drawn_rows, estimates, interpolate, joint_name, parse, phase_name, spread};
 use recorded::{summary_items, ReportReading};
-pub use recorded::{ConfigText, RecordedConfig, RecordedOutcome, RecordedReport, StoppedReport};
+pub use recorded::{
+    ConfigText, RecordedConfig, RecordedOutcome, RecordedReport, RecordedText, StoppedReport,
+};
 
 /// The most poses drawn along one request's motion.
 const MAX_FRAMES_PER_REQUEST: usize = 40;
@@ -91,6 +93,9 @@ pub struct RunView {
     /// The recording's configuration and result, read as their types; a text that does
     /// not read as its type (an older or foreign writer's) stays as it was written.
     pub config: RecordedConfig,
+    /// The same texts exactly as recorded (what the page shows as recorded: a type
+    /// reads an older text with today's names and defaults).
+    pub texts: Vec<RecordedText>,
     /// With `--replay`: the current engine against the recording.
     pub replay: Option<ReplayView>,
     /// What the page draws of the recording, where it is long.
@@ -553,6 +558,7 @@ impl RunView {
             line_b_radial_mm: config.line_b_radial_mm(&report),
             summary: summary_items(rec, has_truth, &config, &report),
             config,
+            texts: RecordedText::all(rec),
             replay: None,
             drawn,
         })

@@ -95,21 +95,60 @@ pub enum RecordedReport {
 /// The parts of a run's report (`summary_json`) the page's result shows, each where the
 /// text has it: a report of this version or an older one, a stopped run's (none of
 /// them), or a text that is not a report (none).
+///
+/// Each field is read on its own: one that does not read as its type (a foreign
+/// writer's `null`, a string) is absent, and the others still show.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
 #[serde(default)]
 pub(super) struct ReportReading {
+    #[serde(deserialize_with = "lenient")]
     final_pose: Option<PoseDeg>,
+    #[serde(deserialize_with = "lenient")]
     wrist_mm: Option<PlaneMm>,
+    #[serde(deserialize_with = "lenient")]
     fixed_point: Option<FixedPoint>,
+    #[serde(deserialize_with = "lenient")]
     error_um: Option<PlaneMm>,
+    #[serde(deserialize_with = "lenient")]
     cycles: Option<u32>,
+    #[serde(deserialize_with = "lenient")]
     requests: Option<u32>,
+    #[serde(deserialize_with = "lenient")]
     seeks: Option<u32>,
+    #[serde(deserialize_with = "lenient")]
     half_steps_moved: Option<i64>,
+    #[serde(deserialize_with = "lenient")]
     sensor_evaluations: Option<u64>,
+    #[serde(deserialize_with = "lenient")]
     wall_time_s: Option<f64>,
+    #[serde(deserialize_with = "lenient")]
     line_b_radial_mm: Option<f64>,
+    #[serde(deserialize_with = "lenient")]
     misplace_e_mm: Option<f64>,
+}
+
+/// The trigger as a sensor's report gives it, each field read on its own: for a sensor
+/// text that does not read as this version's [`SensorReport`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[serde(default)]
+struct TriggerReading {
+    #[serde(deserialize_with = "lenient")]
+    trigger_height_mm: Option<f64>,
+    #[serde(deserialize_with = "lenient")]
+    v_on: Option<f64>,
+    #[serde(deserialize_with = "lenient")]
+    v_off: Option<f64>,
+}
+
+/// A field read as `T` where it reads so, else absent: the field's JSON text is taken
+/// whole and read on its own, so that a value of another type does not fail the rest.
+fn lenient<'de, D, T>(d: D) -> Result<Option<T>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    T: DeserializeOwned,
+{
+    let raw: Box<serde_json::value::RawValue> = Deserialize::deserialize(d)?;
+    Ok(serde_json::from_str(raw.get()).ok())
 }
 
 impl ReportReading {
@@ -119,6 +158,39 @@ impl ReportReading {
             .as_ref()
             .and_then(|r| serde_json::from_str(&r.summary_json).ok())
             .unwrap_or_default()
+    }
+}
+
+/// One of the recording's JSON texts exactly as it was written (`arm`, `target`,
+/// `engine`, `sensor`, `run`, and with a result `outcome` and `summary`): what the page
+/// shows as recorded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RecordedText {
+    pub name: String,
+    pub text: String,
+}
+
+impl RecordedText {
+    /// Every text of `rec`, in the order above.
+    pub(super) fn all(rec: &Recording) -> Vec<Self> {
+        let h = &rec.header;
+        let mut texts = vec![
+            ("arm", &h.arm_json),
+            ("target", &h.target_json),
+            ("engine", &h.engine_json),
+            ("sensor", &h.sensor_json),
+            ("run", &h.run_json),
+        ];
+        if let Some(r) = &rec.result {
+            texts.extend([("outcome", &r.outcome_json), ("summary", &r.summary_json)]);
+        }
+        texts
+            .into_iter()
+            .map(|(name, text)| Self {
+                name: name.into(),
+                text: text.clone(),
+            })
+            .collect()
     }
 }
 
@@ -204,7 +276,18 @@ impl RecordedConfig {
                 trigger_height_mm, ..
             }) => (*trigger_height_mm, None),
             Some(SensorReport::Physical(p)) => (p.trigger_height_mm, Some((p.v_on, p.v_off))),
-            None => (self.engine.trigger_height_mm, None),
+            None => {
+                // An older or foreign writer's report: its fields where they read.
+                let t = match &self.sensor {
+                    ConfigText::Text(text) => serde_json::from_str(text).unwrap_or_default(),
+                    ConfigText::Parsed(_) => TriggerReading::default(),
+                };
+                return Trigger {
+                    height_mm: t.trigger_height_mm.or(Some(self.engine.trigger_height_mm)),
+                    v_on: t.v_on,
+                    v_off: t.v_off,
+                };
+            }
         };
         Trigger {
             height_mm: Some(height),

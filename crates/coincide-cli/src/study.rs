@@ -9,7 +9,7 @@ use coincide_run::study::repeatability::RepeatabilitySpec;
 use coincide_run::study::sweep::{SweepParam, SweepSpec};
 use coincide_run::study::tolerance::{RegionDim, Spread, ToleranceSpec};
 use coincide_run::study::{
-    merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec,
+    merge, runs_csv, write_shard_file, Shard, SimStudy, StudyRuns, StudySpec, StudySummary,
 };
 
 use crate::output::{write_json, write_outputs, Ui};
@@ -451,24 +451,19 @@ fn report(
 ) -> Result<(), CliError> {
     let csv = runs_csv(&runs.rows);
     let summary = runs.summary()?;
-    let (figures, stem, histograms) = match &runs.spec {
-        StudySpec::Repeatability(_) => (
+    let stem = runs.spec.name();
+    let (figures, histograms) = match &summary {
+        StudySummary::Repeatability(_) => (
             Vec::new(),
-            "repeatability",
             coincide_run::study::repeatability::histograms(runs),
         ),
-        StudySpec::Tolerance(_) => (
+        StudySummary::Tolerance(_) => (
             coincide_run::study::tolerance::success_map(runs)
                 .into_iter()
                 .collect(),
-            "tolerance",
             Vec::new(),
         ),
-        StudySpec::Sweep(_) => (
-            coincide_run::study::sweep::summarize(runs)?.figures(),
-            "sweep",
-            Vec::new(),
-        ),
+        StudySummary::Sweep(s) => (s.figures(), Vec::new()),
     };
     match format {
         Format::Json => write_json(out, &summary)?,

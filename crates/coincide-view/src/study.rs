@@ -4,9 +4,7 @@
 use coincide_engine::EngineConfig;
 use coincide_plot::{Figure, Histogram};
 use coincide_run::study::sweep::SweepParam;
-use coincide_run::study::{
-    repeatability, sweep, tolerance, Draw, RunRow, SimStudy, StudyRuns, StudySpec,
-};
+use coincide_run::study::{tolerance, Draw, RunRow, SimStudy, StudyRuns, StudySpec, StudySummary};
 use coincide_run::{SensorKind, Settings};
 use serde::Serialize;
 
@@ -365,18 +363,15 @@ impl StudyView {
         let lowest: Vec<f64> = runs.rows.iter().filter_map(|r| r.lowest_face_mm).collect();
         let mut curves = Vec::new();
         let mut estimate = None;
-        let (text, succeeded) = match &runs.spec {
-            StudySpec::Repeatability(_) => {
-                let s = repeatability::summarize(runs).map_err(bad)?;
-                (s.to_string(), s.succeeded)
-            }
-            StudySpec::Sweep(_) => {
-                let s = sweep::summarize(runs).map_err(bad)?;
+        let summary = runs.summary().map_err(bad)?;
+        let text = summary.to_string();
+        let succeeded = match &summary {
+            StudySummary::Repeatability(s) => s.succeeded,
+            StudySummary::Sweep(s) => {
                 curves.extend(s.figures().iter().map(|f| Curve::of(f, false)));
-                (s.to_string(), n)
+                n
             }
-            StudySpec::Tolerance(_) => {
-                let s = tolerance::summarize(runs).map_err(bad)?;
+            StudySummary::Tolerance(s) => {
                 histograms.extend(Histogram::of(
                     "lowest-face",
                     format!(
@@ -393,7 +388,7 @@ impl StudyView {
                         .map(|f| Curve::of(f, true)),
                 );
                 estimate = Some((s.estimate_deg, s.uncertainty_deg));
-                (s.to_string(), s.succeeded)
+                s.succeeded
             }
         };
         let sim = match &runs.spec {

@@ -340,15 +340,7 @@ pub(super) fn summary_items(
             format!("X = {:.4} mm  Y = {:.4} mm", w.x, w.y),
         );
     }
-    let fixed = report
-        .fixed_point
-        .map(|f| [f.wrist_mm.x, f.wrist_mm.y])
-        .or_else(|| {
-            outcome
-                .and_then(|o| o.wrist)
-                .map(|w| [w.radial_mm, w.height_mm])
-        });
-    if let Some([x, y]) = fixed {
+    if let Some([x, y]) = c.fixed_point_mm(report) {
         push("fixed point", format!("X = {x:.4} mm  Y = {y:.4} mm"));
     }
     if let Some(e) = report.error_um {
